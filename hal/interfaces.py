@@ -1,0 +1,147 @@
+"""Hardware interfaces the behaviour tree talks to. Backends (fake, sim, nextage) implement them.
+
+Rules every backend keeps:
+- `connect()` before use, `disconnect()` after; both safe to call twice.
+- Commands that move (`Arm.start_motion`, `Gripper.open/close`) return at once; progress is polled.
+- Blocking reads take a timeout and raise `hal.errors.DeviceTimeout` when it runs out.
+- Failures are `hal.errors.HalError` subclasses, never bare exceptions.
+"""
+
+from __future__ import annotations
+
+import abc
+import time
+from dataclasses import dataclass
+
+from hal.types import Motion, MotionProgress, TcpPose, Wrench
+from policy.observation import DepthFrame
+
+
+class Device(abc.ABC):
+    name = "device"
+
+    def connect(self) -> None:
+        """Open the connection and configure the device."""
+
+    def disconnect(self) -> None:
+        """Release the device; safe to call when never connected."""
+
+
+class Clock(abc.ABC):
+    """Monotonic time. A real cell runs on the wall clock; fake and sim backends on simulated time."""
+
+    @abc.abstractmethod
+    def now(self) -> float: ...
+
+    @abc.abstractmethod
+    def sleep(self, duration_s: float) -> None:
+        """Let `duration_s` pass: a real sleep, or advancing simulated time (and the world with it)."""
+
+
+class WallClock(Clock):
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep(self, duration_s: float) -> None:
+        time.sleep(max(0.0, duration_s))
+
+
+class DepthCamera(Device):
+    name = "camera"
+
+    @abc.abstractmethod
+    def capture(self, timeout_s: float) -> DepthFrame:
+        """One top-down depth frame (metres, float32, NaN where there is no data)."""
+
+
+class Arm(Device):
+    name = "arm"
+
+    @abc.abstractmethod
+    def start_motion(self, motion: Motion) -> None:
+        """Check the whole motion and start it; raises `Unreachable` (nothing moved) or `SafetyStop`."""
+
+    @abc.abstractmethod
+    def poll_motion(self) -> MotionProgress:
+        """Progress of the last motion; raises `DeviceFault` / `SafetyStop` if it failed."""
+
+    @abc.abstractmethod
+    def stop(self) -> None:
+        """Stop now and hold position. Never raises for an arm that is already still."""
+
+    @abc.abstractmethod
+    def tcp_pose(self) -> TcpPose: ...
+
+
+class Gripper(Device):
+    name = "gripper"
+
+    @abc.abstractmethod
+    def open(self) -> None: ...
+
+    @abc.abstractmethod
+    def close(self) -> None: ...
+
+    @abc.abstractmethod
+    def is_moving(self) -> bool: ...
+
+    @abc.abstractmethod
+    def width_m(self) -> float: ...
+
+    @abc.abstractmethod
+    def is_holding(self) -> bool:
+        """True when the fingers stopped on something."""
+
+
+class ForceTorqueSensor(Device):
+    name = "wrist_ft"
+
+    @abc.abstractmethod
+    def read(self, timeout_s: float) -> Wrench:
+        """The newest wrench, bias removed."""
+
+    @abc.abstractmethod
+    def set_bias(self) -> None:
+        """Take the current reading as zero (done with the gripper empty and still)."""
+
+
+class BinReferee(abc.ABC):
+    """Ground truth a fake or simulated cell knows and a real one does not (there: an operator)."""
+
+    @abc.abstractmethod
+    def objects_in_bin(self) -> int: ...
+
+    @abc.abstractmethod
+    def last_placed_count(self) -> int:
+        """How many harnesses the last `place` motion delivered to the output bin."""
+
+    @abc.abstractmethod
+    def reload_bin(self, n_objects: int) -> None:
+        """Refill the bin to `n_objects` harnesses and shuffle it (the randomized task)."""
+
+
+@dataclass
+class Backend:
+    """One cell's devices, chosen by name from config (`fake`, later `sim`, `nextage`)."""
+
+    name: str
+    camera: DepthCamera
+    arm: Arm
+    gripper: Gripper
+    wrist: ForceTorqueSensor
+    clock: Clock
+    referee: BinReferee | None = None
+
+    def devices(self) -> tuple[Device, ...]:
+        return (self.camera, self.arm, self.gripper, self.wrist)
+
+    def connect(self) -> None:
+        for device in self.devices():
+            device.connect()
+
+    def disconnect(self) -> None:
+        for device in self.devices():
+            try:
+                device.disconnect()
+            except Exception:  # noqa: BLE001 - disconnect must reach every device
+                pass
