@@ -37,6 +37,14 @@ class Clock(abc.ABC):
     def sleep(self, duration_s: float) -> None:
         """Let `duration_s` pass: a real sleep, or advancing simulated time (and the world with it)."""
 
+    def add_compute_time(self, duration_s: float) -> None:
+        """Account for computation measured on the wall clock (capture, planning).
+
+        A simulated clock advances by it so that PPH counts thinking time too; a wall
+        clock has already spent it.
+        """
+        self.sleep(duration_s)
+
 
 class WallClock(Clock):
     def now(self) -> float:
@@ -44,6 +52,9 @@ class WallClock(Clock):
 
     def sleep(self, duration_s: float) -> None:
         time.sleep(max(0.0, duration_s))
+
+    def add_compute_time(self, duration_s: float) -> None:
+        pass
 
 
 class DepthCamera(Device):

@@ -51,3 +51,19 @@ def action_by_name(name: str) -> Action:
         return _BY_NAME[name]
     except KeyError:
         raise KeyError(f"unknown action {name!r}; the actions are {', '.join(ACTION_NAMES)}") from None
+
+
+def nominal_phase_durations_s(action: Action) -> tuple[float, float, float]:
+    """(lift, helix, spin) durations that add up to the action's Table I time.
+
+    The lift to h_0 is all of `dl`; a spin costs the difference between an action and
+    its spin-less twin (0.5 s throughout Table I); the helix takes the rest. Backends
+    without their own timing (the fake one) use these.
+    """
+    lift_s = DIRECT_LIFT.paper_duration_s
+    spin_s = 0.0
+    if action.has_spin:
+        twin = next(a for a in ACTIONS if a.helix_angle_rad == action.helix_angle_rad and not a.has_spin)
+        spin_s = action.paper_duration_s - twin.paper_duration_s
+    helix_s = action.paper_duration_s - lift_s - spin_s
+    return lift_s, helix_s, spin_s

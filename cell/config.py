@@ -1,0 +1,249 @@
+"""The cell's configuration: a TOML file the user edits, loaded into typed, validated objects.
+
+The dataclass defaults below are the only place defaults live; `cell init-config PATH`
+writes them out as a commented TOML file to start from. Any key the file names that
+does not exist, or a value of the wrong type or range, is a `ConfigError` naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from behaviors.force_check import ForceCheckParams
+from hal.fake.config import FakeConfig
+from hal.geometry import BinGeometry, GripperGeometry
+from hal.primitives import HelixParams, PickGeometry
+from policy.fge import FgeParams
+
+
+class ConfigError(ValueError):
+    """A bad config key or value; the message names it and says what is expected."""
+
+
+TASK_KINDS = ("consecutive", "randomized")
+POLICIES = ("dl", "rand", "tfs")
+BACKENDS = ("fake",)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    kind: str = "consecutive"  # consecutive: empty the bin; randomized: reload and shuffle after every pick
+    objects: int = 10
+    max_attempts: int = 0  # 0: 3 x objects + 5 for consecutive, 20 for randomized
+    recovery: bool = False  # put a still-entangled harness back (the paper's FM-R)
+    max_consecutive_empty_grasps: int = 3  # then stop: the gripper or calibration needs a look
+    attempt_timeout_s: float = 120.0  # an attempt that runs longer than this is a fault
+
+    def attempt_limit(self) -> int:
+        if self.max_attempts > 0:
+            return self.max_attempts
+        return 3 * self.objects + 5 if self.kind == "consecutive" else 20
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    name: str = "dl"
+
+
+@dataclass(frozen=True)
+class HandConfig:
+    """The two-finger gripper, in mm as its datasheet gives it."""
+
+    opening_mm: float = 40.0
+    finger_width_mm: float = 12.0
+    finger_thickness_mm: float = 8.0
+    finger_length_mm: float = 30.0
+
+    def geometry(self) -> GripperGeometry:
+        return GripperGeometry(self.opening_mm / 1000, self.finger_width_mm / 1000,
+                               self.finger_thickness_mm / 1000, self.finger_length_mm / 1000)
+
+
+@dataclass(frozen=True)
+class FgeConfig:
+    """FGE settings other than the hand (which comes from [hand])."""
+
+    n_rotations: int = 8
+    top_k: int = 10
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """A top-down pinhole camera over the bin."""
+
+    width_px: int = 400
+    height_px: int = 440
+    focal_px: float = 909.0  # about 1.1 mm per pixel at the bin floor from 1 m
+    x_m: float = 0.525
+    y_m: float = 0.065
+    z_m: float = 1.0
+    yaw_rad: float = 0.0
+    capture_timeout_s: float = 3.0
+    max_frame_age_s: float = 5.0  # plan only on a frame this fresh
+
+
+@dataclass(frozen=True)
+class BackendConfig:
+    name: str = "fake"
+    seed: int = 0
+    fake: FakeConfig = field(default_factory=FakeConfig)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    tick_period_s: float = 0.05  # the tree is ticked at 20 Hz
+    runs_dir: str = "runs"
+    display: bool = True  # live tree view when stdout is a terminal
+    sim_speed: float = 25.0  # simulated seconds per wall second in the live view; 0 = as fast as possible
+    save_plan_images: bool = True
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    task: TaskConfig = field(default_factory=TaskConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    hand: HandConfig = field(default_factory=HandConfig)
+    fge: FgeConfig = field(default_factory=FgeConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    bin: BinGeometry = field(default_factory=lambda: BinGeometry(center_x_m=0.525, center_y_m=0.065))
+    helix: HelixParams = field(default_factory=HelixParams)
+    pick: PickGeometry = field(default_factory=PickGeometry)
+    force_check: ForceCheckParams = field(default_factory=ForceCheckParams)
+    backend: BackendConfig = field(default_factory=BackendConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    def fge_params(self) -> FgeParams:
+        return FgeParams(opening_mm=self.hand.opening_mm, finger_width_mm=self.hand.finger_width_mm,
+                         finger_thickness_mm=self.hand.finger_thickness_mm,
+                         finger_length_mm=self.hand.finger_length_mm,
+                         n_rotations=self.fge.n_rotations, top_k=self.fge.top_k)
+
+    def validate(self) -> "CellConfig":
+        _choice("task.kind", self.task.kind, TASK_KINDS)
+        _choice("policy.name", self.policy.name, POLICIES)
+        _choice("backend.name", self.backend.name, BACKENDS)
+        _positive("task.objects", self.task.objects)
+        _positive("run.tick_period_s", self.run.tick_period_s)
+        _positive("camera.capture_timeout_s", self.camera.capture_timeout_s)
+        _positive("camera.width_px", self.camera.width_px)
+        _positive("camera.height_px", self.camera.height_px)
+        _positive("camera.focal_px", self.camera.focal_px)
+        if self.task.max_attempts < 0:
+            raise ConfigError(f"task.max_attempts must be >= 0 (0 = automatic), got {self.task.max_attempts}")
+        if self.run.sim_speed < 0:
+            raise ConfigError(f"run.sim_speed must be >= 0, got {self.run.sim_speed}")
+        try:
+            self.fge_params()
+        except ValueError as bad:
+            raise ConfigError(f"[hand]/[fge]: {bad}") from None
+        return self
+
+
+def _choice(key: str, value, choices) -> None:
+    if value not in choices:
+        raise ConfigError(f"{key} = {value!r} is not one of {', '.join(map(repr, choices))}")
+
+
+def _positive(key: str, value) -> None:
+    if not value > 0:
+        raise ConfigError(f"{key} must be > 0, got {value!r}")
+
+
+# ---- TOML <-> dataclasses ---------------------------------------------------------------
+
+
+def load_config(path: str | Path | None = None) -> CellConfig:
+    """The defaults, overlaid with the TOML file at `path` if given; validated."""
+    if path is None:
+        return CellConfig().validate()
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as missing:
+        raise ConfigError(f"cannot read config file {path}: {missing.strerror}") from None
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as bad:
+        raise ConfigError(f"{path} is not valid TOML: {bad}") from None
+    return overlay(CellConfig(), table, source=str(path)).validate()
+
+
+def overlay(base, table: dict, source: str = "config", prefix: str = ""):
+    """A copy of dataclass `base` with the values of `table`; unknown keys and wrong types are errors."""
+    hints = typing.get_type_hints(type(base))
+    names = [f.name for f in dataclasses.fields(base)]
+    changes = {}
+    for key, value in table.items():
+        dotted = f"{prefix}{key}"
+        if key not in hints:
+            raise ConfigError(f"{source}: unknown key '{dotted}'; valid keys here: {', '.join(names)}")
+        current = getattr(base, key)
+        if dataclasses.is_dataclass(current):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{source}: '{dotted}' must be a table ([{dotted}]), got {value!r}")
+            changes[key] = overlay(current, value, source, prefix=f"{dotted}.")
+        else:
+            changes[key] = _coerce(value, hints[key], dotted, source)
+    try:
+        return dataclasses.replace(base, **changes)
+    except ValueError as bad:  # a dataclass's own __post_init__ check
+        raise ConfigError(f"{source}: [{prefix.rstrip('.') or 'top'}] {bad}") from None
+
+
+def _coerce(value, hint, key: str, source: str):
+    origin = typing.get_origin(hint)
+    if hint is bool:
+        if isinstance(value, bool):
+            return value
+    elif hint is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif hint is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    elif hint is str:
+        if isinstance(value, str):
+            return value
+    elif origin is tuple and isinstance(value, list):
+        args = typing.get_args(hint)
+        if len(args) == 2 and args[1] is Ellipsis:
+            per_item = [args[0]] * len(value)
+        elif len(args) == len(value):
+            per_item = list(args)
+        else:
+            raise ConfigError(f"{source}: '{key}' must have {len(args)} items, got {len(value)}")
+        return tuple(_coerce(v, h, f"{key}[{i}]", source) for i, (v, h) in enumerate(zip(value, per_item)))
+    raise ConfigError(f"{source}: '{key}' must be {_type_name(hint)}, got {value!r}")
+
+
+def _type_name(hint) -> str:
+    if typing.get_origin(hint) is tuple:
+        return "a list of " + ", ".join(_type_name(h) for h in typing.get_args(hint) if h is not Ellipsis)
+    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(hint, str(hint))
+
+
+def to_toml(config, prefix: str = "") -> str:
+    """The config as TOML text (every key, so a user sees what can be set)."""
+    scalars, tables = [], []
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            tables.append(f"\n[{prefix}{f.name}]\n" + to_toml(value, prefix=f"{prefix}{f.name}."))
+        else:
+            scalars.append(f"{f.name} = {_toml_value(value)}")
+    body = "\n".join(scalars)
+    return body + ("\n" if scalars else "") + "".join(tables)
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)

@@ -1,0 +1,37 @@
+"""Build the backend and the policy named in the config."""
+
+from __future__ import annotations
+
+from cell.config import CellConfig, ConfigError
+from hal.interfaces import Backend
+from policy.baselines import BASELINES, make_baseline
+from policy.observation import CameraModel
+from policy.plan import Policy
+
+
+def camera_model(config: CellConfig) -> CameraModel:
+    c = config.camera
+    return CameraModel.looking_down(c.width_px, c.height_px, c.focal_px, (c.x_m, c.y_m, c.z_m), c.yaw_rad)
+
+
+def make_backend(config: CellConfig, seed: int) -> Backend:
+    name = config.backend.name
+    if name == "fake":
+        from hal.fake import build_fake_backend
+        return build_fake_backend(config.backend.fake, camera_model(config), config.bin, config.hand.geometry(),
+                                  config.task.objects, seed)
+    raise ConfigError(f"backend.name = {name!r}: no such backend (available: fake)")
+
+
+def make_policy(config: CellConfig, seed: int) -> Policy:
+    name = config.policy.name
+    if name in BASELINES:
+        return make_baseline(name, config.fge_params(), seed, workspace_xy_m=bin_workspace(config))
+    raise ConfigError(f"policy.name = {name!r}: no such policy (available: {', '.join(BASELINES)})")
+
+
+def bin_workspace(config: CellConfig) -> tuple[float, float, float, float]:
+    """(x_min, x_max, y_min, y_max) of the bin interior: grasps outside it (the rim, the floor around) are dropped."""
+    b, margin = config.bin, config.pick.wall_margin_m
+    return (b.center_x_m - b.size_x_m / 2 + margin, b.center_x_m + b.size_x_m / 2 - margin,
+            b.center_y_m - b.size_y_m / 2 + margin, b.center_y_m + b.size_y_m / 2 - margin)

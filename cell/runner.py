@@ -1,0 +1,239 @@
+"""The run loop: tick the pick tree attempt after attempt, stop on any fault, log everything."""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import py_trees
+from py_trees.common import Status
+
+from behaviors import blackboard as keys
+from behaviors.force_check import FREE
+from cell.config import CellConfig, to_toml
+from cell.display import LineView, LiveView
+from cell.metrics import TaskMetrics
+from cell.plan_image import save_plan_image
+from cell.run_log import RunLog
+from cell.tree import build_pick_tree
+from hal.errors import HalError
+from hal.interfaces import Backend, WallClock
+from policy.plan import Policy
+
+
+@dataclass
+class RunResult:
+    summary: dict
+    fault: keys.Fault | None
+    run_dir: Path | None = None
+    records: list[dict] = field(default_factory=list)
+
+    @property
+    def stopped_by_fault(self) -> bool:
+        return self.fault is not None
+
+
+class CellRunner:
+    def __init__(self, config: CellConfig, backend: Backend, policy: Policy, log: RunLog | None = None,
+                 view: LineView | None = None, summary_json: str | Path | None = None, seed: int = 0):
+        self.config = config
+        self.backend = backend
+        self.policy = policy
+        self.log = log
+        self.view = view or LineView()
+        self.summary_json = summary_json
+        self.seed = seed
+        self.tree = build_pick_tree(config, backend, policy)
+        self.bb = keys.client(self.tree, writes=keys.ATTEMPT_KEYS)
+        self.metrics = TaskMetrics()
+        self.records: list[dict] = []
+        self._stop_signal: str | None = None
+
+    # ---- the loop ----------------------------------------------------------------------
+
+    def run(self) -> RunResult:
+        clock = self.backend.clock
+        wall_start = time.monotonic()
+        fault, stop_reason = None, None
+        restore = self._install_signal_handlers()
+        try:
+            self.backend.connect()
+            self.backend.wrist.set_bias()  # gripper empty and still: this load is zero
+            cell_start = clock.now()
+            empty_in_a_row = 0
+            if self.log:
+                self.log.write_config(to_toml(self.config))
+            while stop_reason is None:
+                if len(self.records) >= self.config.task.attempt_limit():
+                    stop_reason = f"attempt limit reached ({self.config.task.attempt_limit()})"
+                    break
+                keys.reset_attempt(self.bb)
+                fault, status = self._run_attempt()
+                self.metrics.cell_time_s = clock.now() - cell_start
+                if fault is not None:
+                    stop_reason = fault.describe()
+                    break
+                if self.bb.get(keys.BIN_EMPTY):
+                    stop_reason = "bin empty: no graspable harness left"
+                    break
+                record = self._record_attempt(status)
+                empty_in_a_row = empty_in_a_row + 1 if record["outcome"] == "empty_grasp" else 0
+                if empty_in_a_row >= self.config.task.max_consecutive_empty_grasps:
+                    fault = keys.Fault("grasp", "EmptyGrasp", f"the gripper closed on nothing {empty_in_a_row} "
+                                       "times in a row: check the gripper, its fingers and the camera calibration")
+                    stop_reason = fault.describe()
+                    break
+                if self.config.task.kind == "randomized":
+                    self._reload_bin()
+        except KeyboardInterrupt:
+            stop_reason = "stopped by operator (SIGINT)"
+        except HalError as error:  # a HAL call outside the tree (connect, bias)
+            fault = keys.Fault("setup", type(error).__name__, str(error))
+            stop_reason = fault.describe()
+        finally:
+            self.tree.stop(Status.INVALID)  # terminate() of whatever still runs stops its motion
+            self._stop_arm()
+            self.backend.disconnect()
+            restore()
+        if self._stop_signal and fault is None:
+            stop_reason = f"stopped by operator ({self._stop_signal})"
+        summary = self._summary(stop_reason, time.monotonic() - wall_start)
+        if fault is not None:
+            summary["fault"] = {"phase": fault.phase, "kind": fault.kind, "message": fault.message}
+        if self.log:
+            self.log.write_summary(summary, self.summary_json)
+            self.log.close()
+        self.view.close()
+        return RunResult(summary, fault, self.log.run_dir if self.log else None, self.records)
+
+    def _run_attempt(self) -> tuple[keys.Fault | None, Status]:
+        """Tick until the attempt ends. Returns the fault that ended it, if any."""
+        clock, tick_s = self.backend.clock, self.config.run.tick_period_s
+        started_s = clock.now()
+        # Simulated time would fly past in the live view: pace it to sim_speed x real time.
+        paced = isinstance(self.view, LiveView) and not isinstance(clock, WallClock) and self.config.run.sim_speed > 0
+        while True:
+            wall_tick = time.monotonic()
+            try:
+                self.tree.tick_once()
+            except Exception as error:  # a bug or an unexpected device error inside a behaviour
+                return keys.Fault("tree", type(error).__name__, str(error)), Status.FAILURE
+            self.view.tick(self.tree, self._status_lines())
+            fault = self.bb.get(keys.FAULT)
+            if fault is not None:
+                return fault, self.tree.status
+            if self.tree.status is not Status.RUNNING:
+                return None, self.tree.status
+            if self._stop_signal:
+                raise KeyboardInterrupt
+            if clock.now() - started_s > self.config.task.attempt_timeout_s:
+                return keys.Fault(self._running_leaf(), "AttemptTimeout",
+                                  f"attempt ran {clock.now() - started_s:.0f} s (limit "
+                                  f"{self.config.task.attempt_timeout_s:.0f} s)"), Status.FAILURE
+            clock.sleep(tick_s)
+            if paced:
+                time.sleep(max(0.0, tick_s / self.config.run.sim_speed - (time.monotonic() - wall_tick)))
+
+    # ---- bookkeeping -------------------------------------------------------------------
+
+    def _record_attempt(self, status: Status) -> dict:
+        plan, frame = self.bb.get(keys.PLAN), self.bb.get(keys.FRAME)
+        outcome, placed = self._outcome(status)
+        self.metrics.add(outcome, plan.action.complexity if plan else None)
+        number = len(self.records) + 1
+        record = {
+            "attempt": number, "outcome": outcome, "success": outcome == "single", "placed_count": placed,
+            "plan": plan.as_dict() if plan else None, "force_verdict": self.bb.get(keys.FORCE_VERDICT),
+            "result": self.bb.get(keys.RESULT), "cell_time_s": round(self.metrics.cell_time_s, 3),
+            "objects_left": self._objects_left(),
+        }
+        if self.log and plan is not None and frame is not None and self.config.run.save_plan_images:
+            path = self.log.plan_image_path(number)
+            save_plan_image(path, frame, plan, self.config.hand)
+            record["plan_image"] = str(path.relative_to(self.log.run_dir))
+        if self.log:
+            self.log.append(record)
+        self.records.append(record)
+        self.view.attempt(self._attempt_line(record))
+        return record
+
+    def _outcome(self, status: Status) -> tuple[str, int | None]:
+        if self.bb.get(keys.HOLDING) is False:
+            return "empty_grasp", 0
+        result = self.bb.get(keys.RESULT)
+        if result in ("recovered", "dropped"):
+            return result, 0
+        if result != "placed" or status is not Status.SUCCESS:
+            raise RuntimeError(f"attempt ended {status} with result {result!r} and no fault: a tree bug")
+        referee = self.backend.referee
+        if referee is None:  # a real cell: the force check is our best knowledge
+            return ("single" if self.bb.get(keys.FORCE_VERDICT) == FREE else "multiple"), None
+        placed = referee.last_placed_count()
+        return ("single" if placed == 1 else "multiple" if placed > 1 else "dropped"), placed
+
+    def _reload_bin(self) -> None:
+        if self.backend.referee is not None:
+            self.backend.referee.reload_bin(self.config.task.objects)
+        else:
+            self.view.message("randomized task: reload and shuffle the bin")
+
+    def _objects_left(self) -> int | None:
+        return self.backend.referee.objects_in_bin() if self.backend.referee else None
+
+    def _stop_arm(self) -> None:
+        try:
+            self.backend.arm.stop()
+        except HalError as error:
+            self.view.message(f"arm stop failed: {error}")
+
+    def _running_leaf(self) -> str:
+        tip = self.tree.tip()
+        return tip.name if tip else "pick"
+
+    # ---- presentation ------------------------------------------------------------------
+
+    def _summary(self, stop_reason: str | None, wall_time_s: float) -> dict:
+        c = self.config
+        return {**self.metrics.as_dict(), "objects_left": self._objects_left(),
+                "sim_time_s": round(self.metrics.cell_time_s, 2), "wall_time_s": round(wall_time_s, 2),
+                "stop_reason": stop_reason, "policy": self.policy.name, "task": c.task.kind,
+                "objects": c.task.objects, "recovery": c.task.recovery, "backend": self.backend.name,
+                "seed": self.seed, "run_dir": str(self.log.run_dir) if self.log else None}
+
+    def _status_lines(self) -> list[str]:
+        c, m = self.config, self.metrics
+        plan = self.bb.get(keys.PLAN)
+        current = "planning..." if plan is None else (
+            f"grasp ({plan.grasp.u_px}, {plan.grasp.v_px}) yaw {plan.grasp.yaw_rad:+.2f} rad, "
+            f"action {plan.action.name} (A={plan.action.complexity})")
+        avg = m.avg_action_complexity
+        left = self._objects_left()
+        return [
+            f"harness cell | backend {self.backend.name} | policy {self.policy.name}"
+            f"{' + recovery' if c.task.recovery else ''} | {c.task.kind} task, {c.task.objects} objects",
+            f"attempt {len(self.records) + 1}: {current}",
+            f"picks {m.successes}/{m.attempts}  success {m.success_rate:.1%}  PPH {m.pph:.0f}  "
+            f"avg A {'-' if avg is None else f'{avg:.1f}'}  objects left {'?' if left is None else left}  "
+            f"cell time {self.backend.clock.now():.1f} s",
+        ]
+
+    def _attempt_line(self, record: dict) -> str:
+        m, plan = self.metrics, record["plan"]
+        what = f"{plan['action']} at ({plan['grasp']['u_px']}, {plan['grasp']['v_px']})" if plan else "-"
+        return (f"attempt {record['attempt']}: {what} -> {record['outcome']} | picks {m.successes}/{m.attempts} "
+                f"success {m.success_rate:.1%} PPH {m.pph:.0f} objects left {record['objects_left']}")
+
+    # ---- signals -----------------------------------------------------------------------
+
+    def _install_signal_handlers(self):
+        if threading.current_thread() is not threading.main_thread():
+            return lambda: None
+
+        def request_stop(signum, _frame):
+            self._stop_signal = signal.Signals(signum).name
+
+        previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        return lambda: [signal.signal(s, h) for s, h in previous.items()]

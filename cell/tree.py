@@ -1,0 +1,37 @@
+"""The pick tree: capture -> plan -> grasp -> lift -> helix -> [spin] -> force check -> place | recover."""
+
+from __future__ import annotations
+
+import py_trees
+
+from behaviors.disentangle import Helix, Lift, Spin
+from behaviors.finish import place_or_recover
+from behaviors.force_check import ForceCheck
+from behaviors.grasp import Approach, CloseGripper, Descend, OpenGripper
+from behaviors.perception import Capture, PlanPick
+from cell.config import CellConfig
+from hal.interfaces import Backend
+from policy.plan import Policy
+
+
+def build_pick_tree(config: CellConfig, backend: Backend, policy: Policy) -> py_trees.behaviour.Behaviour:
+    """One pick attempt as a sequence with memory; the runner ticks it again for the next attempt."""
+    arm, gripper, wrist, clock = backend.arm, backend.gripper, backend.wrist, backend.clock
+    ft_timeout_s = config.force_check.read_timeout_s
+    bin_center_xy_m = (config.bin.center_x_m, config.bin.center_y_m)
+    grasp = py_trees.composites.Sequence("grasp", memory=True, children=[
+        OpenGripper(gripper, name="open"),
+        Approach(arm, config.pick),
+        Descend(arm),
+        CloseGripper(gripper),
+    ])
+    return py_trees.composites.Sequence("pick", memory=True, children=[
+        Capture(backend.camera, clock, config.camera.capture_timeout_s),
+        PlanPick(policy, clock, config.camera.max_frame_age_s),
+        grasp,
+        Lift(arm, wrist, config.helix, ft_timeout_s),
+        Helix(arm, wrist, config.helix, ft_timeout_s),
+        Spin(arm, wrist, config.helix, ft_timeout_s),
+        ForceCheck(wrist, gripper, clock, config.force_check),
+        place_or_recover(arm, gripper, config.pick, bin_center_xy_m, config.task.recovery),
+    ])

@@ -1,0 +1,115 @@
+"""Cartesian motion primitives of a pick, generated from the one action table.
+
+Every backend receives the same waypoints: the fake one times them, the NEXTAGE one
+turns them into joint trajectories. Heights are cell-frame z (bin floor = 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from hal.types import Motion, TcpPose
+from policy.actions import Action
+
+
+@dataclass(frozen=True)
+class HelixParams:
+    """H = (c_H, r_x, r_y, h_0, h) of the paper, with its values as defaults (section V.B)."""
+
+    center_x_m: float = 0.525
+    center_y_m: float = 0.065
+    radius_x_m: float = 0.10
+    radius_y_m: float = 0.225
+    start_height_m: float = 0.32  # h_0: the grasp is lifted straight up to here first
+    rise_m: float = 0.14  # h: height gained over the whole helix
+    full_angle_rad: float = 4 * math.pi  # the helix H spans this angle; theta_H says how far along it to go
+    waypoints_per_turn: int = 24
+
+
+@dataclass(frozen=True)
+class PickGeometry:
+    """Where the gripper goes around a pick."""
+
+    approach_height_m: float = 0.10  # above the grasp point before descending
+    travel_height_m: float = 0.30  # moves between bin and output bin happen at least this high
+    place_x_m: float = 0.30
+    place_y_m: float = 0.45
+    place_z_m: float = 0.25
+    recover_height_m: float = 0.12  # put back into the bin: released this high over the bin centre
+    wall_margin_m: float = 0.015  # grasp centres stay this far inside the bin walls (fingers clear the rim)
+
+
+def approach(start: TcpPose, grasp: TcpPose, geometry: PickGeometry) -> Motion:
+    """Up to travel height, over to above the grasp, turned to the grasp yaw."""
+    above = max(geometry.travel_height_m, start.z_m)
+    hover_z = grasp.z_m + geometry.approach_height_m
+    return Motion("approach", (
+        TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
+        TcpPose(grasp.x_m, grasp.y_m, max(hover_z, above), grasp.yaw_rad),
+        TcpPose(grasp.x_m, grasp.y_m, hover_z, grasp.yaw_rad),
+    ))
+
+
+def descend(grasp: TcpPose) -> Motion:
+    return Motion("descend", (grasp,))
+
+
+def lift(grasp: TcpPose, helix: HelixParams, duration_s: float | None = None) -> Motion:
+    """Straight up to h_0: all of a direct lift, and the start of every helix."""
+    return Motion("lift", (TcpPose(grasp.x_m, grasp.y_m, helix.start_height_m, grasp.yaw_rad),), duration_s)
+
+
+def helix_path(start: TcpPose, helix: HelixParams, angle_rad: float) -> tuple[TcpPose, ...]:
+    """Follow the elliptic helix around c_H for `angle_rad`, starting from the lifted grasp.
+
+    The path starts at the lifted grasp, whose polar angle about c_H fixes the phase,
+    and blends out onto the ellipse over the first quarter turn so it stays continuous.
+    It rises `rise_m * angle / full_angle`: theta_H picks the stop point on one helix H.
+    The gripper stays vertical with the grasp's yaw.
+    """
+    dx, dy = start.x_m - helix.center_x_m, start.y_m - helix.center_y_m
+    phase = math.atan2(dy / helix.radius_y_m, dx / helix.radius_x_m)
+    n = max(2, math.ceil(helix.waypoints_per_turn * angle_rad / (2 * math.pi)))
+    blend_rad = math.pi / 2
+    path = []
+    for i in range(1, n + 1):
+        s = angle_rad * i / n
+        w = min(1.0, s / blend_rad)
+        ex = helix.center_x_m + helix.radius_x_m * math.cos(phase + s)
+        ey = helix.center_y_m + helix.radius_y_m * math.sin(phase + s)
+        x = (1 - w) * start.x_m + w * ex
+        y = (1 - w) * start.y_m + w * ey
+        z = helix.start_height_m + helix.rise_m * s / helix.full_angle_rad
+        path.append(TcpPose(x, y, z, start.yaw_rad))
+    return tuple(path)
+
+
+def helix_motion(start: TcpPose, helix: HelixParams, action: Action, duration_s: float | None = None) -> Motion:
+    return Motion("helix", helix_path(start, helix, action.helix_angle_rad), duration_s)
+
+
+def spin_motion(at: TcpPose, action: Action, duration_s: float | None = None) -> Motion:
+    """Two-way spin about the vertical axis at the TCP: +theta_S, -theta_S, back."""
+    s = action.spin_angle_rad
+    return Motion("spin", tuple(TcpPose(at.x_m, at.y_m, at.z_m, at.yaw_rad + d) for d in (s, -s, 0.0)), duration_s)
+
+
+def place(start: TcpPose, geometry: PickGeometry) -> Motion:
+    above = max(geometry.travel_height_m, start.z_m)
+    return Motion("place", (
+        TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
+        TcpPose(geometry.place_x_m, geometry.place_y_m, max(above, geometry.place_z_m), start.yaw_rad),
+        TcpPose(geometry.place_x_m, geometry.place_y_m, geometry.place_z_m, start.yaw_rad),
+    ))
+
+
+def recover(start: TcpPose, bin_center_xy_m: tuple[float, float], geometry: PickGeometry) -> Motion:
+    """Carry the still-entangled harness back over the bin and lower it to release height."""
+    x, y = bin_center_xy_m
+    above = max(geometry.travel_height_m, start.z_m)
+    return Motion("recover", (
+        TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
+        TcpPose(x, y, above, start.yaw_rad),
+        TcpPose(x, y, geometry.recover_height_m, start.yaw_rad),
+    ))

@@ -1,0 +1,78 @@
+"""The paper's baselines (section V.B): each takes the best FGE grasp and a fixed rule for the action.
+
+DL: always direct lift. RAND: a random action. TFS: always the most complex action, `tfs`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from policy.actions import ACTIONS, DIRECT_LIFT, MOST_COMPLEX, Action
+from policy.fge import FgeParams, detect_grasps
+from policy.observation import DepthFrame
+from policy.plan import NoGraspFound, Plan, Policy
+
+
+def detect_grasps_in(frame: DepthFrame, fge: FgeParams, workspace_xy_m=None) -> list:
+    """FGE candidates, best first, whose cell-frame centre lies in the workspace box (x0, x1, y0, y1)."""
+    grasps = detect_grasps(frame, fge)  # raises NoGraspFound when nothing is graspable
+    if workspace_xy_m is None:
+        return grasps
+    x0, x1, y0, y1 = workspace_xy_m
+    inside = [g for g in grasps if x0 <= g.x_m <= x1 and y0 <= g.y_m <= y1]
+    if not inside:
+        raise NoGraspFound(f"none of {len(grasps)} FGE candidates lies inside the bin")
+    return inside
+
+
+class _BestGraspPolicy(Policy):
+    def __init__(self, fge: FgeParams, workspace_xy_m: tuple[float, float, float, float] | None = None):
+        self.fge = fge
+        self.workspace_xy_m = workspace_xy_m
+
+    def choose_action(self) -> tuple[Action, str]:
+        raise NotImplementedError
+
+    def plan(self, frame: DepthFrame) -> Plan:
+        grasps = tuple(detect_grasps_in(frame, self.fge, self.workspace_xy_m))
+        action, reason = self.choose_action()
+        return Plan(self.name, grasps, grasps[0], action, reason=reason)
+
+
+class DirectLiftPolicy(_BestGraspPolicy):
+    name = "dl"
+
+    def choose_action(self):
+        return DIRECT_LIFT, "DL baseline: best FGE grasp, direct lift"
+
+
+class TfsPolicy(_BestGraspPolicy):
+    name = "tfs"
+
+    def choose_action(self):
+        return MOST_COMPLEX, "TFS baseline: best FGE grasp, most complex action"
+
+
+class RandomActionPolicy(_BestGraspPolicy):
+    name = "rand"
+
+    def __init__(self, fge: FgeParams, seed: int, workspace_xy_m=None):
+        super().__init__(fge, workspace_xy_m)
+        self._rng = np.random.default_rng(seed)
+
+    def choose_action(self):
+        action = ACTIONS[int(self._rng.integers(len(ACTIONS)))]
+        return action, "RAND baseline: best FGE grasp, random action"
+
+
+BASELINES = ("dl", "rand", "tfs")
+
+
+def make_baseline(name: str, fge: FgeParams, seed: int, workspace_xy_m=None) -> Policy:
+    if name == "dl":
+        return DirectLiftPolicy(fge, workspace_xy_m)
+    if name == "tfs":
+        return TfsPolicy(fge, workspace_xy_m)
+    if name == "rand":
+        return RandomActionPolicy(fge, seed, workspace_xy_m)
+    raise ValueError(f"unknown baseline policy {name!r}; expected one of {', '.join(BASELINES)}")
