@@ -1,0 +1,89 @@
+"""Turn an 8-bit "brighter = higher" depth image into a `DepthFrame` under an assumed scale.
+
+The paper's cell stores its top-down scans (Photoneo PhoXi M) as 8-bit images of height
+above the bin, cropped to the bin. The files carry no calibration, so the scale is an
+assumption, measured on the six public images in `shared/data/real-depth/`:
+
+- MM_PER_PX = 0.65. The harness cables are 8-10 mm thick. Their top surfaces, measured
+  across the cable (perpendicular profiles through ridge points, width where the height
+  stays within 15 grey levels of the ridge), are 13-15 px wide at the mode and median over
+  the five pile images: 9 mm / 14 px = 0.64 mm/px. Cross-check: the ~752x645 px crops then
+  cover 0.49 x 0.42 m, the size of a parts bin (the cell config's bin is 0.44 x 0.40 m).
+- MM_PER_LEVEL = 0.2. The grey levels step in multiples of ~2.2, and the floor is flat at
+  level 1 or 2: heights below some plane are clipped to it. The lowest lone cables have tops
+  15-30 levels above it and, at 0.2 mm/level, a 9 mm cable is 45 levels, so those cables
+  lie on a floor 4-6 mm below the clip plane; a single harness draped from the floor over
+  the bin wall (depth1.png) rises smoothly from 15 to 250 levels; piles reach ~250 levels
+  = 50 mm, five to six cable layers; and one-cable steps at crossings read ~60 levels
+  (12 mm, a cable plus the gap). The authors' public software maps a 54 mm distance range
+  onto 0-255 (0.21 mm/level), consistent with this. Absolute heights are uncertain by a few
+  mm (the clipped floor); differences, which FGE uses, by perhaps 30 %.
+- Level 0 is no data: it appears only in the occlusion shadows beside raised cables, while
+  the floor reads 1-2. So level 0 becomes NaN, and levels up to FLOOR_LEVEL are the floor
+  (height 0, the cell's z = 0 plane).
+
+The frame's camera looks straight down from `camera_height_m` above the floor, with a focal
+length giving `mm_per_px` on the floor; depth = camera height - height.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from policy.observation import BadObservation, CameraModel, DepthFrame
+
+MM_PER_PX = 0.65
+MM_PER_LEVEL = 0.2
+FLOOR_LEVEL = 2
+
+
+def load_height_png(path: str | Path, mm_per_px: float = MM_PER_PX, mm_per_level: float = MM_PER_LEVEL,
+                    camera_height_m: float = 1.0, floor_level: int = FLOOR_LEVEL, zero_is_no_data: bool = True,
+                    camera_xy_m: tuple[float, float] = (0.0, 0.0), stamp_s: float = 0.0,
+                    sequence: int = 0) -> DepthFrame:
+    """Read an 8-bit height image (1 channel, or 3 identical ones) as a `DepthFrame`.
+
+    Raises `BadObservation` naming the file when it is missing, unreadable, not 8-bit, or
+    a colour image rather than a height map.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise BadObservation(f"depth image {path} does not exist")
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise BadObservation(f"depth image {path} cannot be decoded: corrupt or not an image file")
+    if image.dtype != np.uint8:
+        raise BadObservation(f"depth image {path} is {image.dtype}, expected 8-bit grey levels")
+    if image.ndim == 3:
+        if image.shape[2] not in (3, 4) or not all(np.array_equal(image[..., 0], image[..., c]) for c in (1, 2)):
+            raise BadObservation(f"depth image {path} has {image.shape[2]} differing channels: "
+                                 f"a colour picture, not an 8-bit height map")
+        image = image[..., 0]
+    return height_image_to_frame(image, mm_per_px=mm_per_px, mm_per_level=mm_per_level,
+                                 camera_height_m=camera_height_m, floor_level=floor_level,
+                                 zero_is_no_data=zero_is_no_data, camera_xy_m=camera_xy_m,
+                                 stamp_s=stamp_s, sequence=sequence)
+
+
+def height_image_to_frame(levels: np.ndarray, mm_per_px: float = MM_PER_PX, mm_per_level: float = MM_PER_LEVEL,
+                          camera_height_m: float = 1.0, floor_level: int = FLOOR_LEVEL,
+                          zero_is_no_data: bool = True, camera_xy_m: tuple[float, float] = (0.0, 0.0),
+                          stamp_s: float = 0.0, sequence: int = 0) -> DepthFrame:
+    """A (H, W) uint8 height image as a `DepthFrame` (see the module docstring for the scale)."""
+    if mm_per_px <= 0 or mm_per_level <= 0 or camera_height_m <= 0:
+        raise ValueError("mm_per_px, mm_per_level and camera_height_m must be > 0")
+    if levels.ndim != 2 or levels.dtype != np.uint8 or levels.size == 0:
+        raise BadObservation(f"height image must be a non-empty 2-D uint8 array, got {levels.dtype} {levels.shape}")
+    height_m = np.maximum(levels.astype(np.float32) - np.float32(floor_level), 0.0) * np.float32(mm_per_level * 1e-3)
+    if height_m.max() >= camera_height_m:
+        raise ValueError(f"heights reach {height_m.max():.3f} m, above the assumed camera at {camera_height_m} m")
+    depth_m = (np.float32(camera_height_m) - height_m).astype(np.float32)
+    if zero_is_no_data:
+        depth_m[levels == 0] = np.nan
+    h, w = levels.shape
+    camera = CameraModel.looking_down(w, h, focal_px=camera_height_m / (mm_per_px * 1e-3),
+                                      position_cell_m=(camera_xy_m[0], camera_xy_m[1], camera_height_m))
+    return DepthFrame(depth_m=depth_m, camera=camera, stamp_s=stamp_s, sequence=sequence)
