@@ -1,23 +1,24 @@
 """Turn an 8-bit "brighter = higher" depth image into a `DepthFrame` under an assumed scale.
 
 The paper's cell stores its top-down scans (Photoneo PhoXi M) as 8-bit images of height
-above the bin, cropped to the bin. The files carry no calibration, so the scale is an
-assumption, measured on the six public images in `shared/data/real-depth/`:
+above the bin, apparently cropped to the bin. The files carry no calibration, so the scale
+is an assumption, measured on the six public images in `shared/data/real-depth/`:
 
-- MM_PER_PX = 0.65. The harness cables are 8-10 mm thick. Their top surfaces, measured
-  across the cable (perpendicular profiles through ridge points, width where the height
-  stays within 15 grey levels of the ridge), are 13-15 px wide at the mode and median over
-  the five pile images: 9 mm / 14 px = 0.64 mm/px. Cross-check: the ~752x645 px crops then
-  cover 0.49 x 0.42 m, the size of a parts bin (the cell config's bin is 0.44 x 0.40 m).
-- MM_PER_LEVEL = 0.2. The grey levels step in multiples of ~2.2, and the floor is flat at
-  level 1 or 2: heights below some plane are clipped to it. The lowest lone cables have tops
-  15-30 levels above it and, at 0.2 mm/level, a 9 mm cable is 45 levels, so those cables
-  lie on a floor 4-6 mm below the clip plane; a single harness draped from the floor over
-  the bin wall (depth1.png) rises smoothly from 15 to 250 levels; piles reach ~250 levels
-  = 50 mm, five to six cable layers; and one-cable steps at crossings read ~60 levels
-  (12 mm, a cable plus the gap). The authors' public software maps a 54 mm distance range
-  onto 0-255 (0.21 mm/level), consistent with this. Absolute heights are uncertain by a few
-  mm (the clipped floor); differences, which FGE uses, by perhaps 30 %.
+- MM_PER_PX = 0.6. The harness cables are 8-10 mm thick. Their top surfaces, measured
+  across the cable (perpendicular profiles through ridge points of the height map; width
+  where the height stays within 15 grey levels of the ridge), have a median width of
+  13-15 px in each of the five pile images: 0.57-0.71 mm/px for 8-10 mm. At 0.6 mm/px the
+  ~752x645 px crops cover 0.45 x 0.39 m, about the size of a parts bin (the cell config's
+  bin is 0.44 x 0.40 m). A later public config of the authors (another setup) has
+  0.53 mm/px: the scale is uncertain by about 10 %.
+- MM_PER_LEVEL = 0.2. The floor is flat at level 1 or 2, and levels come in steps of about
+  2.2: heights are scaled and clipped below some plane near the floor. The lowest lone
+  cables have tops 10-30 levels up; at 0.2 mm/level a 9 mm cable is 45 levels, so those
+  lie on a floor a few mm below the clip plane. Piles reach ~250 levels = 50 mm, five to
+  six cable layers; stacked cables in depth0.png step by ~60 levels (12 mm: a cable and
+  the gap to the next). The authors' public software mapped a 54 mm distance range onto
+  0-255 (0.21 mm/level), consistent with this. Absolute heights are therefore uncertain by
+  a few mm (the clipped floor); height differences, which FGE uses, by perhaps 30 %.
 - Level 0 is no data: it appears only in the occlusion shadows beside raised cables, while
   the floor reads 1-2. So level 0 becomes NaN, and levels up to FLOOR_LEVEL are the floor
   (height 0, the cell's z = 0 plane).
@@ -35,7 +36,7 @@ import numpy as np
 
 from policy.observation import BadObservation, CameraModel, DepthFrame
 
-MM_PER_PX = 0.65
+MM_PER_PX = 0.6
 MM_PER_LEVEL = 0.2
 FLOOR_LEVEL = 2
 

@@ -9,12 +9,14 @@ fraction of that region, Gaussian-smoothed; candidates are its local maxima, spr
 Speed comes from three choices (the masks are rectangles):
 - everything runs on a working grid of about `grid_mm` per cell, max-pooled from the
   frame (pooling by max keeps obstacles from shrinking);
-- the image is rotated instead of the template, so each rectangle is axis-aligned and
-  evaluated with separable filters (`cv2.dilate` for "anything above", `cv2.boxFilter`
-  for contact counts);
-- the collision test needs no slicing: for each pixel the lowest collision-free fingertip
-  level is the maximum height under the fingers, so only the contact count is sliced, and
-  each pixel uses the deepest feasible slice (deepest = most contact, firmest grasp).
+- the image is rotated instead of the template (`cv2.warpAffine`), so each rectangle is
+  axis-aligned: "highest thing under a finger" is a separable `cv2.dilate`, and contact
+  counts are read from integral images;
+- the collision test needs no slicing: the lowest collision-free fingertip level of a
+  pixel is the highest thing under its fingers (or finger_length below the highest thing
+  between them, for the palm). Each pixel then uses the deepest slice at or above that
+  level (deepest = most contact, firmest grasp), so each slice's contact map is read only
+  at the pixels that use it.
 
 Two additions to Domae's score, both documented where they are computed:
 - unknown (NaN) pixels are filled with an upper bound of the surface they hide (they are
@@ -148,7 +150,11 @@ class _WorkingGrid:
     def build(frame: DepthFrame, params: FgeParams) -> "_WorkingGrid":
         heights = _heights_cell(frame)
         valid = np.isfinite(heights)
-        m_per_px = frame.camera.metres_per_pixel(float(np.median(frame.depth_m[valid])))
+        # median depth from every 4th pixel of every 4th row: the same scale, 16x cheaper
+        sample = frame.depth_m[::4, ::4]
+        sample = sample[np.isfinite(sample)]
+        median_depth = float(np.median(sample if sample.size else frame.depth_m[valid]))
+        m_per_px = frame.camera.metres_per_pixel(median_depth)
         pool = max(1, int(round(params.grid_mm * 1e-3 / m_per_px)))
         heights_px = np.where(valid, heights, _NO_CONTACT_M).astype(np.float32)
         radius = max(1, int(round(_CORE_RADIUS_M / m_per_px)))
@@ -225,8 +231,13 @@ class _Slices:
 
     @staticmethod
     def build(grid: _WorkingGrid, params: FgeParams) -> "_Slices":
-        known = grid.measured > _NO_CONTACT_M / 2
-        top = grid.measured[known].max()
+        # top of the scene ignoring specks under 3x3 cells (sensor outliers), which would
+        # otherwise pull every slice up; they stay obstacles in the collision test
+        opened = cv2.morphologyEx(grid.measured, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        known = opened > _NO_CONTACT_M / 2
+        if not known.any():
+            return _Slices(np.empty(0, np.float32), np.empty(0, np.float32))
+        top = opened[known].max()
         contact = top - np.arange(params.n_slices, dtype=np.float32) * np.float32(params.slice_step_mm * 1e-3)
         tip = contact - np.float32(params.min_insertion_mm * 1e-3)
         keep = tip >= 0.0
@@ -288,21 +299,43 @@ def _graspability_at_angle(grid: _WorkingGrid, hand: _HandCells, slices: _Slices
     slice_index = np.floor((slices.tip_m[0] - lowest_tip) / step).astype(np.int32)
     np.minimum(slice_index, slices.size - 1, out=slice_index)
 
-    contact = np.zeros_like(obstacle)
-    tip_level = np.zeros_like(obstacle)
-    used = np.bincount(slice_index[slice_index >= 0], minlength=slices.size)
-    for s in np.flatnonzero(used):
-        threshold = slices.contact_m[s]
-        # the grasp centre itself must be well inside measured object above the insertion depth
-        chosen = (slice_index == s) & (core >= threshold)
-        if not chosen.any():
-            continue
-        above = (measured >= threshold).view(np.uint8)
-        fraction = cv2.boxFilter(above, cv2.CV_32F, (hand.contact_cols, hand.rows), normalize=True,
-                                 borderType=cv2.BORDER_CONSTANT)
-        np.copyto(contact, fraction, where=chosen)
-        np.copyto(tip_level, slices.tip_m[s], where=chosen)
+    # the grasp centre itself must be well inside measured object at that slice's contact level
+    deepest = np.maximum(slice_index, 0)
+    feasible = (slice_index >= 0) & (core >= slices.contact_m[deepest])
+    contact = _contact_fractions(measured, np.flatnonzero(feasible), slice_index.ravel(), slices, hand)
+    tip_level = np.where(feasible, slices.tip_m[deepest], np.float32(0.0))
     return rotation.back(contact), rotation.back(tip_level)
+
+
+def _contact_fractions(measured: np.ndarray, cells: np.ndarray, slice_of: np.ndarray, slices: _Slices,
+                       hand: _HandCells) -> np.ndarray:
+    """Fraction of the contact region at or above each cell's slice contact level (0 elsewhere).
+
+    Each cell needs one slice only, so per slice: one integral image of the contact map, read
+    at that slice's cells (four lookups each) instead of box-filtering the whole canvas.
+    """
+    h, w = measured.shape
+    out = np.zeros(h * w, np.float32)
+    if cells.size == 0:
+        return out.reshape(h, w)
+    cells = cells[np.argsort(slice_of[cells], kind="stable")]
+    cell_slice = slice_of[cells]
+    rows, cols = np.divmod(cells, w)
+    top = np.clip(rows - hand.rows_half, 0, h)
+    bottom = np.clip(rows + hand.rows_half + 1, 0, h)
+    left = np.clip(cols - hand.gap_half, 0, w)
+    right = np.clip(cols + hand.gap_half + 1, 0, w)
+    area = np.float32(hand.rows * hand.contact_cols)  # outside the canvas counts as no contact
+    starts = np.searchsorted(cell_slice, np.arange(slices.size + 1))
+    for s in range(slices.size):
+        a, b = starts[s], starts[s + 1]
+        if a == b:
+            continue
+        table = cv2.integral((measured >= slices.contact_m[s]).view(np.uint8))
+        t, d, l, r = top[a:b], bottom[a:b], left[a:b], right[a:b]
+        counts = table[d, r] - table[t, r] - table[d, l] + table[t, l]
+        out[cells[a:b]] = counts / area
+    return out.reshape(h, w)
 
 
 def _finger_footprint_max(obstacle: np.ndarray, hand: _HandCells) -> np.ndarray:

@@ -158,6 +158,13 @@ def test_a_ribbon_lower_than_the_insertion_depth_is_not_graspable():
     assert grasps and all(abs(g.u_px - 160) <= 7 and g.z_m <= 0.001 + 1e-6 for g in grasps)
 
 
+def test_a_sensor_speck_above_everything_does_not_hide_the_scene():
+    heights = add_cable(np.zeros((420, 480), np.float32), (240, 210), 0.0)
+    heights[50:52, 60:62] = 0.5  # a 2x2 px outlier half a metre up
+    grasps = detect_grasps(frame_from_heights(heights))
+    assert grasps and all(abs(g.v_px - 210) <= CABLE_MM / 2 / MM_PER_PX for g in grasps)
+
+
 def test_empty_floor_raises_no_grasp_found():
     with pytest.raises(NoGraspFound):
         detect_grasps(frame_from_heights(np.zeros((300, 320), np.float32)))
