@@ -1,0 +1,160 @@
+"""Per-action success table of the fake cell over many random bins:  python -m hal.fake.calibrate
+
+Each bin is grasped on the highest point of a random uncovered harness, then every action of Table I
+runs on a copy of that same bin (same grasp, same latent), through the fake devices: descend, close,
+lift, helix, spin, place. A success is a place that delivered exactly one harness. The analytic column
+averages p(success) of the outcome model over the same grasps (no sampling noise).
+
+The motions here are the fake's own stand-ins for the cell's motion builder, after the paper's helix
+(c_H = (0.525, 0.065) m, r_x = 0.1 m, r_y = 0.225 m, h_0 = 0.32 m, h = 0.14 m).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import math
+import time
+
+import numpy as np
+
+from hal.fake import FakeBackend, FakeConfig, build_fake_backend
+from hal.fake.attempt import AttemptRecord
+from hal.fake.outcome import Effort
+from hal.geometry import BinGeometry, GripperGeometry
+from hal.types import Motion, MotionState, TcpPose
+from policy.actions import ACTIONS, Action
+from policy.observation import CameraModel
+
+HELIX_CENTRE_XY_M = (0.525, 0.065)
+HELIX_RADII_M = (0.1, 0.225)
+HELIX_H0_M = 0.32
+HELIX_RISE_M = 0.14
+PLACE_POSE = TcpPose(0.30, 0.45, 0.30, 0.0)
+SPIN_DURATION_S = 0.5
+
+
+def default_camera() -> CameraModel:
+    return CameraModel.looking_down(400, 440, 1000 / 1.1, position_cell_m=(0.45, 0.0, 1.0))
+
+
+def lift_motion(grasp: TcpPose) -> Motion:
+    return Motion("lift", (TcpPose(grasp.x_m, grasp.y_m, HELIX_H0_M, grasp.yaw_rad),), 1.2)
+
+
+def helix_motion(start: TcpPose, angle_rad: float, duration_s: float) -> Motion:
+    """An elliptic helix around c_H over `angle_rad`, starting on the ellipse at the start's bearing."""
+    cx, cy = HELIX_CENTRE_XY_M
+    rx, ry = HELIX_RADII_M
+    phi0 = math.atan2((start.y_m - cy) / ry, (start.x_m - cx) / rx)
+    n = max(2, int(round(angle_rad / (math.pi / 16))) + 1)
+    waypoints = []
+    for phi in np.linspace(0.0, angle_rad, n):
+        z = HELIX_H0_M + HELIX_RISE_M * phi / (4 * math.pi)
+        waypoints.append(TcpPose(cx + rx * math.cos(phi0 + phi), cy + ry * math.sin(phi0 + phi), z, start.yaw_rad))
+    return Motion("helix", tuple(waypoints), duration_s)
+
+
+def spin_motion(at: TcpPose, angle_rad: float = math.pi / 2) -> Motion:
+    """Two-way spin about the vertical: out by angle_rad, back, the other way, back."""
+    yaws = (at.yaw_rad + angle_rad, at.yaw_rad, at.yaw_rad - angle_rad, at.yaw_rad)
+    return Motion("spin", tuple(TcpPose(at.x_m, at.y_m, at.z_m, y) for y in yaws), SPIN_DURATION_S)
+
+
+def run_motion(backend: FakeBackend, motion: Motion, step_s: float = 0.05) -> None:
+    backend.arm.start_motion(motion)
+    while backend.arm.poll_motion().state is MotionState.RUNNING:
+        backend.clock.sleep(step_s)
+
+
+def grasp(backend: FakeBackend, pose: TcpPose) -> None:
+    above = TcpPose(pose.x_m, pose.y_m, pose.z_m + 0.1, pose.yaw_rad)
+    run_motion(backend, Motion("approach", (above,)))
+    run_motion(backend, Motion("descend", (pose,)))
+    backend.gripper.close()
+    while backend.gripper.is_moving():
+        backend.clock.sleep(0.05)
+
+
+def disentangle(backend: FakeBackend, pose: TcpPose, action: Action) -> None:
+    """The motions of one action of Table I after the grasp: lift, then helix, then spin."""
+    run_motion(backend, lift_motion(pose))
+    if action.has_helix:
+        helix_time = action.paper_duration_s - 1.2 - (SPIN_DURATION_S if action.has_spin else 0.0)
+        run_motion(backend, helix_motion(backend.arm.tcp_pose(), action.helix_angle_rad, helix_time))
+    if action.has_spin:
+        run_motion(backend, spin_motion(backend.arm.tcp_pose(), action.spin_angle_rad))
+
+
+def run_attempt(backend: FakeBackend, pose: TcpPose, action: Action) -> AttemptRecord:
+    grasp(backend, pose)
+    disentangle(backend, pose, action)
+    run_motion(backend, Motion("place", (PLACE_POSE,)))
+    backend.gripper.open()
+    return backend.referee.last_attempt()
+
+
+def action_effort(action: Action) -> Effort:
+    return Effort(1.0, action.helix_angle_rad, 1.0 if action.has_spin else 0.0)
+
+
+def measure_table(config: FakeConfig, counts: tuple[int, ...], n_bins: int, seed: int = 0,
+                  simulate: bool = True) -> dict:
+    """{n_objects: {"sim": [successes per action], "p": [mean p per action], "n": attempts}}."""
+    camera, bin_geometry, gripper = default_camera(), BinGeometry(), GripperGeometry()
+    table = {}
+    for n_objects in counts:
+        sim = np.zeros(len(ACTIONS))
+        p = np.zeros(len(ACTIONS))
+        attempts = 0
+        for b in range(n_bins):
+            bin_seed = seed * 100_003 + n_objects * 1009 + b
+            base = build_fake_backend(config, camera, bin_geometry, gripper, n_objects, bin_seed)
+            pose = base.world.top_grasp_pose(np.random.default_rng(bin_seed))
+            if pose is None:
+                continue
+            attempts += 1
+            if simulate:
+                for k, action in enumerate(ACTIONS):
+                    record = run_attempt(copy.deepcopy(base), pose, action)
+                    sim[k] += record.outcome == "single" and record.placed_count == 1
+            grasp(base, pose)
+            record = base.referee.last_attempt()
+            if record.features is not None:
+                p += [base.world.model.p_success(record.features, record.difficulty, action_effort(a))
+                      for a in ACTIONS]
+        table[n_objects] = {"sim": sim, "p": p, "n": attempts}
+    return table
+
+
+def format_table(table: dict) -> str:
+    names = " ".join(f"{a.name:>6}" for a in ACTIONS)
+    lines = [f"{'objects':>8} {'kind':>6} {names}   attempts"]
+    total_sim, total_p, total_n = np.zeros(len(ACTIONS)), np.zeros(len(ACTIONS)), 0
+    for n_objects, row in table.items():
+        n = max(row["n"], 1)
+        lines.append(f"{n_objects:>8} {'sim':>6} " + " ".join(f"{v / n:6.2f}" for v in row["sim"]) + f"   {row['n']}")
+        lines.append(f"{'':>8} {'p':>6} " + " ".join(f"{v / n:6.2f}" for v in row["p"]))
+        total_sim, total_p, total_n = total_sim + row["sim"], total_p + row["p"], total_n + row["n"]
+    n = max(total_n, 1)
+    lines.append(f"{'all':>8} {'sim':>6} " + " ".join(f"{v / n:6.2f}" for v in total_sim) + f"   {total_n}")
+    lines.append(f"{'':>8} {'p':>6} " + " ".join(f"{v / n:6.2f}" for v in total_p))
+    lines.append(f"{'paper':>8} {'':>6} " + " ".join(f"{a.paper_successes_of_80 / 80:6.2f}" for a in ACTIONS))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--bins", type=int, default=100, help="bins per object count")
+    parser.add_argument("--objects", type=int, nargs="+", default=[6, 10, 12, 18])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--analytic-only", action="store_true", help="skip the device simulation")
+    args = parser.parse_args(argv)
+    started = time.perf_counter()
+    table = measure_table(FakeConfig(), tuple(args.objects), args.bins, args.seed, not args.analytic_only)
+    print(format_table(table))
+    print(f"({time.perf_counter() - started:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()

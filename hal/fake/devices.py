@@ -1,0 +1,162 @@
+"""Fake camera, gripper and wrist force/torque sensor over the simulated bin."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hal.errors import DeviceTimeout
+from hal.fake.bin import BinWorld
+from hal.fake.clock import SimClock
+from hal.fake.config import FakeConfig
+from hal.fake.faults import FaultInjector
+from hal.fake.render import DepthRenderer
+from hal.geometry import GripperGeometry
+from hal.interfaces import Arm, DepthCamera, ForceTorqueSensor, Gripper
+from hal.types import Wrench
+from policy.observation import CameraModel, DepthFrame
+
+
+class FakeCamera(DepthCamera):
+    name = "camera"
+
+    def __init__(self, clock: SimClock, world: BinWorld, camera: CameraModel, faults: FaultInjector,
+                 config: FakeConfig, seed: int, bin_geometry):
+        self._clock = clock
+        self._world = world
+        self._faults = faults
+        self._config = config
+        self._seed = seed
+        self.model = camera
+        self.renderer = DepthRenderer(camera, bin_geometry, config)
+        self._sequence = 0
+        self._cache: tuple[int, np.ndarray, np.ndarray] | None = None  # (world version, depth, ids)
+
+    def capture(self, timeout_s: float) -> DepthFrame:
+        if self._faults.take("camera_timeout"):
+            self._clock.sleep(timeout_s)
+            raise DeviceTimeout(self.name, f"no frame within {timeout_s:.3f} s (injected fault camera_timeout)")
+        if self._config.capture_time_s > timeout_s:
+            self._clock.sleep(timeout_s)
+            raise DeviceTimeout(self.name, f"no frame within {timeout_s:.3f} s: a capture takes "
+                                           f"{self._config.capture_time_s:.3f} s")
+        self._clock.sleep(self._config.capture_time_s)
+        self._sequence += 1
+        shape = (self.model.height_px, self.model.width_px)
+        if self._faults.take("nan_frame"):
+            return DepthFrame(np.full(shape, np.nan, np.float32), self.model, self._clock.now(), self._sequence)
+        clean, ids = self.render_clean()
+        rng = np.random.default_rng([self._seed, 2, self._sequence])
+        depth = self.renderer.add_sensor_effects(clean, rng)
+        return DepthFrame(depth, self.model, self._clock.now(), self._sequence)
+
+    def render_clean(self) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free depth and harness-id map of the bin as it is now (cached while nothing changes)."""
+        version = self._world.version
+        if self._cache is None or self._cache[0] != version:
+            depth, ids = self.renderer.render_clean(self._world.visible_harnesses())
+            self._cache = (version, depth, ids)
+        self._world.last_id_map = self._cache[2]
+        return self._cache[1], self._cache[2]
+
+
+class FakeGripper(Gripper):
+    name = "gripper"
+
+    def __init__(self, clock: SimClock, world: BinWorld, arm: Arm, geometry: GripperGeometry,
+                 faults: FaultInjector, config: FakeConfig):
+        self._clock = clock
+        self._world = world
+        self._arm = arm
+        self._geometry = geometry
+        self._faults = faults
+        self._config = config
+        self._closed = False
+        self._from_m = self._to_m = geometry.opening_m
+        self._start_s = self._end_s = 0.0
+        self._grip_width_m = 0.0
+
+    def open(self) -> None:
+        self._world.open_at(self._arm.tcp_pose())
+        self._closed = False
+        self._move_to(self._geometry.opening_m)
+
+    def close(self) -> None:
+        if self._closed and self._world.held_ids:
+            return  # already holding: closing again changes nothing
+        force_empty = self._faults.take("empty_grasp")
+        self._grip_width_m = self._world.close_at(self._arm.tcp_pose(), force_empty=force_empty)
+        self._closed = True
+        self._move_to(self._grip_width_m)
+
+    def is_moving(self) -> bool:
+        return self._clock.now() < self._end_s
+
+    def width_m(self) -> float:
+        now = self._clock.now()
+        target = self._to_m
+        if self._closed and not self._world.held_ids:
+            target = 0.0  # what it held left the fingers (placed, slipped): they close fully
+        if now >= self._end_s:
+            return target
+        share = (now - self._start_s) / (self._end_s - self._start_s)
+        return self._from_m + (target - self._from_m) * share
+
+    def is_holding(self) -> bool:
+        return self._closed and not self.is_moving() and bool(self._world.held_ids)
+
+    def _move_to(self, width_m: float) -> None:
+        self._from_m = self.width_m()
+        self._to_m = width_m
+        self._start_s = self._clock.now()
+        self._end_s = self._start_s + self._config.gripper_close_time_s
+
+
+class FakeForceTorque(ForceTorqueSensor):
+    """Wrist F/T in the sensor frame (z up, x along the gripper's closing direction), bias removed.
+
+    The reading is the newest 100 Hz sample; its noise depends only on the seed and the sample number,
+    so the same moment always reads the same.
+    """
+
+    name = "wrist_ft"
+
+    def __init__(self, clock: SimClock, world: BinWorld, arm: Arm, faults: FaultInjector, config: FakeConfig,
+                 seed: int):
+        self._clock = clock
+        self._world = world
+        self._arm = arm
+        self._faults = faults
+        self._config = config
+        self._seed = seed
+        offset_rng = np.random.default_rng([seed, 3])
+        self._raw_offset = np.concatenate([offset_rng.uniform(-1, 1, 3) * config.ft_raw_offset_max_n,
+                                           offset_rng.uniform(-1, 1, 3) * config.ft_raw_offset_max_n * 0.05])
+        self._bias = np.zeros(6)
+
+    def read(self, timeout_s: float) -> Wrench:
+        if self._faults.take("ft_silence"):
+            self._clock.sleep(timeout_s)
+            raise DeviceTimeout(self.name, f"no sample within {timeout_s:.3f} s (injected fault ft_silence)")
+        raw, stamp = self._raw()
+        wrench = raw - self._bias
+        return Wrench(wrench[:3], wrench[3:], stamp)
+
+    def set_bias(self) -> None:
+        self._bias = self._raw()[0]
+
+    def _raw(self) -> tuple[np.ndarray, float]:
+        c = self._config
+        sample = int(math.floor(self._clock.now() * c.ft_sample_rate_hz + 1e-9))
+        stamp = sample / c.ft_sample_rate_hz
+        pose = self._arm.tcp_pose()
+        force_cell = self._world.hanging_force_n(pose)
+        cy, sy = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        force = np.array([cy * force_cell[0] + sy * force_cell[1], -sy * force_cell[0] + cy * force_cell[1],
+                          force_cell[2]])
+        lever = np.array([0.0, 0.0, -c.tcp_offset_m])  # the load hangs at the TCP, below the sensor
+        torque = np.cross(lever, force)
+        rng = np.random.default_rng([self._seed, 4, sample])
+        noise = np.concatenate([rng.normal(0, c.ft_noise_std_n, 3), rng.normal(0, c.ft_torque_noise_std_nm, 3)])
+        return np.concatenate([force, torque]) + self._raw_offset + noise, stamp
