@@ -54,7 +54,7 @@ class FgeParams:
     finger_length_mm: float = 30.0    # how deep the fingers can reach below the top of what they grasp
     n_rotations: int = 8              # gripper rotations over [0, pi)
     slice_step_mm: float = 2.0        # fingertip levels, every step from the top of the scene down
-    n_slices: int = 64                # with the step: how far below the scene top fingertips may go (128 mm: a bin rim in view)
+    n_slices: int = 64                # with the step: reach below the scene top (128 mm: deeper than a bin rim)
     min_insertion_mm: float = 4.0     # fingertips at least this far below the top of the grasped thing
     smoothing_sigma_mm: float = 3.0   # Gaussian on graspability: prefer grasps robust to position error
     min_distance_mm: float = 20.0     # candidates spread apart at least this far (in the image plane)
