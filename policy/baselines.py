@@ -10,19 +10,21 @@ import numpy as np
 from policy.actions import ACTIONS, DIRECT_LIFT, MOST_COMPLEX, Action
 from policy.fge import FgeParams, detect_grasps
 from policy.observation import DepthFrame
-from policy.plan import NoGraspFound, Plan, Policy
+from policy.plan import Plan, Policy
+
+
+def workspace_mask(frame: DepthFrame, workspace_xy_m: tuple[float, float, float, float]) -> np.ndarray:
+    """Pixels whose cell-frame point lies in the box (x_min, x_max, y_min, y_max); no-data pixels are out."""
+    x0, x1, y0, y1 = workspace_xy_m
+    p = frame.camera.points_cell(frame.depth_m)
+    with np.errstate(invalid="ignore"):
+        return (p[..., 0] >= x0) & (p[..., 0] <= x1) & (p[..., 1] >= y0) & (p[..., 1] <= y1)
 
 
 def detect_grasps_in(frame: DepthFrame, fge: FgeParams, workspace_xy_m=None) -> list:
-    """FGE candidates, best first, whose cell-frame centre lies in the workspace box (x0, x1, y0, y1)."""
-    grasps = detect_grasps(frame, fge)  # raises NoGraspFound when nothing is graspable
-    if workspace_xy_m is None:
-        return grasps
-    x0, x1, y0, y1 = workspace_xy_m
-    inside = [g for g in grasps if x0 <= g.x_m <= x1 and y0 <= g.y_m <= y1]
-    if not inside:
-        raise NoGraspFound(f"none of {len(grasps)} FGE candidates lies inside the bin")
-    return inside
+    """FGE candidates, best first, centred inside the workspace box (the bin interior) if one is given."""
+    allowed = None if workspace_xy_m is None else workspace_mask(frame, workspace_xy_m)
+    return detect_grasps(frame, fge, allowed)  # raises NoGraspFound when nothing is graspable
 
 
 class _BestGraspPolicy(Policy):

@@ -103,9 +103,16 @@ class FgeParams:
             raise ValueError(f"FgeParams.alignment_weight must be in [0, 1], got {self.alignment_weight!r}")
 
 
-def detect_grasps(frame: DepthFrame, params: FgeParams = FgeParams()) -> list[GraspCandidate]:
-    """Ranked best first; raises NoGraspFound when nothing is graspable."""
+def detect_grasps(frame: DepthFrame, params: FgeParams = FgeParams(),
+                  allowed_px: np.ndarray | None = None) -> list[GraspCandidate]:
+    """Ranked best first; raises NoGraspFound when nothing is graspable.
+
+    `allowed_px` (bool, the frame's shape) restricts grasp centres to a region, e.g. the
+    bin interior, so that the rim and what lies around the bin are never candidates.
+    """
     frame.validate()
+    if allowed_px is not None and allowed_px.shape != frame.depth_m.shape:
+        raise ValueError(f"allowed_px has shape {allowed_px.shape}, the frame {frame.depth_m.shape}")
     grid = _WorkingGrid.build(frame, params)
     hand = _HandCells.build(params, grid.cell_m)
     slices = _Slices.build(grid, params)
@@ -122,7 +129,7 @@ def detect_grasps(frame: DepthFrame, params: FgeParams = FgeParams()) -> list[Gr
         contact *= alignment.weight(angle)
         scores[r] = _smooth(contact, smoothing_cells) * (contact > 0)
 
-    candidates = _pick_candidates(scores, grid, params)
+    candidates = _pick_candidates(scores, grid, params, allowed_px)
     if not candidates:
         raise NoGraspFound(f"no collision-free grasp scores above {params.min_score} "
                            f"({params.n_rotations} rotations, {slices.size} slices)")
@@ -444,7 +451,8 @@ class _Candidate:
     score: float
 
 
-def _pick_candidates(scores: np.ndarray, grid: _WorkingGrid, params: FgeParams) -> list[_Candidate]:
+def _pick_candidates(scores: np.ndarray, grid: _WorkingGrid, params: FgeParams,
+                     allowed_px: np.ndarray | None = None) -> list[_Candidate]:
     best = scores.max(axis=0)
     best_rotation = scores.argmax(axis=0)  # first maximum: deterministic
     peaks = (best >= cv2.dilate(best, np.ones((3, 3), np.uint8))) & (best >= params.min_score) & (best > 0)
@@ -455,6 +463,8 @@ def _pick_candidates(scores: np.ndarray, grid: _WorkingGrid, params: FgeParams) 
     h, w = grid.core_px.shape
     m = params.border_margin_px
     inside = (u >= m) & (u < w - m) & (v >= m) & (v < h - m)
+    if allowed_px is not None:
+        inside &= allowed_px[v, u]
     rows, cols, u, v = rows[inside], cols[inside], u[inside], v[inside]
     score = best[rows, cols]
     order = np.lexsort((u, v, -score))  # best first, ties by position: deterministic
