@@ -99,13 +99,13 @@ def action_effort(action: Action) -> Effort:
 
 
 def measure_table(config: FakeConfig, counts: tuple[int, ...], n_bins: int, seed: int = 0,
-                  simulate: bool = True) -> dict:
-    """{n_objects: {"sim": [successes per action], "p": [mean p per action], "n": attempts}}."""
+                  simulate: bool = True, actions: tuple[Action, ...] = ACTIONS) -> dict:
+    """{n_objects: {"sim": [successes per action], "p": [summed p per action], "n": attempts}}."""
     camera, bin_geometry, gripper = default_camera(), BinGeometry(), GripperGeometry()
     table = {}
     for n_objects in counts:
-        sim = np.zeros(len(ACTIONS))
-        p = np.zeros(len(ACTIONS))
+        sim = np.zeros(len(actions))
+        p = np.zeros(len(actions))
         attempts = 0
         for b in range(n_bins):
             bin_seed = seed * 100_003 + n_objects * 1009 + b
@@ -115,22 +115,22 @@ def measure_table(config: FakeConfig, counts: tuple[int, ...], n_bins: int, seed
                 continue
             attempts += 1
             if simulate:
-                for k, action in enumerate(ACTIONS):
+                for k, action in enumerate(actions):
                     record = run_attempt(copy.deepcopy(base), pose, action)
                     sim[k] += record.outcome == "single" and record.placed_count == 1
             grasp(base, pose)
             record = base.referee.last_attempt()
             if record.features is not None:
                 p += [base.world.model.p_success(record.features, record.difficulty, action_effort(a))
-                      for a in ACTIONS]
+                      for a in actions]
         table[n_objects] = {"sim": sim, "p": p, "n": attempts}
     return table
 
 
-def format_table(table: dict) -> str:
-    names = " ".join(f"{a.name:>6}" for a in ACTIONS)
+def format_table(table: dict, actions: tuple[Action, ...] = ACTIONS) -> str:
+    names = " ".join(f"{a.name:>6}" for a in actions)
     lines = [f"{'objects':>8} {'kind':>6} {names}   attempts"]
-    total_sim, total_p, total_n = np.zeros(len(ACTIONS)), np.zeros(len(ACTIONS)), 0
+    total_sim, total_p, total_n = np.zeros(len(actions)), np.zeros(len(actions)), 0
     for n_objects, row in table.items():
         n = max(row["n"], 1)
         lines.append(f"{n_objects:>8} {'sim':>6} " + " ".join(f"{v / n:6.2f}" for v in row["sim"]) + f"   {row['n']}")
@@ -139,7 +139,7 @@ def format_table(table: dict) -> str:
     n = max(total_n, 1)
     lines.append(f"{'all':>8} {'sim':>6} " + " ".join(f"{v / n:6.2f}" for v in total_sim) + f"   {total_n}")
     lines.append(f"{'':>8} {'p':>6} " + " ".join(f"{v / n:6.2f}" for v in total_p))
-    lines.append(f"{'paper':>8} {'':>6} " + " ".join(f"{a.paper_successes_of_80 / 80:6.2f}" for a in ACTIONS))
+    lines.append(f"{'paper':>8} {'':>6} " + " ".join(f"{a.paper_successes_of_80 / 80:6.2f}" for a in actions))
     return "\n".join(lines)
 
 

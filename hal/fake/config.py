@@ -28,7 +28,7 @@ class FakeConfig:
     loop_ellipticity_max: float = 0.15  # relative radius modulation (rings are not circles)
     loop_spiral_max: float = 0.15  # radius drift per turn, so that the overlapping ends do not coincide
     cable_mass_per_m_kg: float = 0.08
-    connector_mass_kg: float = 0.004
+    connector_mass_kg: float = 0.001
     segment_length_m: float = 0.01  # polyline resolution of every cable
     drape_smoothing_m: float = 0.02  # how gradually a cable rises over what it lies on
     support_resolution_m: float = 0.002  # cell size of the bin height field used for stacking
@@ -66,7 +66,7 @@ class FakeConfig:
     duration_home_s: float = 2.0
     duration_waypoints_s: float = 1.5
     yaw_path_radius_m: float = 0.05  # a yaw change counts as this lever of path length when timing a path
-    helix_junction_turn_rad: float = 1.0  # a path corner sharper than this is a junction, not helix winding
+    helix_center_xy_m: tuple[float, float] = (0.525, 0.065)  # c_H: the helix angle is the path's winding about it
     lift_done_helix_fraction: float = 0.1  # a helix starting without a lift completes the lift in this share
     airborne_height_m: float = 0.03  # a held harness this far above its grasp is out of the bin (not rendered)
 

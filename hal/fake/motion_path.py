@@ -3,10 +3,11 @@
 The arm moves from where it is through the waypoints at uniform speed, where a yaw change counts as
 path length on a lever of `yaw_path_radius_m` (so a spin in place takes time too).
 
-Helix angle: the total turning of the path's direction in x-y. For an elliptic helix this equals the
-angle swept around its centre c_H after every half turn (pi, 2 pi, 4 pi exactly), it needs no knowledge of
-c_H, and it ignores the vertical lift at the start. Corners sharper than `helix_junction_turn_rad` (the
-step from the lift onto the ellipse) are junctions, not winding, and do not count.
+Helix angle: the angle the path winds around the helix centre c_H (`helix_center_xy_m`, the cell's
+helix centre), unwrapped, as executed so far. An elliptic helix started anywhere around c_H has wound
+exactly pi, 2 pi, 4 pi after half, one, two turns, however it blends in from the lifted grasp; a vertical
+lift winds nothing. (The turning of the path's own direction was tried first: the blend from the grasp
+onto the ellipse throws it off by up to a half turn.)
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ class MotionPath:
             cost = np.ones_like(cost)  # nowhere to go: spend the time evenly over the waypoints
         self._s = np.concatenate([[0.0], np.cumsum(cost)]) / cost.sum()
         self._travel = np.concatenate([[0.0], np.cumsum(steps)])
-        self._helix = np.concatenate([[0.0], _turning(self._xyz[:, :2], config.helix_junction_turn_rad)])
+        self._helix = _winding(self._xyz[:, :2], np.asarray(config.helix_center_xy_m, float))
 
     def pose_at(self, fraction: float) -> TcpPose:
         s = min(max(fraction, 0.0), 1.0)
@@ -48,27 +49,13 @@ class MotionPath:
         return float(self._helix[-1])
 
 
-def _turning(xy: np.ndarray, junction_rad: float) -> np.ndarray:
-    """Cumulative |turning| of the x-y direction, per path step (length len(xy) - 1).
-
-    Chords of a sampled curve turn one sample step less than the curve between its first and last
-    sample; half a turn is credited on the first and last chord to make that up.
-    """
-    d = np.diff(xy, axis=0)
-    length = np.linalg.norm(d, axis=1)
-    heading = np.arctan2(d[:, 1], d[:, 0])
-    moving = np.nonzero(length > 1e-4)[0]
-    turn_at_step = np.zeros(len(d))
-    counted = []
-    for last, i in zip(moving[:-1], moving[1:]):
-        turn = (heading[i] - heading[last] + np.pi) % (2 * np.pi) - np.pi
-        if abs(turn) <= junction_rad:
-            turn_at_step[i] = turn
-            counted.append((last, i, turn))
-    if counted:
-        first_chord, _, first_turn = counted[0]
-        _, last_chord, last_turn = counted[-1]
-        turn_at_step[first_chord] += first_turn / 2
-        turn_at_step[last_chord] += last_turn / 2
-    # winding in one sense adds up, a wiggle back and forth cancels out; effort done is never undone
-    return np.maximum.accumulate(np.abs(np.cumsum(turn_at_step)))
+def _winding(xy: np.ndarray, centre: np.ndarray, min_radius_m: float = 0.01) -> np.ndarray:
+    """Angle wound around `centre` up to each point, never decreasing (effort done is not undone)."""
+    rel = xy - centre
+    angle = np.arctan2(rel[:, 1], rel[:, 0])
+    step = (np.diff(angle) + np.pi) % (2 * np.pi) - np.pi
+    # points right at the centre have no meaningful bearing
+    far = np.linalg.norm(rel, axis=1) > min_radius_m
+    step[~(far[:-1] & far[1:])] = 0.0
+    wound = np.abs(np.concatenate([[0.0], np.cumsum(step)]))
+    return np.maximum.accumulate(wound)

@@ -82,5 +82,8 @@ class OutcomeModel:
         """Peak pull of a harness that is still entangled. Only one that no action of Table I would free
         can pull harder than the grip holds (and then slips out): slipping never takes a success away."""
         c = self.config
-        top = c.drag_force_max_n if hopeless else min(c.drag_force_max_n, 0.95 * c.grip_force_limit_n)
-        return c.drag_force_min_n + (max(top, c.drag_force_min_n) - c.drag_force_min_n) * u
+        if hopeless:
+            return c.drag_force_min_n + (c.drag_force_max_n - c.drag_force_min_n) * u
+        top = min(c.drag_force_max_n, 0.95 * c.grip_force_limit_n)
+        low = min(c.drag_force_min_n, top)
+        return low + (top - low) * u
