@@ -342,8 +342,8 @@ class BinWorld:
             tangent = s1[k, :2] - s0[k, :2]
             yaw = math.atan2(tangent[1], tangent[0]) + math.pi / 2
             pose = TcpPose(float(p[i, 0]), float(p[i, 1]), float(p[i, 2]), math.atan2(math.sin(yaw), math.cos(yaw)))
-            caught = self.caught_between_fingers(pose)
-            if [i for i, _ in caught] == [harness.harness_id] and not self._covered(harness, p[i]):
+            caught_ids = [caught_id for caught_id, _ in self.caught_between_fingers(pose)]
+            if caught_ids == [harness.harness_id] and not self._covered(harness, p[i]):
                 candidates.append(pose)
         if not candidates:
             return None

@@ -121,13 +121,16 @@ class FakeConfig:
             if getattr(self, lo) > getattr(self, hi):
                 bad(lo, f"must not exceed {hi}={getattr(self, hi)!r}")
         for name in ("harness_length_m", "cable_radius_min_m", "segment_length_m", "support_resolution_m",
-                     "capture_time_s", "gripper_close_time_s", "ft_sample_rate_hz"):
+                     "capture_time_s", "gripper_close_time_s", "ft_sample_rate_hz", "grip_force_limit_n",
+                     "drag_ramp_distance_m", "weight_lift_height_m", "end_scale_m", "near_radius_m"):
             if getattr(self, name) <= 0:
                 bad(name, "must be positive")
         if not 0.0 <= self.dropout_fraction < 1.0:
             bad("dropout_fraction", "must be in [0, 1)")
         if len(self.connector_size_m) != 3:
             bad("connector_size_m", "must be (along, across, height)")
+        if len(self.helix_center_xy_m) != 2:
+            bad("helix_center_xy_m", "must be (x, y)")
         if len(self.home_pose) != 4:
             bad("home_pose", "must be (x, y, z, yaw)")
         if len(self.reach_min_m) != 3 or len(self.reach_max_m) != 3:
@@ -146,4 +149,4 @@ class FakeConfig:
 
     def duration_for(self, kind: str) -> float:
         """Default duration of a motion kind (when the motion carries no nominal duration)."""
-        return float(getattr(self, f"duration_{kind}_s"))
+        return float(getattr(self, f"duration_{kind}_s", self.duration_waypoints_s))

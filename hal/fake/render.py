@@ -48,7 +48,7 @@ class DepthRenderer:
         cam = self.camera
         shape = (cam.height_px, cam.width_px)
         depth = self.background_m.copy()
-        ids = np.full(shape, -1, np.int16)
+        ids = np.full(shape, -1, np.int32)
         ordered = sorted(harnesses, key=lambda h: h.drop_rank)
         if not ordered:
             return depth, ids
