@@ -1,0 +1,101 @@
+"""Every injected fault ends in a stop whose message names it, with no motion started after it."""
+
+import dataclasses
+
+import pytest
+
+from hal.errors import SafetyStop
+from hal.primitives import descend
+from hal.types import TcpPose
+from tests.conftest import run_cell, small_config
+
+MOTION_KINDS_OF_A_PICK = ("approach", "descend", "lift", "helix", "spin", "place")
+
+
+def spy_stops(backend):
+    """Count arm.stop() calls, to check the cell stopped the arm on the way out."""
+    calls = []
+    original = backend.arm.stop
+    backend.arm.stop = lambda: (calls.append(len(backend.arm.motion_log)), original())[1]
+    return calls
+
+
+def run_with(fault, during=None, times=1, policy="tfs", config=None):
+    stops = []
+
+    def prepare(backend):
+        stops.append(spy_stops(backend))
+        backend.faults.inject(fault, during=during, times=times)
+
+    result, backend = run_cell(config or small_config(objects=5, policy=policy), seed=5, prepare=prepare)
+    return result, backend, stops[0]
+
+
+def motion_kinds(backend):
+    return [kind for _, kind in backend.arm.motion_log]
+
+
+def assert_stopped(result, kind, *words):
+    assert result.fault is not None, result.summary["stop_reason"]
+    assert result.fault.kind == kind
+    for word in words:
+        assert word in result.summary["stop_reason"]
+    assert result.summary["fault"]["kind"] == kind
+
+
+@pytest.mark.parametrize("fault, kind, word", [
+    ("camera_timeout", "DeviceTimeout", "camera"),
+    ("nan_frame", "BadObservation", "NaN"),
+])
+def test_camera_faults_stop_before_any_motion(fault, kind, word):
+    result, backend, stops = run_with(fault)
+    assert_stopped(result, kind, word, "capture")
+    assert motion_kinds(backend) == []
+    assert result.summary["attempts"] == 0
+
+
+def test_force_torque_silence_stops_during_the_lift():
+    result, backend, stops = run_with("ft_silence", times=None)
+    assert_stopped(result, "DeviceTimeout", "wrist", "lift")
+    assert motion_kinds(backend)[-1] == "lift"  # the lift it was sampling in: nothing after
+    assert stops, "the arm was not stopped"
+
+
+def test_repeated_empty_grasps_stop_the_cell():
+    result, backend, _ = run_with("empty_grasp", times=None)
+    assert_stopped(result, "EmptyGrasp", "closed on nothing 3 times")
+    assert result.summary["outcomes"]["empty_grasp"] == 3
+    assert motion_kinds(backend)[-1] == "descend"
+
+
+def test_a_single_empty_grasp_is_retried():
+    result, backend, _ = run_with("empty_grasp", times=1)
+    assert result.fault is None
+    assert result.records[0]["outcome"] == "empty_grasp"
+    assert result.summary["stop_reason"].startswith("bin empty")
+
+
+@pytest.mark.parametrize("during", MOTION_KINDS_OF_A_PICK)
+def test_motion_fault_in_every_phase_stops_there(during):
+    result, backend, stops = run_with("motion_fault", during=during)
+    assert_stopped(result, "DeviceFault", "injected fault motion_fault", during)
+    assert motion_kinds(backend)[-1] == during
+    assert stops
+
+
+@pytest.mark.parametrize("during", ("approach", "helix", "spin", "place"))
+def test_estop_stops_and_latches(during):
+    result, backend, _ = run_with("estop", during=during)
+    assert_stopped(result, "SafetyStop", "emergency stop", during)
+    assert motion_kinds(backend)[-1] == during
+    with pytest.raises(SafetyStop):  # latched: nothing moves until an operator resets it
+        backend.arm.start_motion(descend(TcpPose(0.5, 0.05, 0.1, 0.0)))
+
+
+def test_unreachable_place_stops_before_moving_there():
+    config = small_config(objects=5, policy="dl")
+    fake = dataclasses.replace(config.backend.fake, reach_max_m=(0.9, 0.35, 0.6))  # output bin at y=0.45 is out
+    config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, fake=fake))
+    result, backend = run_cell(config, seed=5)
+    assert_stopped(result, "Unreachable", "place waypoint")
+    assert "place" not in motion_kinds(backend)
