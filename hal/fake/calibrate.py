@@ -127,18 +127,23 @@ def measure_table(config: FakeConfig, counts: tuple[int, ...], n_bins: int, seed
     return table
 
 
-def format_table(table: dict, actions: tuple[Action, ...] = ACTIONS) -> str:
+def format_table(table: dict, actions: tuple[Action, ...] = ACTIONS, simulated: bool = True) -> str:
     names = " ".join(f"{a.name:>6}" for a in actions)
     lines = [f"{'objects':>8} {'kind':>6} {names}   attempts"]
     total_sim, total_p, total_n = np.zeros(len(actions)), np.zeros(len(actions)), 0
-    for n_objects, row in table.items():
-        n = max(row["n"], 1)
-        lines.append(f"{n_objects:>8} {'sim':>6} " + " ".join(f"{v / n:6.2f}" for v in row["sim"]) + f"   {row['n']}")
-        lines.append(f"{'':>8} {'p':>6} " + " ".join(f"{v / n:6.2f}" for v in row["p"]))
-        total_sim, total_p, total_n = total_sim + row["sim"], total_p + row["p"], total_n + row["n"]
-    n = max(total_n, 1)
-    lines.append(f"{'all':>8} {'sim':>6} " + " ".join(f"{v / n:6.2f}" for v in total_sim) + f"   {total_n}")
-    lines.append(f"{'':>8} {'p':>6} " + " ".join(f"{v / n:6.2f}" for v in total_p))
+
+    def row(label, kind, values, n, count=""):
+        return f"{label:>8} {kind:>6} " + " ".join(f"{v / max(n, 1):6.2f}" for v in values) + f"   {count}"
+
+    for n_objects, entry in table.items():
+        n = entry["n"]
+        if simulated:
+            lines.append(row(n_objects, "sim", entry["sim"], n, n))
+        lines.append(row("" if simulated else n_objects, "p", entry["p"], n, "" if simulated else n))
+        total_sim, total_p, total_n = total_sim + entry["sim"], total_p + entry["p"], total_n + entry["n"]
+    if simulated:
+        lines.append(row("all", "sim", total_sim, total_n, total_n))
+    lines.append(row("" if simulated else "all", "p", total_p, total_n, "" if simulated else total_n))
     lines.append(f"{'paper':>8} {'':>6} " + " ".join(f"{a.paper_successes_of_80 / 80:6.2f}" for a in actions))
     return "\n".join(lines)
 
@@ -152,7 +157,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     started = time.perf_counter()
     table = measure_table(FakeConfig(), tuple(args.objects), args.bins, args.seed, not args.analytic_only)
-    print(format_table(table))
+    print(format_table(table, simulated=not args.analytic_only))
     print(f"({time.perf_counter() - started:.1f} s)")
 
 

@@ -71,7 +71,7 @@ class FakeConfig:
     airborne_height_m: float = 0.03  # a held harness this far above its grasp is out of the bin (not rendered)
 
     # --- outcome model (logit units; see hal/fake/outcome.py; fitted with hal/fake/calibrate.py) ---
-    base_logit: float = 1.98  # logit of success after a direct lift, before any difficulty
+    base_logit: float = 2.12  # logit of success after a direct lift, before any difficulty
     helix_logit_angles_rad: tuple[float, ...] = (0.0, math.pi, 2 * math.pi, 4 * math.pi)
     helix_logit: tuple[float, ...] = (0.0, 1.18, 2.78, 3.44)  # logit gained by the helix angle done so far
     spin_logit: tuple[float, ...] = (0.6, 1.28, 0.13, 0.37)  # gained by a two-way spin after that helix angle
