@@ -56,6 +56,9 @@ class FgeParams:
     slice_step_mm: float = 2.0        # fingertip levels, every step from the top of the scene down
     n_slices: int = 64                # with the step: reach below the scene top (128 mm: deeper than a bin rim)
     min_insertion_mm: float = 4.0     # fingertips at least this far below the top of the grasped thing
+    # ... and at most this far: about one cable's thickness, so the fingers close on the top
+    # cable and not also on the one it lies across (two harnesses in hand is a failed pick)
+    max_insertion_mm: float = 9.0
     smoothing_sigma_mm: float = 3.0   # Gaussian on graspability: prefer grasps robust to position error
     min_distance_mm: float = 20.0     # candidates spread apart at least this far (in the image plane)
     border_margin_px: int = 10        # candidates kept away from the image border
@@ -69,7 +72,7 @@ class FgeParams:
 
     def __post_init__(self) -> None:
         positive = ("opening_mm", "finger_width_mm", "finger_thickness_mm", "finger_length_mm",
-                    "slice_step_mm", "min_insertion_mm", "grid_mm", "occlusion_slope")
+                    "slice_step_mm", "min_insertion_mm", "max_insertion_mm", "grid_mm", "occlusion_slope")
         non_negative = ("smoothing_sigma_mm", "min_distance_mm")
         counts = ("n_rotations", "n_slices", "top_k")
         for f in fields(self):
@@ -91,6 +94,9 @@ class FgeParams:
                 raise ValueError(f"FgeParams.{name} must be >= 1, got {getattr(self, name)!r}")
         if self.border_margin_px < 0:
             raise ValueError(f"FgeParams.border_margin_px must be >= 0, got {self.border_margin_px!r}")
+        if self.max_insertion_mm < self.min_insertion_mm:
+            raise ValueError(f"FgeParams.max_insertion_mm ({self.max_insertion_mm}) must be at least "
+                             f"min_insertion_mm ({self.min_insertion_mm})")
         if self.min_insertion_mm >= self.finger_length_mm:
             raise ValueError(f"FgeParams.min_insertion_mm ({self.min_insertion_mm}) must be below "
                              f"finger_length_mm ({self.finger_length_mm}): the palm would touch the object")
@@ -301,9 +307,11 @@ def _graspability_at_angle(grid: _WorkingGrid, hand: _HandCells, slices: _Slices
                              borderType=cv2.BORDER_CONSTANT, borderValue=float(_OUTSIDE_M))
     lowest_tip = np.maximum(finger_top, between_top - np.float32(hand.finger_length_m))
 
-    # deepest slice at or above that level: most contact for the same collision margin
+    # deepest slice at or above that level (most contact for the same collision margin), but
+    # no deeper than max_insertion below the top of what is between the fingers
     step = params.slice_step_mm * 1e-3
-    slice_index = np.floor((slices.tip_m[0] - lowest_tip) / step).astype(np.int32)
+    shallowest_allowed_tip = np.maximum(lowest_tip, between_top - np.float32(params.max_insertion_mm * 1e-3))
+    slice_index = np.floor((slices.tip_m[0] - shallowest_allowed_tip) / step).astype(np.int32)
     np.minimum(slice_index, slices.size - 1, out=slice_index)
 
     # the grasp centre itself must be well inside measured object at that slice's contact level

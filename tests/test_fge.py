@@ -333,10 +333,33 @@ def test_real_image_candidates_lie_on_harnesses(real_frames):
     for path, frame in zip(REAL_IMAGES, real_frames):
         grey = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         grasps = detect_grasps(frame, params)
-        assert len(grasps) == params.top_k, path.name
+        # depth1 holds one lone harness: with candidates 20 mm apart and the fingers kept within
+        # max_insertion of the top, a few spots beside its connectors drop out
+        assert len(grasps) >= params.top_k - 2, path.name
         for g in grasps:
             around = grey[g.v_px - 2:g.v_px + 3, g.u_px - 2:g.u_px + 3]
             assert around.min() >= clearly_above_floor, (path.name, g.as_dict(), around)
             # the fingertips go below the harness top seen at the centre
             top_m = (int(grey[g.v_px, g.u_px]) - FLOOR_LEVEL) * 0.2e-3
             assert g.z_m <= top_m - params.min_insertion_mm * 1e-3 + 1e-6, (path.name, g.as_dict())
+
+
+def test_fingers_close_on_the_top_cable_of_a_crossing_not_the_one_under_it():
+    params = FgeParams()
+    heights = add_cable(np.zeros((420, 480), np.float32), (240.0, 210.0), 0.0)  # lower cable, top at 9 mm
+    add_cable(heights, (240.0, 210.0), math.pi / 2, base_m=CABLE_MM * 1e-3)  # upper cable lies across it
+    grasps = detect_grasps(frame_from_heights(heights), params)
+    lower_centre_m = CABLE_MM / 2 * 1e-3
+    for g in grasps:
+        # fingertips never sink past max_insertion below the top between the fingers, so at the
+        # crossing they stay well above the lower cable's centre line and cannot pinch it too
+        u0, u1 = g.u_px - 40, g.u_px + 40
+        top_m = float(heights[max(g.v_px - 40, 0):g.v_px + 40, max(u0, 0):u1].max())
+        assert g.z_m >= top_m - params.max_insertion_mm * 1e-3 - 1e-6, g.as_dict()
+        if top_m > 1.5 * CABLE_MM * 1e-3:  # near the crossing
+            assert g.z_m > lower_centre_m + 3e-3, g.as_dict()
+
+
+def test_max_insertion_below_min_insertion_is_rejected():
+    with pytest.raises(ValueError, match="max_insertion_mm"):
+        FgeParams(min_insertion_mm=5.0, max_insertion_mm=4.0)
