@@ -19,17 +19,18 @@ class ForceCheckParams:
     harness_weight_n: float = 0.80  # one harness hanging alone from the gripper
     hold_window_s: float = 0.5  # the arm holds still this long while the load is averaged
     entangled_ratio: float = 1.6  # hold load above this many harness weights: it drags others
-    rise_threshold_n: float = 1.5  # a pull this far above one weight during the action: entangled
+    rise_threshold_n: float = 1.5  # a pull this far above one weight at the end of the action: entangled
+    rise_window_s: float = 0.3  # "the end of the action": its last this many seconds
     dropped_ratio: float = 0.4  # hold load below this many harness weights: nothing hangs there
     read_timeout_s: float = 0.2
 
 
-def judge_force(hold_forces_n: np.ndarray, action_forces_n: np.ndarray, params: ForceCheckParams,
+def judge_force(hold_forces_n: np.ndarray, action_trace: np.ndarray, params: ForceCheckParams,
                 holding: bool) -> tuple[str, str]:
-    """(verdict, why) from the load while holding still and the trace recorded during the action.
+    """(verdict, why) from the load while holding still and the (t_s, |F| N) trace of the action.
 
-    A sudden rise during the pull that is still there at the end means the target still
-    drags another harness. A rise that has gone by the hold means it tore free.
+    A pull that is still up at the end of the action means the target still drags another
+    harness; one that has fallen back to a single weight means it tore free.
     """
     hold_n = float(np.median(hold_forces_n))
     weight = params.harness_weight_n
@@ -37,10 +38,11 @@ def judge_force(hold_forces_n: np.ndarray, action_forces_n: np.ndarray, params: 
         return DROPPED, f"load {hold_n:.2f} N: gripper holds nothing"
     if hold_n > params.entangled_ratio * weight:
         return ENTANGLED, f"load {hold_n:.2f} N > {params.entangled_ratio:.1f} x {weight:.2f} N harness weight"
-    if action_forces_n.size:
-        peak_n = float(np.max(action_forces_n[-max(1, action_forces_n.size // 4):]))
-        if peak_n - weight > params.rise_threshold_n:
-            return ENTANGLED, f"pull rose to {peak_n:.2f} N at the end of the action"
+    if len(action_trace):
+        t, f = np.asarray(action_trace, dtype=float).T
+        end_n = float(np.median(f[t >= t[-1] - params.rise_window_s]))
+        if end_n - weight > params.rise_threshold_n:
+            return ENTANGLED, f"pull still {end_n:.2f} N at the end of the action"
     return FREE, f"load {hold_n:.2f} N matches one harness ({weight:.2f} N)"
 
 
@@ -68,7 +70,7 @@ class ForceCheck(CellBehaviour):
         self._samples.append(self.wrist.read(self.params.read_timeout_s).force_magnitude_n)
         if self.clock.now() - self._started_s < self.params.hold_window_s:
             return Status.RUNNING
-        trace = np.array([f for _, f in self.bb.get(keys.FORCE_TRACE) or []])
+        trace = self.bb.get(keys.FORCE_TRACE) or []
         verdict, why = judge_force(np.array(self._samples), trace, self.params, self.gripper.is_holding())
         self.bb.set(keys.FORCE_VERDICT, verdict, overwrite=True)
         self.feedback_message = f"{verdict}: {why}"
