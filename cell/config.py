@@ -46,7 +46,7 @@ class TaskConfig:
 
 @dataclass(frozen=True)
 class PolicyConfig:
-    name: str = "dl"
+    name: str = "tfs"
 
 
 @dataclass(frozen=True)
@@ -98,7 +98,7 @@ class RunConfig:
     tick_period_s: float = 0.05  # the tree is ticked at 20 Hz
     runs_dir: str = "runs"
     display: bool = True  # live tree view when stdout is a terminal
-    sim_speed: float = 25.0  # simulated seconds per wall second in the live view; 0 = as fast as possible
+    sim_speed: float = 10.0  # simulated seconds per wall second in the live view; 0 = as fast as possible
     save_plan_images: bool = True
 
 

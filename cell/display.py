@@ -27,6 +27,16 @@ class LineView:
         pass
 
 
+class SilentView(LineView):
+    """Shows nothing: for runs driven from code (tests, benchmarks)."""
+
+    def attempt(self, line: str) -> None:
+        pass
+
+    def message(self, text: str) -> None:
+        pass
+
+
 class LiveView(LineView):
     """The tree with each node's status, the current grasp and action, and the task figures.
 

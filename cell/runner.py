@@ -71,6 +71,8 @@ class CellRunner:
                     stop_reason = f"attempt limit reached ({self.config.task.attempt_limit()})"
                     break
                 keys.reset_attempt(self.bb)
+                for node in self.tree.iterate():  # the view shows only this attempt's messages
+                    node.feedback_message = ""
                 fault, status = self._run_attempt()
                 self.metrics.cell_time_s = clock.now() - cell_start
                 if fault is not None:

@@ -13,7 +13,7 @@ def write(tmp_path, text):
 def test_defaults_load_and_validate():
     config = load_config(None)
     assert config.task.kind == "consecutive" and config.task.objects == 10
-    assert config.backend.name == "fake" and config.policy.name == "dl"
+    assert config.backend.name == "fake" and config.policy.name == "tfs"
 
 
 def test_written_defaults_load_back_equal(tmp_path):

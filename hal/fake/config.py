@@ -40,7 +40,7 @@ class FakeConfig:
     table_z_m: float = -0.02  # the table the bin stands on, below the bin floor
 
     # --- depth camera ---
-    capture_time_s: float = 0.1
+    capture_time_s: float = 1.0  # a structured-light scan and transfer (PhoXi M: about 0.5-1.5 s)
     depth_noise_std_m: float = 0.001
     dropout_fraction: float = 0.015  # share of pixels lost in small NaN blobs
     dropout_blob_radius_max_px: int = 2
@@ -49,20 +49,23 @@ class FakeConfig:
     edge_jump_m: float = 0.006
 
     # --- gripper ---
-    gripper_close_time_s: float = 0.4  # open and close alike
+    gripper_close_time_s: float = 0.5  # open and close alike
     grasp_centre_tolerance_m: float = 0.003  # fingertips may be this far above a cable's centre line and hold it
 
     # --- arm ---
     home_pose: tuple[float, float, float, float] = (0.45, 0.0, 0.45, 0.0)  # x, y, z, yaw at start
     reach_min_m: tuple[float, float, float] = (0.0, -0.6, -0.005)  # reach box in the cell frame
     reach_max_m: tuple[float, float, float] = (1.0, 0.6, 0.8)
-    duration_approach_s: float = 1.5  # used when a motion carries no nominal duration
-    duration_descend_s: float = 0.8
+    # Used when a motion carries no nominal duration. Chosen so that an attempt's overhead
+    # besides the action (capture, approach, place, ...) is about 13 s: the paper's Table V
+    # PPH figures imply 17-22 s per attempt on its slower, uniform-speed motions.
+    duration_approach_s: float = 4.0
+    duration_descend_s: float = 1.0
     duration_lift_s: float = 1.2
     duration_helix_s: float = 5.0
     duration_spin_s: float = 0.5
-    duration_place_s: float = 2.5
-    duration_recover_s: float = 2.5
+    duration_place_s: float = 5.0
+    duration_recover_s: float = 5.0
     duration_home_s: float = 2.0
     duration_waypoints_s: float = 1.5
     yaw_path_radius_m: float = 0.05  # a yaw change counts as this lever of path length when timing a path
