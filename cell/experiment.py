@@ -29,14 +29,15 @@ def configure(base: CellConfig | None = None, *, policy: str | None = None, obje
 
 
 def run_task(config: CellConfig, seed: int, log: RunLog | None = None,
-             prepare: Callable[[Backend], None] | None = None, view: LineView | None = None
-             ) -> tuple[RunResult, Backend]:
+             prepare: Callable[[Backend], None] | None = None, view: LineView | None = None,
+             attempt_listeners=(), policy=None) -> tuple[RunResult, Backend]:
     """One whole task, silent unless given a view; `prepare(backend)` runs before the cell starts
-    (fault injection in tests)."""
+    (fault injection in tests); `policy` overrides the configured one."""
     backend = make_backend(config, seed)
     if prepare:
         prepare(backend)
-    runner = CellRunner(config, backend, make_policy(config, seed), log=log, view=view or SilentView(), seed=seed)
+    runner = CellRunner(config, backend, policy or make_policy(config, seed), log=log, view=view or SilentView(),
+                        seed=seed, attempt_listeners=attempt_listeners)
     return runner.run(), backend
 
 

@@ -7,6 +7,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import py_trees
 from py_trees.common import Status
@@ -21,7 +22,13 @@ from cell.run_log import RunLog
 from cell.tree import build_pick_tree
 from hal.errors import HalError
 from hal.interfaces import Backend, WallClock
-from policy.plan import Policy
+from policy.observation import DepthFrame
+from policy.plan import Plan, Policy
+
+
+# Called after every finished attempt with its log record, the frame it planned on and the
+# plan (data collection records samples this way). Not called for an attempt a fault ended.
+AttemptListener = Callable[[dict, DepthFrame | None, Plan | None], None]
 
 
 @dataclass
@@ -38,7 +45,8 @@ class RunResult:
 
 class CellRunner:
     def __init__(self, config: CellConfig, backend: Backend, policy: Policy, log: RunLog | None = None,
-                 view: LineView | None = None, summary_json: str | Path | None = None, seed: int = 0):
+                 view: LineView | None = None, summary_json: str | Path | None = None, seed: int = 0,
+                 attempt_listeners: list[AttemptListener] = ()):
         self.config = config
         self.backend = backend
         self.policy = policy
@@ -46,6 +54,7 @@ class CellRunner:
         self.view = view or LineView()
         self.summary_json = summary_json
         self.seed = seed
+        self.attempt_listeners = list(attempt_listeners)
         self.tree = build_pick_tree(config, backend, policy)
         self.bb = keys.client(self.tree, writes=keys.ATTEMPT_KEYS)
         self.metrics = TaskMetrics()
@@ -160,6 +169,8 @@ class CellRunner:
             self.log.append(record)
         self.records.append(record)
         self.view.attempt(self._attempt_line(record))
+        for listener in self.attempt_listeners:
+            listener(record, frame, plan)
         return record
 
     def _outcome(self, status: Status) -> tuple[str, int | None]:

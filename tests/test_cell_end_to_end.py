@@ -63,3 +63,14 @@ def test_cli_run_writes_summary_json(tmp_path, capsys):
     assert summary["policy"] == "tfs" and summary["objects"] == 3
     printed = capsys.readouterr().out
     assert "attempt 1:" in printed  # plain line output when not a terminal
+
+
+def test_attempt_listeners_see_every_finished_attempt_with_its_frame_and_plan():
+    seen = []
+    from cell.experiment import run_task
+    result, _ = run_task(small_config(objects=4, policy="dl"), seed=2,
+                         attempt_listeners=[lambda record, frame, plan: seen.append((record, frame, plan))])
+    assert [r["attempt"] for r, _, _ in seen] == [r["attempt"] for r in result.records]
+    for record, frame, plan in seen:
+        frame.validate()
+        assert plan.action.name == record["plan"]["action"] == "dl"
