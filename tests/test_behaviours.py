@@ -152,3 +152,25 @@ def test_should_recover_only_when_enabled_and_entangled(cell, recovery, verdict,
     _, backend, board = cell
     board.force_verdict = verdict
     assert tick_until_done(ShouldRecover(recovery), backend) is expected
+
+
+@pytest.mark.parametrize("kind", ["place", "recover"])
+def test_place_delivers_and_recover_puts_back(cell, kind):
+    from behaviors.finish import CarryTo
+    from behaviors.grasp import OpenGripper
+    config, backend, board = cell
+    capture_and_plan(config, backend, board, action="tfs")
+    grasp(config, backend, board)
+    tick_until_done(Lift(backend.arm, backend.wrist, config.helix, 0.2), backend)
+    before = backend.referee.objects_in_bin()
+    carry = CarryTo(backend.arm, kind, config.pick, (config.bin.center_x_m, config.bin.center_y_m), name=kind)
+    assert tick_until_done(carry, backend) is Status.SUCCESS
+    assert tick_until_done(OpenGripper(backend.gripper), backend) is Status.SUCCESS
+    assert board.result == ("placed" if kind == "place" else "recovered")
+    assert backend.arm.motion_log[-1][1] == kind
+    if kind == "place":
+        assert backend.referee.last_placed_count() >= 1
+        assert backend.referee.objects_in_bin() == before - backend.referee.last_placed_count()
+    else:
+        assert backend.referee.objects_in_bin() == before == config.task.objects  # back in the bin
+        assert not backend.gripper.is_holding()
