@@ -55,8 +55,8 @@ class RunLog:
             self._attempts.close()
 
 
-def read_attempts(run_dir: str | Path) -> list[dict]:
-    """Every complete attempt line of a run (a torn last line, from a kill mid-write, is skipped)."""
+def read_log(run_dir: str | Path) -> list[dict]:
+    """Every complete line of a run's log (a torn last line, from a kill mid-write, is skipped)."""
     records = []
     with open(Path(run_dir) / "attempts.jsonl", encoding="utf-8") as lines:
         for line in lines:
@@ -65,3 +65,8 @@ def read_attempts(run_dir: str | Path) -> list[dict]:
             except json.JSONDecodeError:
                 break
     return records
+
+
+def read_attempts(run_dir: str | Path) -> list[dict]:
+    """The attempt records of a run, without its events (the closing `stop` line)."""
+    return [r for r in read_log(run_dir) if "event" not in r]

@@ -115,6 +115,7 @@ class CellRunner:
         if fault is not None:
             summary["fault"] = {"phase": fault.phase, "kind": fault.kind, "message": fault.message}
         if self.log:
+            self.log.append({"event": "stop", "stop_reason": stop_reason, "fault": summary.get("fault")})
             self.log.write_summary(summary, self.summary_json)
             self.log.close()
         self.view.close()

@@ -92,6 +92,15 @@ def test_estop_stops_and_latches(during):
         backend.arm.start_motion(descend(TcpPose(0.5, 0.05, 0.1, 0.0)))
 
 
+def test_the_run_log_says_why_the_cell_stopped(tmp_path):
+    from cell.run_log import read_log
+    result, _ = run_cell(small_config(objects=5), seed=5, tmp_path=tmp_path,
+                         prepare=lambda backend: backend.faults.inject("motion_fault", during="helix"))
+    last = read_log(tmp_path / "run")[-1]
+    assert last["event"] == "stop" and last["fault"]["kind"] == "DeviceFault"
+    assert "injected fault motion_fault" in last["stop_reason"]
+
+
 def test_unreachable_place_stops_before_moving_there():
     config = small_config(objects=5, policy="dl")
     fake = dataclasses.replace(config.backend.fake, reach_max_m=(0.9, 0.35, 0.6))  # output bin at y=0.45 is out
