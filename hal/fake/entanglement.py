@@ -135,21 +135,21 @@ def crossing_partners(target: Harness, others: list[Harness]) -> list[int]:
 def _connectors_on_cable(owner: Harness, s0: np.ndarray, s1: np.ndarray, cable_radius: float,
                          config: FakeConfig) -> int:
     """How many of `owner`'s connectors lie on (or tight against, and not below) the cable s0-s1."""
-    if not owner.connectors:
-        return 0
-    centres = np.array([c.center_xy for c in owner.connectors])
-    distance, index = distance_to_segments(centres, s0, s1)
-    count = 0
-    for connector, d, i in zip(owner.connectors, distance, index):
-        cable_z = (s0[i, 2] + s1[i, 2]) / 2
-        on_it = connector.z_bottom_m >= cable_z - cable_radius
-        count += int(d <= cable_radius + connector.size_m[1] / 2 + config.hook_radius_m and on_it)
-    return count
+    return _count_connectors_by_cable(owner, s0, s1, cable_radius, config,
+                                      lambda connector, cable_z: connector.z_bottom_m >= cable_z - cable_radius)
 
 
 def _cable_over_connectors(owner: Harness, s0: np.ndarray, s1: np.ndarray, cable_radius: float,
                            config: FakeConfig) -> int:
     """How many of `owner`'s connectors have the cable s0-s1 running over them."""
+    return _count_connectors_by_cable(
+        owner, s0, s1, cable_radius, config,
+        lambda connector, cable_z: cable_z >= (connector.z_bottom_m + connector.z_top_m) / 2)
+
+
+def _count_connectors_by_cable(owner: Harness, s0: np.ndarray, s1: np.ndarray, cable_radius: float,
+                               config: FakeConfig, counts) -> int:
+    """Connectors of `owner` within hook reach of the cable s0-s1 for which `counts(connector, cable_z)`."""
     if not owner.connectors:
         return 0
     centres = np.array([c.center_xy for c in owner.connectors])
@@ -157,6 +157,5 @@ def _cable_over_connectors(owner: Harness, s0: np.ndarray, s1: np.ndarray, cable
     count = 0
     for connector, d, i in zip(owner.connectors, distance, index):
         cable_z = (s0[i, 2] + s1[i, 2]) / 2
-        over_it = cable_z >= (connector.z_bottom_m + connector.z_top_m) / 2
-        count += int(d <= cable_radius + connector.size_m[1] / 2 + config.hook_radius_m and over_it)
+        count += int(d <= cable_radius + connector.size_m[1] / 2 + config.hook_radius_m and counts(connector, cable_z))
     return count
