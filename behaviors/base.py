@@ -12,10 +12,21 @@ from hal.types import Motion, MotionState
 from policy.observation import BadObservation
 
 
-class CellBehaviour(py_trees.behaviour.Behaviour):
-    """Turns a HAL error or a bad observation met in `step()` into FAILURE plus a `fault` record.
+class FaultRaised(Exception):
+    """Aborts the tick: a fault must stop the cell, not send a selector on to its next option."""
 
-    Subclasses implement `step()` instead of `update()`; they never block the tick.
+    def __init__(self, fault: keys.Fault):
+        super().__init__(fault.describe())
+        self.fault = fault
+
+
+class CellBehaviour(py_trees.behaviour.Behaviour):
+    """Turns a HAL error or a bad observation met in `step()` into a `fault` record and `FaultRaised`.
+
+    A fault never becomes a plain FAILURE: a selector would take that as "try the next
+    option" and, say, place what it could not put back. The runner catches `FaultRaised`,
+    stops the arm and ends the task. Subclasses implement `step()` instead of `update()`;
+    they never block the tick.
     """
 
     READS: tuple[str, ...] = ()
@@ -32,12 +43,14 @@ class CellBehaviour(py_trees.behaviour.Behaviour):
         try:
             return self.step()
         except (HalError, BadObservation) as error:
-            self.fail_with(type(error).__name__, str(error))
-            return Status.FAILURE
+            self.raise_fault(type(error).__name__, str(error))
 
-    def fail_with(self, kind: str, message: str) -> None:
+    def raise_fault(self, kind: str, message: str):
+        """Record the fault on the blackboard and abort the tick."""
         self.feedback_message = f"{kind}: {message}"
-        self.bb.set(keys.FAULT, keys.Fault(self.name, kind, message), overwrite=True)
+        fault = keys.Fault(self.name, kind, message)
+        self.bb.set(keys.FAULT, fault, overwrite=True)
+        raise FaultRaised(fault)
 
 
 class MoveArm(CellBehaviour):
@@ -83,8 +96,7 @@ class MoveArm(CellBehaviour):
             return Status.SUCCESS
         if progress.state is MotionState.RUNNING:
             return Status.RUNNING
-        self.fail_with("MotionStopped", f"{progress.kind} motion ended in state {progress.state.value}")
-        return Status.FAILURE
+        self.raise_fault("MotionStopped", f"{progress.kind} motion ended in state {progress.state.value}")
 
     def terminate(self, new_status: Status) -> None:
         # Pre-empted (INVALID) or failed while our motion runs: the arm must not keep going.

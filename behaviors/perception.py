@@ -51,9 +51,8 @@ class PlanPick(CellBehaviour):
         frame = self.bb.get(keys.FRAME)
         age_s = self.clock.now() - frame.stamp_s
         if age_s > self.max_frame_age_s:
-            self.fail_with("StaleFrame", f"depth frame is {age_s:.2f} s old (limit {self.max_frame_age_s} s): "
-                                         "the scene may have moved since; capture again")
-            return Status.FAILURE
+            self.raise_fault("StaleFrame", f"depth frame is {age_s:.2f} s old (limit {self.max_frame_age_s} s): "
+                                           "the scene may have moved since; capture again")
         started = time.monotonic()
         try:
             plan = self.policy.plan(frame)

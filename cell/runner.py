@@ -13,6 +13,7 @@ import py_trees
 from py_trees.common import Status
 
 from behaviors import blackboard as keys
+from behaviors.base import FaultRaised
 from behaviors.force_check import FREE
 from cell.config import CellConfig, to_toml
 from cell.display import LineView, LiveView
@@ -131,12 +132,15 @@ class CellRunner:
             wall_tick = time.monotonic()
             try:
                 self.tree.tick_once()
+            except FaultRaised as raised:  # a behaviour met a hardware error or bad input
+                self.view.tick(self.tree, self._status_lines())
+                return raised.fault, Status.FAILURE
             except Exception as error:  # a bug or an unexpected device error inside a behaviour
-                return keys.Fault("tree", type(error).__name__, str(error)), Status.FAILURE
+                return keys.Fault(self._running_leaf(), type(error).__name__, str(error)), Status.FAILURE
             self.view.tick(self.tree, self._status_lines())
-            fault = self.bb.get(keys.FAULT)
+            fault = self.bb.get(keys.FAULT)  # recorded without aborting the tick: still a stop
             if fault is not None:
-                return fault, self.tree.status
+                return fault, Status.FAILURE
             if self.tree.status is not Status.RUNNING:
                 return None, self.tree.status
             if self._stop_signal:

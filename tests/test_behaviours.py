@@ -7,6 +7,7 @@ import pytest
 from py_trees.common import Status
 
 from behaviors import blackboard as keys
+from behaviors.base import FaultRaised
 from behaviors.disentangle import Helix, Lift, Spin
 from behaviors.finish import ShouldRecover
 from behaviors.force_check import ForceCheck
@@ -75,7 +76,8 @@ def test_capture_writes_a_valid_frame(cell):
 def test_capture_of_a_nan_frame_fails_with_a_fault(cell):
     config, backend, board = cell
     backend.faults.inject("nan_frame")
-    assert tick_until_done(Capture(backend.camera, backend.clock, 1.0), backend) is Status.FAILURE
+    with pytest.raises(FaultRaised, match="NaN"):  # a fault aborts the tick: nothing after it runs
+        tick_until_done(Capture(backend.camera, backend.clock, 1.0), backend)
     assert board.fault.kind == "BadObservation" and "NaN" in board.fault.message
 
 
@@ -83,8 +85,9 @@ def test_plan_refuses_a_stale_frame(cell):
     config, backend, board = cell
     tick_until_done(Capture(backend.camera, backend.clock, 1.0), backend)
     backend.clock.sleep(10.0)
-    status = tick_until_done(PlanPick(make_policy(config, 0), backend.clock, max_frame_age_s=5.0), backend)
-    assert status is Status.FAILURE and board.fault.kind == "StaleFrame" and board.plan is None
+    with pytest.raises(FaultRaised):
+        tick_until_done(PlanPick(make_policy(config, 0), backend.clock, max_frame_age_s=5.0), backend)
+    assert board.fault.kind == "StaleFrame" and board.plan is None
 
 
 def test_approach_is_stopped_when_preempted(cell):
