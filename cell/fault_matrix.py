@@ -165,18 +165,27 @@ def _arm(fault: str, faults, state: FaultState) -> None:
 
 
 def _arm_on_first_start(tree, phase: str, arm_fault) -> list:
-    """Wrap the `initialise` of the behaviour named `phase`: the first time it starts, arm the fault."""
+    """The first time the behaviour named `phase` starts, arm the fault. Returns a list, non-empty once armed."""
     armed: list[bool] = []
-    node = next(n for n in tree.iterate() if n.name == phase)
-    original = node.initialise
 
-    def initialise():
-        if not armed:
+    def on_start(name):
+        if name == phase and not armed:
             armed.append(True)
             arm_fault()
-        original()
-    node.initialise = initialise
+    on_phase_start(tree, on_start)
     return armed
+
+
+def on_phase_start(tree, callback) -> None:
+    """Call `callback(phase name)` whenever one of the PHASES behaviours starts (its `initialise`)."""
+    for node in tree.iterate():
+        if node.name in PHASES:
+            original = node.initialise
+
+            def initialise(original=original, name=node.name):
+                callback(name)
+                original()
+            node.initialise = initialise
 
 
 def _mark_when_fake_faults_strike(faults, state: FaultState) -> None:
@@ -184,7 +193,7 @@ def _mark_when_fake_faults_strike(faults, state: FaultState) -> None:
 
     def take_and_mark(kind, motion_kind=None):
         hit = take(kind, motion_kind)
-        state.struck |= hit
+        state.struck |= hit and FAULTS[kind] is not None  # an empty grasp is carried on from, by design
         return hit
 
     def latch_and_mark():
