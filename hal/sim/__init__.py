@@ -1,0 +1,84 @@
+"""A physics-simulated cell: MuJoCo harness piles behind the HAL interfaces.
+
+`build_sim_backend(...)` builds one settled bin and wires the devices to it and to one physics clock
+(`sleep(dt)` steps the physics). Same seed, same calls -> the same frames, forces and outcomes.
+`SimBackend.snapshot()` / `restore()` replay from a saved physics state (every action on the same pile
+and grasp).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hal.errors import DeviceFault
+from hal.fake.faults import FAULT_KINDS, FaultInjector
+from hal.geometry import BinGeometry, GripperGeometry
+from hal.interfaces import Backend
+from hal.sim.arm import SimArm
+from hal.sim.camera import SimCamera
+from hal.sim.clock import PhysicsClock
+from hal.sim.config import HARNESS_KINDS, SimConfig
+from hal.sim.devices import SimForceTorque, SimGripper
+from hal.sim.referee import SimReferee
+from hal.sim.trajectory import CartesianSource, NextageSource, TrajectorySource
+from hal.sim.world import AttemptRecord, SimWorld, Snapshot
+from policy.observation import CameraModel
+
+__all__ = ["FAULT_KINDS", "HARNESS_KINDS", "AttemptRecord", "CartesianSource", "NextageSource", "PhysicsClock",
+           "SimArm", "SimBackend", "SimCamera", "SimConfig", "SimForceTorque", "SimGripper", "SimReferee",
+           "SimWorld", "Snapshot", "TrajectorySource", "build_sim_backend"]
+
+
+@dataclass
+class SimBackend(Backend):
+    world: SimWorld | None = field(default=None, repr=False)
+    faults: FaultInjector | None = field(default=None, repr=False)
+
+    def snapshot(self) -> tuple[Snapshot, float]:
+        """The whole cell now; only while the arm and gripper are still (a motion is not part of it)."""
+        if not self.arm.is_idle or self.gripper.is_moving():
+            raise DeviceFault("sim", "snapshot only while the arm and the gripper are still")
+        return self.world.snapshot(), self.clock.now()
+
+    def restore(self, saved: tuple[Snapshot, float]) -> None:
+        snapshot, now_s = saved
+        self.world.restore(snapshot)
+        self.clock.reset_to(now_s)
+        self.arm.resync()
+        self.gripper.resync()
+
+
+def build_sim_backend(config: SimConfig, camera: CameraModel, bin_geometry: BinGeometry,
+                      gripper: GripperGeometry, n_objects: int, seed: int,
+                      trajectory_source: TrajectorySource | None = None) -> SimBackend:
+    """A settled bin of `n_objects` harnesses and its devices. `trajectory_source` overrides the config's."""
+    faults = FaultInjector()
+    world = SimWorld(config, bin_geometry, gripper, n_objects, seed)
+    clock = PhysicsClock(world)
+    source = trajectory_source or _source_from_config(config)
+    arm = SimArm(world, clock, faults, config, source)
+    grip = SimGripper(world, clock, arm, gripper, faults, config)
+
+    def after_reload():
+        clock.resync()
+        arm.resync()
+        grip.resync()
+
+    return SimBackend(
+        name="sim",
+        camera=SimCamera(world, clock, camera, faults, config, seed, bin_geometry),
+        arm=arm,
+        gripper=grip,
+        wrist=SimForceTorque(world, clock, faults, config, seed),
+        clock=clock,
+        referee=SimReferee(world, after_reload),
+        world=world,
+        faults=faults,
+    )
+
+
+def _source_from_config(config: SimConfig) -> TrajectorySource:
+    if config.trajectory_source == "nextage":
+        from hal.sim.trajectory import nextage_source
+        return nextage_source(config)
+    return CartesianSource(config)

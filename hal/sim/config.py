@@ -1,0 +1,171 @@
+"""Every number of the physics-simulated cell in one frozen dataclass (`[backend.sim]` in TOML, field by field).
+
+Fields are plain floats, ints, bools, strings or tuples of floats, like `FakeConfig`, so that a TOML table
+maps onto them one to one. Sensor and arm fields share their names with `FakeConfig` where they mean the
+same thing (the fake's motion path and depth noise are reused with these values).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from hal.types import MOTION_KINDS
+
+
+@dataclass(frozen=True)
+class HarnessKind:
+    """One kind of harness: the paper's training harness and its two unseen kinds (Table IV)."""
+
+    length_m: float  # main line, end connector to end connector
+    branches_min: int
+    branches_max: int
+    loop_diameter_min_m: float  # they lie as loose rings this wide
+    loop_diameter_max_m: float
+
+
+HARNESS_KINDS: dict[str, HarnessKind] = {
+    "training": HarnessKind(0.74, 1, 2, 0.20, 0.30),
+    "short": HarnessKind(0.45, 1, 1, 0.16, 0.22),
+    "long": HarnessKind(1.15, 1, 2, 0.22, 0.32),
+}
+
+TRAJECTORY_SOURCES = ("cartesian", "nextage")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    # --- harnesses (a tree of capsules per harness: free root at the first junction, ball joints) ---
+    harness_kind: str = "training"  # one of HARNESS_KINDS
+    cable_radius_min_m: float = 0.004  # per harness radius drawn in [min, max]: 8-10 mm bundles
+    cable_radius_max_m: float = 0.005
+    branch_length_min_m: float = 0.10
+    branch_length_max_m: float = 0.20
+    segment_length_m: float = 0.04  # capsule length; shorter is smoother and slower
+    bending_stiffness_nm2: float = 4e-3  # EI of the bundle; joint stiffness is EI / segment length
+    joint_damping_nms: float = 2e-4  # per ball joint, N m s / rad
+    joint_armature_kgm2: float = 2e-6  # per ball joint: keeps 3 g segments stable at 4 ms
+    cable_mass_per_m_kg: float = 0.08
+    connector_size_m: tuple[float, float, float] = (0.020, 0.015, 0.012)  # along the cable, across, high
+    connector_mass_kg: float = 0.002  # a harness then weighs 0.74-0.87 N, as the force check expects
+    friction: float = 0.6  # sliding friction of cables and connectors on each other and on the bin
+    loop_ellipticity_max: float = 0.15  # rest shape: rings are not circles
+    loop_spiral_max: float = 0.15  # rest shape: radius drift per turn, the overlapping ends do not coincide
+    loop_pitch_max_m: float = 0.03  # rest shape: a coil rises up to this much per turn (rings are not flat)
+
+    # --- how a bin is filled: rings dropped in random tilted poses, packed at the lowest free height ---
+    drop_tilt_max_rad: float = 0.8  # tilt of each ring from the horizontal; tilted rings thread into others
+    drop_clearance_m: float = 0.004  # gap kept between harnesses in the initial packing
+    drop_gap_m: float = 0.01  # extra height above the packing each harness falls from
+    settle_time_max_s: float = 3.0  # simulated seconds a fresh bin may take to come to rest
+    settle_speed_m_s: float = 0.01  # ... it is at rest when no point moves faster than this
+    settle_speculative: bool = True  # speculative contacts while settling: falling cables do not tunnel
+    wall_margin_m: float = 0.005  # the initial packing keeps cables this clear of the inner walls
+
+    # --- physics ---
+    timestep_s: float = 0.004
+    solver_iterations: int = 100
+    solver_tolerance: float = 1e-4
+    contact_timeconst_s: float = 0.008  # geom solref; at least two timesteps
+    speculative: bool = False  # speculative contacts during motions (settling has its own switch)
+    sleep: bool = True  # resting harnesses drop out of the pipeline (the main speed-up in big piles)
+    sleep_tolerance_m_s: float = 5e-3  # the pile creeps at 2-3 mm/s under soft contacts; that is rest
+
+    # --- bin and surroundings ---
+    bin_wall_thickness_m: float = 0.01
+    table_z_m: float = -0.02  # the table the bin stands on, below the bin floor
+    park_origin_m: tuple[float, float, float] = (5.0, 0.0, 0.0)  # delivered harnesses are parked here, out of view
+    park_spacing_m: float = 1.5
+
+    # --- depth camera (ray cast; same sensor effects as the fake camera) ---
+    capture_time_s: float = 1.0  # a structured-light scan and transfer (PhoXi M: about 0.5-1.5 s)
+    depth_noise_std_m: float = 0.001
+    dropout_fraction: float = 0.015
+    dropout_blob_radius_max_px: int = 2
+    edge_dropout: bool = True
+    edge_dropout_probability: float = 0.1
+    edge_jump_m: float = 0.006
+
+    # --- gripper ---
+    gripper_close_time_s: float = 0.5  # open and close alike
+    grasp_centre_tolerance_m: float = 0.003  # fingertips may be this far above a cable's centre line and hold it
+    grip_force_limit_n: float = 8.0  # a pull above this (held for grip_slip_time_s) slips out of the fingers
+    grip_slip_time_s: float = 0.1
+    gripper_mass_kg: float = 0.35  # hangs below the wrist sensor; set_bias removes its weight
+
+    # --- arm ---
+    trajectory_source: str = "cartesian"  # cartesian: uniform speed along the waypoints; nextage: IK + timing
+    home_pose: tuple[float, float, float, float] = (0.45, 0.0, 0.45, 0.0)  # x, y, z, yaw at start
+    reach_min_m: tuple[float, float, float] = (0.0, -0.6, -0.005)  # reach box in the cell frame
+    reach_max_m: tuple[float, float, float] = (1.0, 0.6, 0.8)
+    duration_approach_s: float = 4.0  # used when a motion carries no nominal duration (as the fake's)
+    duration_descend_s: float = 1.0
+    duration_lift_s: float = 1.2
+    duration_helix_s: float = 5.0
+    duration_spin_s: float = 0.5
+    duration_place_s: float = 5.0
+    duration_recover_s: float = 5.0
+    duration_home_s: float = 2.0
+    duration_waypoints_s: float = 1.5
+    yaw_path_radius_m: float = 0.05  # a yaw change counts as this lever of path length when timing a path
+    helix_center_xy_m: tuple[float, float] = (0.525, 0.065)  # c_H, for the motion path's helix angle
+
+    # --- wrist force/torque sensor ---
+    ft_sample_rate_hz: float = 100.0
+    ft_noise_std_n: float = 0.05
+    ft_torque_noise_std_nm: float = 0.003
+    ft_raw_offset_max_n: float = 2.0  # raw sensor offset before bias, drawn per seed
+    tcp_offset_m: float = 0.12  # sensor origin above the TCP: the lever of torques
+    ft_filter_time_s: float = 0.02  # the weld force is averaged over this long (one sample of a real sensor)
+
+    # --- referee ---
+    out_of_bin_share: float = 0.5  # a harness with more than this share of its length outside the bin is out
+    inside_margin_m: float = 0.02  # "inside the bin": within the bin box grown by this much
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, list):
+                object.__setattr__(self, f.name, tuple(float(v) for v in value))
+        self._check()
+
+    def _check(self) -> None:
+        def bad(name, why):
+            raise ValueError(f"backend.sim.{name}: {why} (got {getattr(self, name)!r})")
+
+        if self.harness_kind not in HARNESS_KINDS:
+            bad("harness_kind", f"must be one of {', '.join(HARNESS_KINDS)}")
+        if self.trajectory_source not in TRAJECTORY_SOURCES:
+            bad("trajectory_source", f"must be one of {', '.join(TRAJECTORY_SOURCES)}")
+        for lo, hi in (("cable_radius_min_m", "cable_radius_max_m"), ("branch_length_min_m", "branch_length_max_m")):
+            if getattr(self, lo) > getattr(self, hi):
+                bad(lo, f"must not exceed {hi}={getattr(self, hi)!r}")
+        for name in ("cable_radius_min_m", "segment_length_m", "bending_stiffness_nm2", "cable_mass_per_m_kg",
+                     "connector_mass_kg", "timestep_s", "solver_iterations", "contact_timeconst_s",
+                     "capture_time_s", "gripper_close_time_s", "grip_force_limit_n", "ft_sample_rate_hz",
+                     "settle_time_max_s", "park_spacing_m"):
+            if getattr(self, name) <= 0:
+                bad(name, "must be positive")
+        if self.contact_timeconst_s < 2 * self.timestep_s:
+            bad("contact_timeconst_s", f"must be at least two timesteps ({2 * self.timestep_s} s)")
+        if not 0.0 <= self.dropout_fraction < 1.0:
+            bad("dropout_fraction", "must be in [0, 1)")
+        if not 0.0 < self.out_of_bin_share < 1.0:
+            bad("out_of_bin_share", "must be in (0, 1)")
+        if not 0.0 <= self.drop_tilt_max_rad <= math.pi / 2:
+            bad("drop_tilt_max_rad", "must be in [0, pi/2]")
+        for name, n in (("connector_size_m", 3), ("helix_center_xy_m", 2), ("home_pose", 4), ("reach_min_m", 3),
+                        ("reach_max_m", 3), ("park_origin_m", 3)):
+            if len(getattr(self, name)) != n:
+                bad(name, f"must have {n} values")
+        for kind in MOTION_KINDS:
+            if self.duration_for(kind) <= 0:
+                bad(f"duration_{kind}_s", "must be positive")
+
+    @property
+    def kind(self) -> HarnessKind:
+        return HARNESS_KINDS[self.harness_kind]
+
+    def duration_for(self, kind: str) -> float:
+        """Default duration of a motion kind (when the motion carries no nominal duration)."""
+        return float(getattr(self, f"duration_{kind}_s", self.duration_waypoints_s))

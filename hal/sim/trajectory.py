@@ -1,0 +1,95 @@
+"""Where the gripper is at each moment of a motion: the pluggable source of the arm's path.
+
+`CartesianSource` (default) moves the TCP through the motion's waypoints at uniform speed over the
+motion's nominal duration (or the configured per-kind one), exactly as the fake arm does, through the
+fake's own `MotionPath`. `NextageSource` runs each motion through the NEXTAGE planner
+(`hal.nextage.planner.NextagePlanner`: IK plus time parametrisation under the arm's limits) and drives
+the gripper by forward kinematics of the joint trajectory, so that the sim sees the robot's own timing.
+Any object with `plan(motion, start) -> TcpTrajectory` can be passed to `SimArm` instead.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+from hal.errors import Unreachable
+from hal.fake.motion_path import MotionPath
+from hal.sim.config import SimConfig
+from hal.types import Motion, TcpPose
+
+
+class TcpTrajectory(Protocol):
+    kind: str
+    duration_s: float
+
+    def pose_at(self, t_s: float) -> TcpPose:
+        """TCP pose `t_s` after the start (held at the end pose beyond `duration_s`)."""
+
+
+class TrajectorySource(Protocol):
+    def plan(self, motion: Motion, start: TcpPose) -> TcpTrajectory:
+        """The path the TCP takes from `start` through the motion; raises `Unreachable` (nothing moved)."""
+
+
+class _UniformPath:
+    def __init__(self, path: MotionPath):
+        self.kind = path.kind
+        self.duration_s = path.duration_s
+        self._path = path
+
+    def pose_at(self, t_s: float) -> TcpPose:
+        return self._path.pose_at(t_s / self.duration_s if self.duration_s > 0 else 1.0)
+
+
+class CartesianSource:
+    def __init__(self, config: SimConfig):
+        self._config = config
+
+    def plan(self, motion: Motion, start: TcpPose) -> TcpTrajectory:
+        duration = motion.nominal_duration_s or self._config.duration_for(motion.kind)
+        # MotionPath reads only yaw_path_radius_m and helix_center_xy_m, which SimConfig shares with FakeConfig
+        return _UniformPath(MotionPath(motion, start, duration, self._config))
+
+
+class _JointPath:
+    def __init__(self, kind: str, trajectory, tcp_of):
+        self.kind = kind
+        self.duration_s = float(trajectory.duration_s)
+        self._trajectory = trajectory
+        self._tcp_of = tcp_of
+
+    def pose_at(self, t_s: float) -> TcpPose:
+        return self._tcp_of(self._trajectory.q_at(min(max(t_s, 0.0), self.duration_s)))
+
+
+class NextageSource:
+    """Motions planned by the NEXTAGE planner; the gripper follows `planner.tcp_pose(q(t))`.
+
+    The planner is duck-typed: `plan(motion, q_start) -> trajectory` with `duration_s`, `q_at(t)` and the
+    final joint vector `q_end`, and `tcp_pose(q) -> TcpPose`. The source keeps the arm's joint state
+    between motions (it starts at `q_home`).
+    """
+
+    def __init__(self, planner, q_home):
+        self._planner = planner
+        self._q = q_home
+
+    def plan(self, motion: Motion, start: TcpPose) -> TcpTrajectory:
+        try:
+            trajectory = self._planner.plan(motion, self._q)
+        except Unreachable:
+            raise
+        except Exception as error:  # noqa: BLE001 - a planner failure is the arm's typed error
+            raise Unreachable("arm", f"{motion.kind}: the NEXTAGE planner found no path ({error})") from None
+        self._q = trajectory.q_end
+        return _JointPath(motion.kind, trajectory, self._planner.tcp_pose)
+
+
+def nextage_source(config: SimConfig) -> NextageSource:
+    """The NEXTAGE planner as the arm's motion source; a clear error where it is not available."""
+    try:
+        from hal.nextage.planner import NextagePlanner
+    except ImportError as missing:
+        raise ValueError(f"backend.sim.trajectory_source = 'nextage' needs hal.nextage.planner ({missing})") from None
+    planner = NextagePlanner()
+    return NextageSource(planner, planner.q_home)

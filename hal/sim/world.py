@@ -1,0 +1,368 @@
+"""The simulated bin: the MuJoCo model and data, stepping, grasp welds, delivery, parking, snapshots.
+
+Devices act through here: the arm moves the gripper's mocap body before every step, the gripper switches
+welds on and off, the wrist reads the welds' constraint force, the referee reads where harnesses are.
+Step listeners run before each physics step (`pre`) with the time the step ends at, and after it (`post`).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from hal.errors import DeviceFault
+from hal.geometry import BinGeometry, GripperGeometry
+from hal.sim.config import SimConfig
+from hal.sim.drop import pack
+from hal.sim.harness import make_layout
+from hal.sim.scene import HarnessIndex, Scene, build_scene
+from hal.types import TcpPose
+
+_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+_SPECULATIVE = int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
+
+
+@dataclass
+class AttemptRecord:
+    """What happened to one grasp, as the physics decided it (hidden from the cell, shown to tests)."""
+
+    index: int
+    grasp_pose: TcpPose
+    grasp_s: float
+    held_ids: tuple[int, ...] = ()
+    peak_pull_n: float = 0.0  # largest filtered load on the gripper while holding
+    slipped_s: float | None = None  # when the load tore the harness out of the fingers
+    placed_ids: tuple[int, ...] = ()  # everything the place motion took out of the bin
+    disposition: str = "pending"  # pending | placed | released | slipped | empty
+
+    @property
+    def outcome(self) -> str:
+        if not self.held_ids:
+            return "empty"
+        if self.disposition == "placed":
+            return "single" if len(self.placed_ids) == 1 else "multiple" if self.placed_ids else "none"
+        return self.disposition
+
+    def as_dict(self) -> dict:
+        return {"index": self.index, "grasp": self.grasp_pose.as_list(), "held": list(self.held_ids),
+                "peak_pull_n": round(self.peak_pull_n, 3), "slipped_s": self.slipped_s,
+                "placed": list(self.placed_ids), "disposition": self.disposition, "outcome": self.outcome}
+
+
+@dataclass
+class Snapshot:
+    """Everything needed to replay from a moment: physics state and the world's own bookkeeping."""
+
+    data: mujoco.MjData
+    eq_data: np.ndarray
+    held_welds: tuple[int, ...]
+    parked: tuple[int, ...]
+    tcp: TcpPose
+    gripper_closed: bool
+    grip_width_m: float
+    load_n: np.ndarray
+    attempts: list[AttemptRecord]
+    last_placed_count: int
+
+
+class SimWorld:
+    def __init__(self, config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGeometry, n_objects: int,
+                 seed: int):
+        self.config = config
+        self.bin_geometry = bin_geometry
+        self.gripper = gripper
+        self._rng = np.random.default_rng([seed, 11])
+        self.scene: Scene | None = None
+        self.model: mujoco.MjModel | None = None
+        self.data: mujoco.MjData | None = None
+        self.pre_step: list[Callable[[float], None]] = []
+        self.post_step: list[Callable[[], None]] = []
+        self.finished_listeners: list[Callable[[str], None]] = []
+        self.tcp = TcpPose(*config.home_pose)
+        self.held_welds: tuple[int, ...] = ()  # weld equality ids switched on
+        self.parked: set[int] = set()  # harness list indices taken out to the output bin
+        self.gripper_closed = False
+        self.grip_width_m = gripper.opening_m
+        self.load_n = np.zeros(3)  # filtered force of the held load on the gripper, cell frame
+        self._over_limit_s = 0.0
+        self.attempt: AttemptRecord | None = None
+        self.attempts: list[AttemptRecord] = []
+        self.last_placed_count = 0
+        self.next_harness_id = 0
+        self.settle_time_s = 0.0  # simulated time the last fresh bin took to come to rest
+        self.reload(n_objects)
+
+    # ------------------------------------------------------------------ bins
+
+    def reload(self, n_objects: int) -> None:
+        """A fresh bin of `n_objects` harnesses, dropped and settled; the gripper lets go of anything."""
+        layouts = [make_layout(self._rng, self.config) for _ in range(int(n_objects))]
+        placements = pack(self._rng, layouts, self.config, self.bin_geometry)
+        self.scene = build_scene(self.config, self.bin_geometry, self.gripper, placements, self.next_harness_id)
+        self.next_harness_id += len(layouts)
+        self.model = self.scene.model
+        time_s = self.data.time if self.data is not None else 0.0
+        self.data = mujoco.MjData(self.model)
+        self.data.time = time_s
+        self.held_welds = ()
+        self.parked = set()
+        self.load_n = np.zeros(3)
+        self.set_gripper_pose(self.tcp)
+        self.settle_time_s = self.settle()
+
+    def settle(self) -> float:
+        """Let the bin come to rest (speculative contacts on if configured); returns the simulated time taken.
+
+        Settling runs outside the cell's clock: filling a bin is an operator's job, not cell time.
+        """
+        c, m, d = self.config, self.model, self.data
+        flags = m.opt.enableflags
+        if c.settle_speculative:
+            m.opt.enableflags = flags | _SPECULATIVE
+        start, calm_since = d.time, None
+        steps_per_check = max(1, int(round(0.05 / c.timestep_s)))
+        try:
+            while d.time - start < c.settle_time_max_s:
+                for _ in range(steps_per_check):
+                    mujoco.mj_step(m, d)
+                if self.max_speed_m_s() < c.settle_speed_m_s:
+                    calm_since = d.time if calm_since is None else calm_since
+                    if d.time - calm_since >= 0.2 and d.time - start >= 0.5:
+                        break
+                else:
+                    calm_since = None
+        finally:
+            m.opt.enableflags = flags
+        self._check_finite()
+        elapsed = d.time - start
+        d.time = start
+        return elapsed
+
+    def max_speed_m_s(self, harnesses: list[int] | None = None) -> float:
+        """Fastest dof of the given harnesses (all in the bin by default), rotations scaled by their lever."""
+        index = self.in_bin_indices() if harnesses is None else harnesses
+        if not index:
+            return 0.0
+        dofs = np.concatenate([np.arange(h.dof_adr, h.dof_adr + h.n_dof) for h in (self.harness(i) for i in index)])
+        return float(np.abs(self.data.qvel[dofs] * self.model.dof_length[dofs]).max())
+
+    # ------------------------------------------------------------------ harnesses
+
+    @property
+    def harnesses(self) -> list[HarnessIndex]:
+        return self.scene.harnesses
+
+    def harness(self, index: int) -> HarnessIndex:
+        return self.scene.harnesses[index]
+
+    def index_of(self, harness_id: int) -> int:
+        return harness_id - self.scene.harnesses[0].harness_id if self.scene.harnesses else -1
+
+    def in_bin_indices(self) -> list[int]:
+        return [i for i in range(len(self.scene.harnesses)) if i not in self.parked]
+
+    def objects_in_bin(self) -> int:
+        return len(self.scene.harnesses) - len(self.parked)
+
+    def segment_ends(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """(S, 3) start and end of every segment's axis, cell frame."""
+        h, d = self.harness(index), self.data
+        starts = d.xpos[h.bodies]
+        x_axes = d.xmat[h.bodies].reshape(-1, 3, 3)[:, :, 0]
+        lengths = np.array([s.length_m for s in h.segments])
+        return starts, starts + x_axes * lengths[:, None]
+
+    def share_outside_bin(self, index: int) -> float:
+        """Share of a harness's cable length lying outside the bin volume (the box grown by `inside_margin_m`)."""
+        b, margin = self.bin_geometry, self.config.inside_margin_m
+        starts, ends = self.segment_ends(index)
+        mid = (starts + ends) / 2
+        lengths = np.linalg.norm(ends - starts, axis=1)
+        inside = ((np.abs(mid[:, 0] - b.center_x_m) <= b.size_x_m / 2 + margin)
+                  & (np.abs(mid[:, 1] - b.center_y_m) <= b.size_y_m / 2 + margin)
+                  & (mid[:, 2] <= b.floor_z_m + b.wall_height_m + margin))
+        return float(lengths[~inside].sum() / lengths.sum())
+
+    def outside_bin(self) -> list[int]:
+        """Indices of harnesses not parked but mostly out of the bin."""
+        return [i for i in self.in_bin_indices() if self.share_outside_bin(i) > self.config.out_of_bin_share]
+
+    def park(self, index: int) -> None:
+        """Take a harness out to the output bin: its rest shape laid on the table far from the cell."""
+        h, m, d = self.harness(index), self.model, self.data
+        slot = len(self.parked)
+        self.parked.add(index)
+        for j in range(m.njnt):
+            if m.jnt_bodyid[j] in h.bodies and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_BALL:
+                d.qpos[m.jnt_qposadr[j]:m.jnt_qposadr[j] + 4] = (1.0, 0.0, 0.0, 0.0)
+        rest = h.layout.points()
+        origin = np.asarray(self.config.park_origin_m, float) + np.array([slot * self.config.park_spacing_m, 0, 0])
+        root_start = h.segments[0].start
+        z = self.config.table_z_m + h.radius_m + 0.04 - (rest[:, 2].min() - root_start[2])
+        d.qpos[h.qpos_adr:h.qpos_adr + 3] = origin[0], origin[1], z
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(h.segments[0].frame).reshape(9))
+        d.qpos[h.qpos_adr + 3:h.qpos_adr + 7] = quat
+        d.qvel[h.dof_adr:h.dof_adr + h.n_dof] = 0.0
+        mujoco.mj_forward(m, d)
+
+    # ------------------------------------------------------------------ time
+
+    def step(self) -> None:
+        t_next = self.data.time + self.model.opt.timestep
+        for listener in self.pre_step:
+            listener(t_next)
+        mujoco.mj_step(self.model, self.data)
+        self._update_load()
+        for listener in self.post_step:
+            listener()
+
+    def advance_to(self, time_s: float) -> None:
+        """Step until the physics has reached `time_s` (to within half a step)."""
+        half = 0.5 * self.model.opt.timestep
+        while self.data.time + half <= time_s:
+            self.step()
+        self._check_finite()
+
+    def _check_finite(self) -> None:
+        if not np.isfinite(self.data.qpos).all():
+            raise DeviceFault("sim", f"physics diverged at t = {self.data.time:.3f} s (NaN in the state)")
+
+    # ------------------------------------------------------------------ gripper and welds
+
+    def set_gripper_pose(self, pose: TcpPose) -> None:
+        self.tcp = pose
+        k = self.scene.gripper_mocap
+        self.data.mocap_pos[k] = pose.position
+        self.data.mocap_quat[k] = (math.cos(pose.yaw_rad / 2), 0.0, 0.0, math.sin(pose.yaw_rad / 2))
+
+    def weld(self, segments: list[tuple[int, int]]) -> None:
+        """Hold (harness index, segment) pairs where they are now, relative to the gripper."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)  # body poses of the current state (the mocap may have moved since)
+        g = self.scene.gripper_body
+        p1, R1 = d.xpos[g], d.xmat[g].reshape(3, 3)
+        q1_inv = np.zeros(4)
+        mujoco.mju_negQuat(q1_inv, d.xquat[g])
+        welds = []
+        for index, segment in segments:
+            h = self.harness(index)
+            body, eq = h.bodies[segment], h.welds[segment]
+            rel_quat = np.zeros(4)
+            mujoco.mju_mulQuat(rel_quat, q1_inv, d.xquat[body])
+            m.eq_data[eq, 0:3] = 0.0  # anchor at the segment's origin
+            m.eq_data[eq, 3:6] = R1.T @ (d.xpos[body] - p1)  # ... which sits here in the gripper frame
+            m.eq_data[eq, 6:10] = rel_quat
+            m.eq_data[eq, 10] = 1.0  # torquescale
+            d.eq_active[eq] = 1
+            welds.append(int(eq))
+        self.held_welds = tuple(sorted(set(self.held_welds) | set(welds)))
+        self._over_limit_s = 0.0
+
+    def release(self) -> None:
+        for eq in self.held_welds:
+            self.data.eq_active[eq] = 0
+        self.held_welds = ()
+        self.load_n = np.zeros(3)
+
+    def held_indices(self) -> list[int]:
+        """Harness list indices the gripper holds (through at least one weld)."""
+        held = []
+        for k, h in enumerate(self.scene.harnesses):
+            if any(eq in self.held_welds for eq in h.welds):
+                held.append(k)
+        return held
+
+    def held_ids(self) -> tuple[int, ...]:
+        return tuple(self.harness(i).harness_id for i in self.held_indices())
+
+    def weld_force_n(self) -> np.ndarray:
+        """Force the held load exerts on the gripper now (cell frame), from the welds' constraint forces."""
+        if not self.held_welds:
+            return np.zeros(3)
+        d = self.data
+        rows = np.nonzero((d.efc_type[:d.nefc] == _EQUALITY) & np.isin(d.efc_id[:d.nefc], self.held_welds))[0]
+        force = np.zeros(3)
+        # a weld's rows come 3 translational (cell axes) then 3 rotational, per active weld in order; the
+        # constraint is body1 (gripper) minus body2 (segment), so its force is what pulls on the gripper
+        for start in rows[::6]:
+            force += d.efc_force[start:start + 3]
+        return force
+
+    def _update_load(self) -> None:
+        if not self.held_welds:
+            return
+        c = self.config
+        alpha = min(1.0, self.model.opt.timestep / max(c.ft_filter_time_s, 1e-9))
+        self.load_n = (1 - alpha) * self.load_n + alpha * self.weld_force_n()
+        magnitude = float(np.linalg.norm(self.load_n))
+        if self.attempt is not None:
+            self.attempt.peak_pull_n = max(self.attempt.peak_pull_n, magnitude)
+        self._over_limit_s = self._over_limit_s + self.model.opt.timestep if magnitude > c.grip_force_limit_n else 0.0
+        if self._over_limit_s >= c.grip_slip_time_s:
+            self.release()  # the pull tore it out of the fingers
+            if self.attempt is not None and self.attempt.disposition == "pending":
+                self.attempt.disposition = "slipped"
+                self.attempt.slipped_s = float(self.data.time)
+
+    # ------------------------------------------------------------------ attempts and delivery
+
+    def start_attempt(self, pose: TcpPose, held_ids: tuple[int, ...]) -> AttemptRecord:
+        record = AttemptRecord(len(self.attempts), pose, float(self.data.time), held_ids)
+        if not held_ids:
+            record.disposition = "empty"
+        self.attempts.append(record)
+        self.attempt = record
+        return record
+
+    def motion_finished(self, kind: str) -> None:
+        if kind == "place":
+            self.deliver()
+        for listener in self.finished_listeners:
+            listener(kind)
+
+    def deliver(self) -> None:
+        """The place motion is over: whatever lies mostly out of the bin went to the output bin."""
+        delivered = self.outside_bin()
+        held = set(self.held_indices())
+        if held & set(delivered):
+            self.release()
+        for index in delivered:
+            self.park(index)
+        ids = tuple(self.harness(i).harness_id for i in delivered)
+        self.last_placed_count = len(ids)
+        if self.attempt is not None and self.attempt.disposition in ("pending", "slipped"):
+            self.attempt.placed_ids = ids
+            if self.attempt.disposition == "pending":
+                self.attempt.disposition = "placed"
+
+    # ------------------------------------------------------------------ snapshots
+
+    def snapshot(self) -> Snapshot:
+        data = mujoco.MjData(self.model)
+        mujoco.mj_copyData(data, self.model, self.data)
+        return Snapshot(data, self.model.eq_data.copy(), self.held_welds, tuple(sorted(self.parked)), self.tcp,
+                        self.gripper_closed, self.grip_width_m, self.load_n.copy(), copy.deepcopy(self.attempts),
+                        self.last_placed_count)
+
+    def restore(self, snapshot: Snapshot) -> None:
+        """Back to a snapshot of this same bin (not across a reload)."""
+        if snapshot.data.qpos.shape != self.data.qpos.shape:
+            raise ValueError("snapshot belongs to another bin (the model changed with a reload)")
+        mujoco.mj_copyData(self.data, self.model, snapshot.data)
+        self.model.eq_data[:] = snapshot.eq_data
+        self.held_welds = snapshot.held_welds
+        self.parked = set(snapshot.parked)
+        self.tcp = snapshot.tcp
+        self.gripper_closed = snapshot.gripper_closed
+        self.grip_width_m = snapshot.grip_width_m
+        self.load_n = snapshot.load_n.copy()
+        self._over_limit_s = 0.0
+        self.attempts = copy.deepcopy(snapshot.attempts)
+        self.attempt = self.attempts[-1] if self.attempts else None
+        self.last_placed_count = snapshot.last_placed_count
