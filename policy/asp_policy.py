@@ -1,0 +1,129 @@
+"""Module III, action-grasp inference, and the learned policy that uses it ("asp": IM, FM, FM-R).
+
+The decision rule (`choose_pair`) is plain numpy, testable without torch: score every
+(grasp, action) pair; if all are below p_thld take the best-FGE grasp with `tfs`; otherwise
+take the lowest action complexity among the pairs at or above p_thld, ties to the grasp with
+the highest FGE score. torch is imported only when a model is loaded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from policy.actions import ACTIONS, MOST_COMPLEX
+from policy.baselines import detect_grasps_in
+from policy.fge import FgeParams
+from policy.observation import DepthFrame
+from policy.plan import GraspCandidate, Plan, Policy
+
+DEFAULT_P_THLD = 0.5
+COMPLEXITIES = np.array([a.complexity for a in ACTIONS])
+FALLBACK_INDEX = ACTIONS.index(MOST_COMPLEX)
+
+
+@dataclass(frozen=True)
+class PairChoice:
+    grasp_index: int  # into the grasp list (best FGE first)
+    action_index: int  # into ACTIONS
+    fallback: bool  # True: no pair reached p_thld, so best-FGE grasp + most complex action
+    reason: str
+
+
+def choose_pair(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD) -> PairChoice:
+    """The paper's Module III on a (n_grasps, n_actions) score table and the grasps' FGE scores.
+
+    Ties: among the passing pairs of the lowest complexity, the highest FGE score wins; equal
+    FGE scores go to the grasp listed first.
+    """
+    scores = np.asarray(pair_scores, dtype=float)
+    fge = np.asarray(fge_scores, dtype=float)
+    if scores.ndim != 2 or scores.shape[1] != len(ACTIONS) or scores.shape[0] == 0:
+        raise ValueError(f"pair scores must be (n_grasps >= 1, {len(ACTIONS)}), got {scores.shape}")
+    if fge.shape != (scores.shape[0],):
+        raise ValueError(f"need one FGE score per grasp: {fge.shape} for {scores.shape[0]} grasps")
+    if not (np.isfinite(scores).all() and np.isfinite(fge).all()):
+        raise ValueError("pair scores and FGE scores must be finite")
+    if not 0.0 <= p_thld <= 1.0:
+        raise ValueError(f"p_thld must be in [0, 1], got {p_thld}")
+
+    passing = scores >= p_thld
+    if not passing.any():
+        best = int(np.argmax(fge))  # argmax: first of equal maxima
+        return PairChoice(best, FALLBACK_INDEX, True,
+                          f"ASP: all {scores.size} pairs < {p_thld:.2f} (best {scores.max():.2f}): "
+                          f"{MOST_COMPLEX.name} at the best FGE grasp")
+    complexity = np.broadcast_to(COMPLEXITIES, scores.shape)
+    lowest = complexity[passing].min()
+    at_lowest = passing & (complexity == lowest)
+    grasp_ok = at_lowest.any(axis=1)
+    grasp = int(np.argmax(np.where(grasp_ok, fge, -np.inf)))
+    action = int(np.argmax(at_lowest[grasp]))
+    return PairChoice(grasp, action, False,
+                      f"ASP: lowest complexity with p >= {p_thld:.2f}: {ACTIONS[action].name} (A={lowest}) "
+                      f"p={scores[grasp, action]:.2f} at grasp #{grasp + 1} (FGE {fge[grasp]:.2f}); "
+                      f"{int(passing.sum())} of {scores.size} pairs pass")
+
+
+def predicted_action_index(action_scores, p_thld: float = DEFAULT_P_THLD) -> int:
+    """ActionGraspInference(o, g, M, tau) for one grasp: the action the rule picks from its 7 scores."""
+    row = np.asarray(action_scores, dtype=float).reshape(1, -1)
+    return choose_pair(row, np.zeros(1), p_thld).action_index
+
+
+# ---------------------------------------------------------------------------- scoring with a model
+
+class AspScorer:
+    """A loaded ASP model: one depth frame + grasps -> (n_grasps, 7) success probabilities."""
+
+    def __init__(self, model, device, info: dict | None = None):
+        self.model = model
+        self.device = device
+        self.info = info or {}
+
+    @staticmethod
+    def from_checkpoint(path: str | Path, device: str = "auto", expect_backbone: str = "auto") -> "AspScorer":
+        from policy.asp_model import CheckpointError, load_model, resolve_device
+        torch_device = resolve_device(device)
+        model, info = load_model(path, torch_device)
+        if expect_backbone not in ("auto", model.backbone):
+            raise CheckpointError(f"{path} holds a {model.backbone} model but the config asks for "
+                                  f"{expect_backbone}: set policy.backbone = 'auto' or '{model.backbone}'")
+        return AspScorer(model, torch_device, info)
+
+    @property
+    def backbone(self) -> str:
+        return self.model.backbone
+
+    def score_pairs(self, frame: DepthFrame, workspace_xy_m, grasps_uv_px) -> np.ndarray:
+        import torch
+
+        from policy.asp_model import grasp_features, observation_image
+        image, crop = observation_image(frame, workspace_xy_m)
+        with torch.inference_mode():
+            logits = self.model.pair_logits(torch.from_numpy(image).to(self.device),
+                                            torch.from_numpy(grasp_features(crop, grasps_uv_px)).to(self.device))
+            return torch.sigmoid(logits).float().cpu().numpy()
+
+
+class AspPolicy(Policy):
+    """FGE candidates -> ASP score of every (grasp, action) pair -> Module III."""
+
+    name = "asp"
+
+    def __init__(self, scorer: AspScorer, fge: FgeParams, workspace_xy_m=None, p_thld: float = DEFAULT_P_THLD):
+        if not 0.0 <= p_thld <= 1.0:
+            raise ValueError(f"p_thld must be in [0, 1], got {p_thld}")
+        self.scorer = scorer
+        self.fge = fge
+        self.workspace_xy_m = workspace_xy_m
+        self.p_thld = p_thld
+
+    def plan(self, frame: DepthFrame) -> Plan:
+        grasps: tuple[GraspCandidate, ...] = tuple(detect_grasps_in(frame, self.fge, self.workspace_xy_m))
+        scores = self.scorer.score_pairs(frame, self.workspace_xy_m, [(g.u_px, g.v_px) for g in grasps])
+        choice = choose_pair(scores, [g.score for g in grasps], self.p_thld)
+        return Plan(self.name, grasps, grasps[choice.grasp_index], ACTIONS[choice.action_index],
+                    pair_scores=scores, reason=choice.reason)
