@@ -23,6 +23,7 @@ from cell.run_log import RunLog
 from cell.tree import build_pick_tree
 from hal.errors import HalError
 from hal.interfaces import Backend, WallClock
+from policy.actions import action_by_name
 from policy.observation import DepthFrame
 from policy.plan import Plan, Policy
 
@@ -47,7 +48,7 @@ class RunResult:
 class CellRunner:
     def __init__(self, config: CellConfig, backend: Backend, policy: Policy, log: RunLog | None = None,
                  view: LineView | None = None, summary_json: str | Path | None = None, seed: int = 0,
-                 attempt_listeners: list[AttemptListener] = ()):
+                 attempt_listeners: list[AttemptListener] = (), previous_records: list[dict] = ()):
         self.config = config
         self.backend = backend
         self.policy = policy
@@ -58,8 +59,13 @@ class CellRunner:
         self.attempt_listeners = list(attempt_listeners)
         self.tree = build_pick_tree(config, backend, policy)
         self.bb = keys.client(self.tree, writes=keys.ATTEMPT_KEYS)
+        # a resumed task carries on counting from the attempts its log already holds
+        self.records: list[dict] = list(previous_records)
         self.metrics = TaskMetrics()
-        self.records: list[dict] = []
+        for record in self.records:
+            plan = record.get("plan")
+            self.metrics.add(record["outcome"], action_by_name(plan["action"]).complexity if plan else None)
+        self._cell_time_before_s = self.records[-1]["cell_time_s"] if self.records else 0.0
         self._stop_signal: str | None = None
 
     # ---- the loop ----------------------------------------------------------------------
@@ -84,7 +90,7 @@ class CellRunner:
                 for node in self.tree.iterate():  # the view shows only this attempt's messages
                     node.feedback_message = ""
                 fault, status = self._run_attempt()
-                self.metrics.cell_time_s = clock.now() - cell_start
+                self.metrics.cell_time_s = self._cell_time_before_s + clock.now() - cell_start
                 if fault is not None:
                     stop_reason = fault.describe()
                     break
