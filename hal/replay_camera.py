@@ -8,8 +8,8 @@ come from a sidecar `camera.toml` in the folder:
     pattern = "*.png"           # optional glob; default: every .png and .npy in the folder
     capture_time_s = 0.0        # time one capture takes on the backend's clock
 
-    [depth]
-    kind = "height"             # "height": value = height above the bin floor (brighter = higher)
+    [depth]                     # required
+    kind = "height"             # required. "height": value = height above the bin floor (brighter = higher)
                                 # "depth": value = distance along the view axis
     scale_m = 0.0002            # metres per value (grey level); default 1.0 (.npy in metres)
     floor_level = 2             # height: values at or below this are the floor, height 0
@@ -69,7 +69,7 @@ class ReplaySettings:
     loop: bool = True
     pattern: str | None = None
     capture_time_s: float = 0.0
-    kind: str = "height"
+    kind: str | None = None
     scale_m: float = 1.0
     floor_level: float = 0.0
     no_data_level: float | None = None
@@ -107,12 +107,14 @@ def read_settings(path: Path) -> ReplaySettings:
             raise bad(f"unknown key(s) {where}{', '.join(unknown)}")
     settings = ReplaySettings(
         loop=data.get("loop", True), pattern=data.get("pattern"), capture_time_s=data.get("capture_time_s", 0.0),
-        kind=depth.get("kind", "height"), scale_m=depth.get("scale_m", 1.0), floor_level=depth.get("floor_level", 0),
+        kind=depth.get("kind"), scale_m=depth.get("scale_m", 1.0), floor_level=depth.get("floor_level", 0),
         no_data_level=depth.get("no_data_level"), offset_m=depth.get("offset_m", 0.0), camera=dict(camera))
     if not isinstance(settings.loop, bool):
         raise bad("loop must be true or false")
     if settings.pattern is not None and not isinstance(settings.pattern, str):
         raise bad("pattern must be a glob string")
+    if "kind" not in depth:
+        raise bad('[depth] kind is required: "height" or "depth"')
     if settings.kind not in ("height", "depth"):
         raise bad(f"[depth] kind must be \"height\" or \"depth\", got {settings.kind!r}")
     if not _number(settings.scale_m) or settings.scale_m <= 0:

@@ -54,20 +54,25 @@ def test_play_progresses_in_real_time(served):
     client.servo_on()
     start, target = larm_from(client, 0.3)
     duration_s = 0.4
-    t0 = time.monotonic()
+    t_before_play = time.monotonic()
     client.play("larm", [target], [duration_s])
-    samples = []
-    while time.monotonic() - t0 < duration_s + 0.15:
-        samples.append((time.monotonic() - t0, client.joint_angles("larm")[0], client.status().moving))
+    t_after_play = time.monotonic()
+    samples = []  # (time before the read, time after it, angle, moving)
+    while time.monotonic() - t_before_play < duration_s + 0.15:
+        before = time.monotonic()
+        angle = client.joint_angles("larm")[0]
+        samples.append((before, time.monotonic(), angle, client.status().moving))
         time.sleep(0.02)
-    t, q, moving = map(np.array, zip(*samples))
+    t0, t1, q, moving = map(np.array, zip(*samples))
     assert np.all(np.diff(q) >= -1e-12), "the joint moves one way only"
-    middle = (t > 0.1) & (t < duration_s - 0.1)
-    assert middle.sum() >= 5
-    # linear in time, within a few control periods of slack for the loopback round trip
-    expected = start[0] + 0.3 * np.clip(t / duration_s, 0, 1)
-    assert np.all(np.abs(q[middle] - expected[middle]) < 0.3 * 0.1 + 1e-9)
-    assert moving[middle].all()
+    rate = 0.3 / duration_s
+    # never ahead of the clock; behind it by at most a few control periods (a busy machine: 50 ms)
+    ahead_limit = start[0] + rate * np.clip(t1 - t_before_play, 0, duration_s) + rate * PERIOD_S
+    behind_limit = start[0] + rate * np.clip(t0 - t_after_play - 0.05, 0, duration_s)
+    assert np.all(q <= ahead_limit + 1e-9) and np.all(q >= behind_limit - 1e-9)
+    middle = (t0 - t_after_play > 0.1) & (t1 - t_before_play < duration_s - 0.1)
+    assert middle.sum() >= 3 and moving[middle].all()
+    assert start[0] < q[middle][0] < q[middle][-1] < target[0]
     assert q[-1] == pytest.approx(target[0]) and not moving[-1]
     np.testing.assert_allclose(client.joint_angles("larm"), target)
 
@@ -87,20 +92,29 @@ def test_sequence_passes_its_points(served):
 def test_stop_halts_within_one_control_period(served):
     sim, _, client = served
     client.servo_on()
-    _, target = larm_from(client, 1.0)
+    start, target = larm_from(client, 1.0)  # 1 rad in 1 s: angle = start + elapsed time
+    t_play = time.monotonic()
     client.play("larm", [target], [1.0])
     time.sleep(0.15)
-    before_stop = sim.joint_angles("larm")[0]
-    t_stop = time.monotonic()
     client.stop()
-    stopped_after_s = time.monotonic() - t_stop
+    t_stopped = time.monotonic()
     held = client.joint_angles("larm")[0]
-    time.sleep(5 * PERIOD_S)
+    ticks = sim.ticks
+    assert wait_until(lambda: sim.ticks >= ticks + 5)
     assert client.joint_angles("larm")[0] == held, "nothing moves once stop() returned"
     assert not client.status().moving
-    # what moved between the last look and the hold is at most one period of motion (1 rad/s)
-    assert held - before_stop <= (stopped_after_s + PERIOD_S) * 1.0 + 1e-9
-    assert held < target[0]
+    # held where the motion was when stop() returned, give or take one control period
+    assert held - start[0] <= (t_stopped - t_play) + PERIOD_S
+    assert held - start[0] > 0.1
+
+
+def wait_until(condition, timeout_s=2.0):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)
+    return True
 
 
 def test_servo_off_refuses_motion(served):
@@ -120,6 +134,8 @@ def test_bad_requests_are_faults_that_name_the_problem(served):
     client.servo_on()
     with pytest.raises(DeviceFault, match="unknown group"):
         client.joint_angles("tail")
+    with pytest.raises(DeviceFault, match="bad request"):
+        client._call("joint_angles")  # an argument short
     with pytest.raises(DeviceFault, match="6 joint angles"):
         client.play("larm", [[0.0, 0.0]], [1.0])
     with pytest.raises(DeviceFault, match="duration"):

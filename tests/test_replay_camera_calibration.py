@@ -340,11 +340,12 @@ def test_corrupt_frames_are_device_faults_naming_the_file(tmp_path):
     (None, "no camera.toml"),
     ("[depth]\nkind = 'depth'\nscale = 2\n[camera]\nfocal_px = 1.0\nposition_m = [0, 0, 1]\n", "unknown key.*scale"),
     ("[depth]\nkind = 'colour'\n[camera]\nfocal_px = 1.0\nposition_m = [0, 0, 1]\n", "kind"),
-    ("[camera]\nmm_per_px = 0.6\nheight_m = 1.0\nfocal_px = 100.0\n", "exactly one"),
-    ("[camera]\nfocal_px = 100.0\n", "position_m"),
-    ("[camera]\nmm_per_px = 0.6\nheight_m = 1.0\nyaw_rad = 0.1\n", "yaw_rad not used"),
-    ("[camera]\nmm_per_px = 0.6\n", "height_m"),
+    ("[depth]\nkind = 'height'\n[camera]\nmm_per_px = 0.6\nheight_m = 1.0\nfocal_px = 100.0\n", "exactly one"),
+    ("[depth]\nkind = 'height'\n[camera]\nfocal_px = 100.0\n", "position_m"),
+    ("[depth]\nkind = 'height'\n[camera]\nmm_per_px = 0.6\nheight_m = 1.0\nyaw_rad = 0.1\n", "yaw_rad not used"),
+    ("[depth]\nkind = 'height'\n[camera]\nmm_per_px = 0.6\n", "height_m"),
     ("[camera\nmm_per_px = 0.6\n", "cannot read"),
+    ("[camera]\nmm_per_px = 0.6\nheight_m = 1.0\n", "kind is required"),
 ])
 def test_bad_sidecar_is_a_clear_error(tmp_path, sidecar, words):
     np.save(tmp_path / "a.npy", np.ones((48, 64), dtype=np.float32))

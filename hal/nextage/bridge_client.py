@@ -18,6 +18,7 @@ import http.client
 import socket
 import time
 import xmlrpc.client
+from xml.parsers.expat import ExpatError
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,13 +119,20 @@ class BridgeClient:
         self._call("stop")
 
     def joint_angles(self, group: str) -> np.ndarray:
-        return np.array(self._call("joint_angles", group), dtype=float)
+        raw = self._call("joint_angles", group)
+        try:
+            return np.array(raw, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise DeviceFault(self.config.device, f"{self.where} sent joint angles {raw!r}") from None
 
     def status(self, check: bool = True) -> ControllerStatus:
         """The controller's state; with `check` an active stop or fault raises instead."""
         raw = self._call("status")
-        status = ControllerStatus(bool(raw["moving"]), bool(raw["servo_on"]), str(raw["fault"]),
-                                  str(raw["safety_stop"]))
+        try:
+            status = ControllerStatus(bool(raw["moving"]), bool(raw["servo_on"]), str(raw["fault"]),
+                                      str(raw["safety_stop"]))
+        except (KeyError, TypeError):
+            raise DeviceFault(self.config.device, f"{self.where} sent a malformed status {raw!r}") from None
         if check and status.safety_stop:
             raise SafetyStop(self.config.device, f"controller reports a stop: {status.safety_stop}")
         if check and status.fault:
@@ -151,7 +159,7 @@ class BridgeClient:
                     raise DeviceFault(device, f"link to the {self.where} is down: {method} failed after "
                                       f"{attempt + 1} attempt(s) ({type(error).__name__}: {error})") from None
                 time.sleep(self.config.reconnect_delay_s)
-            except (xmlrpc.client.ProtocolError, xmlrpc.client.ResponseError) as error:
+            except (xmlrpc.client.ProtocolError, xmlrpc.client.ResponseError, ExpatError) as error:
                 raise DeviceFault(device, f"{self.where} answered {method} with a broken reply: {error}") from None
 
     def _fault_error(self, method: str, fault: xmlrpc.client.Fault):

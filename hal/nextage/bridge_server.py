@@ -126,6 +126,7 @@ class BridgeServer(object):
         self._watchdog_note = ""
         self._lock = threading.Lock()
         self._closing = threading.Event()
+        self._serving = threading.Event()
         self._threads = []
         for name in ("ping", "servo_on", "servo_off", "go_initial", "play", "stop", "joint_angles", "status",
                      "groups"):
@@ -144,6 +145,7 @@ class BridgeServer(object):
             watchdog.daemon = True
             watchdog.start()
             self._threads.append(watchdog)
+        self._serving.set()
         self._server.serve_forever(poll_interval=0.05)
 
     def start(self):
@@ -157,7 +159,8 @@ class BridgeServer(object):
     def shutdown(self, timeout_s=2.0):
         """Stop serving, close the socket and join the threads started here."""
         self._closing.set()
-        self._server.shutdown()
+        if self._serving.is_set():  # shutdown() waits for a serve_forever() that must have begun
+            self._server.shutdown()
         self._server.server_close()
         for thread in self._threads:
             thread.join(timeout_s)
@@ -174,8 +177,11 @@ class BridgeServer(object):
                 raise
             except ControllerError as error:
                 raise Fault(error.code, error.message)
-            except TypeError as error:  # wrong argument count from the client
-                raise Fault(FAULT_BAD_REQUEST, "%s: %s" % (method.__name__[5:], error))
+            except TypeError as error:
+                if sys.exc_info()[2].tb_next is None:  # raised binding the arguments: the client's mistake
+                    raise Fault(FAULT_BAD_REQUEST, "%s: %s" % (method.__name__[5:], error))
+                _log.exception("controller call %s failed", method.__name__)
+                raise Fault(FAULT_INTERNAL, "TypeError: %s" % error)
             except Exception as error:  # noqa: BLE001 - the client must get a Fault, not a hang
                 _log.exception("controller call %s failed", method.__name__)
                 raise Fault(FAULT_INTERNAL, "%s: %s" % (type(error).__name__, error))

@@ -102,7 +102,8 @@ class RftConfig:
     frame_timeout_s: float = 0.05  # newest sample older than this: the sensor is silent
     connect_timeout_s: float = 1.0  # the first sample must arrive within this after start
     send_timeout_s: float = 0.05
-    pair_window_s: float = 0.0005  # most bus time between the two halves of one sample
+    pair_window_s: float = 0.0005  # most bus time between the two halves of one sample; raise it for an
+    # adapter that stamps frames on the host in batches (USB, 1 ms frames) if dropped_halves climbs
     malformed_limit: int = 20  # this many bad frames in a row without a good sample: DeviceFault
     reject_foreign_ids: bool = True  # frames on other ids count as malformed (a bus of its own)
     software_bias: bool = True  # set_bias() averages samples and subtracts them here
@@ -204,7 +205,7 @@ class RftForceTorqueSensor(ForceTorqueSensor):
                 bus = can.Bus(**cfg.bus_kwargs())
             except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as error:
                 raise DeviceFault(self.name, f"cannot open CAN bus {cfg.bus_kwargs()}: {error}") from None
-        if not cfg.reject_foreign_ids:  # let the interface drop other traffic
+        if not cfg.reject_foreign_ids and self._given_bus is None:  # let the interface drop other traffic
             bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in (cfg.first_id, cfg.second_id)])
         self._bus = bus
         self._reset_stream_state()
