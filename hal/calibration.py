@@ -108,7 +108,8 @@ def fit_rigid_transform(p_camera, p_cell, min_spread_m: float = 0.005,
     """
     p_camera, p_cell = np.asarray(p_camera, dtype=float), np.asarray(p_cell, dtype=float)
     if p_camera.ndim != 2 or p_camera.shape[1:] != (3,) or p_camera.shape != p_cell.shape:
-        raise DegenerateCalibration(f"need two (N, 3) point sets of the same N, got {p_camera.shape} and {p_cell.shape}")
+        raise DegenerateCalibration(f"need two (N, 3) point sets of the same N, "
+                                    f"got {p_camera.shape} and {p_cell.shape}")
     if len(p_camera) < 3:
         raise DegenerateCalibration(f"need at least 3 point pairs, got {len(p_camera)}")
     if not (np.isfinite(p_camera).all() and np.isfinite(p_cell).all()):

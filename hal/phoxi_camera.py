@@ -42,7 +42,8 @@ class PhoxiCamera(DepthCamera):
                               "(pip install harvesters) and Photoneo's GenTL producer") from None
         self._camera = camera_model(load_calibration(self.calibration_file))
         if not self.cti_file.is_file():
-            raise DeviceFault(self.name, f"GenTL producer {self.cti_file} does not exist (installed with PhoXi Control)")
+            raise DeviceFault(self.name, f"GenTL producer {self.cti_file} does not exist "
+                              "(it comes with PhoXi Control)")
         harvester = Harvester()
         try:
             harvester.add_file(str(self.cti_file))

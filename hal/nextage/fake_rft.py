@@ -96,7 +96,8 @@ class FakeRftSensor:
 
     def field(self, echo: int, t_s: float) -> bytes:
         counts, overload = self.raw_counts(t_s)
-        return bytes([echo]) + b"".join(int(c).to_bytes(2, "big", signed=True) for c in counts) + bytes([overload, 0, 0])
+        axes = b"".join(int(c).to_bytes(2, "big", signed=True) for c in counts)
+        return bytes([echo]) + axes + bytes([overload, 0, 0])
 
     def _run(self) -> None:
         next_due = time.monotonic()

@@ -177,7 +177,8 @@ class _Raw:
 class RftForceTorqueSensor(ForceTorqueSensor):
     """Streams the RFT in a background thread; `read()` returns the newest sample.
 
-    Pass `bus` to share an open python-can bus (it is then not shut down here).
+    Pass `bus` to share an open python-can bus (it is then not shut down here); on a bus shared
+    with other devices set `reject_foreign_ids=False`, or their frames count as malformed.
     """
 
     def __init__(self, config: RftConfig = RftConfig(), bus: can.BusABC | None = None):
@@ -206,7 +207,8 @@ class RftForceTorqueSensor(ForceTorqueSensor):
             except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as error:
                 raise DeviceFault(self.name, f"cannot open CAN bus {cfg.bus_kwargs()}: {error}") from None
         if not cfg.reject_foreign_ids and self._given_bus is None:  # let the interface drop other traffic
-            bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in (cfg.first_id, cfg.second_id)])
+            bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False}
+                             for i in (cfg.first_id, cfg.second_id)])
         self._bus = bus
         self._reset_stream_state()
         self._stop_reading = threading.Event()
