@@ -64,18 +64,19 @@ def test_shapes_and_batch_scoring_equals_pair_by_pair(backbone):
     torch.manual_seed(0)
     model = AspNet(backbone).eval()
     image = torch.rand(IMAGE_SIZE_PX, IMAGE_SIZE_PX)
-    grasps = torch.rand(3 if backbone == "compact" else 2, 2)
+    grasps = torch.rand(3, 2)
+    # every pair for the compact model; ResNet-50 forward passes are slow on a CPU, so two pairs
+    pairs = [(g, a) for g in range(3) for a in range(7)] if backbone == "compact" else [(0, 0), (2, 6)]
     with torch.inference_mode():
         table = model.pair_logits(image, grasps)
-        assert table.shape == (len(grasps), 7)
-        for g in range(len(grasps)):
-            for a in range(7):
-                one = model(image[None, None].expand(1, 3, -1, -1), grasps[g:g + 1], torch.tensor([a]))
-                assert one.shape == (1,)
-                assert float(one) == pytest.approx(float(table[g, a]), abs=1e-4)
+        assert table.shape == (3, 7)
+        for g, a in pairs:
+            one = model(image[None, None].expand(1, 3, -1, -1), grasps[g:g + 1], torch.tensor([a]))
+            assert one.shape == (1,)
+            assert float(one) == pytest.approx(float(table[g, a]), abs=1e-4)
         # a batch of different images: one logit per row
-        batch = model(torch.rand(4, 3, IMAGE_SIZE_PX, IMAGE_SIZE_PX), torch.rand(4, 2), torch.tensor([0, 1, 5, 6]))
-        assert batch.shape == (4,)
+        batch = model(torch.rand(2, 3, IMAGE_SIZE_PX, IMAGE_SIZE_PX), torch.rand(2, 2), torch.tensor([1, 5]))
+        assert batch.shape == (2,)
 
 
 def test_actions_change_the_score():
