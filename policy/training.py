@@ -1,0 +1,469 @@
+"""Supervised training of the ASP model (BCE on the labelled action's logit, Adam), with resume.
+
+    prepare_samples  data set records -> tensors, through THE normalisation (asp_model.observation_image)
+    Fitter           epochs with early stopping on validation loss, resumable after every epoch
+    train_supervised the plain recipe: all training-split samples, one fit; writes model.pt
+    evaluate / score_all_actions / logical_ratios / action_score_table   the figures of Tables II and III
+    write_report     report.md (tables), rounds.json, learning_curve.png (cv2)
+
+Validation is always the scene-held-out split (`dataset.split_by_scene`). Attempts whose
+gripper closed on nothing (outcome `empty_grasp`) are left out by default: they say nothing
+about the action.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from policy.actions import ACTION_NAMES, ACTIONS
+from policy.asp_model import AspNet, grasp_features, observation_image, resolve_device, save_checkpoint
+from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
+from policy.dataset import Dataset, SampleRecord, split_by_scene
+
+STATE_NAME = "state.pt"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    backbone: str = "compact"
+    epochs: int = 20  # plain training, and the initial model of active learning
+    fine_tune_epochs: int = 8  # per active-learning round
+    batch_size: int = 64
+    learning_rate: float = 1e-3
+    fine_tune_learning_rate: float = 3e-4
+    weight_decay: float = 1e-4
+    patience: int = 4  # epochs without a better validation loss before a fit stops
+    validation_fraction: float = 0.2
+    device: str = "auto"
+    seed: int = 0
+    augment_flips: bool = True  # mirror image and grasp: the bin and the outcome have no handedness
+    include_empty_grasps: bool = False
+    imagenet_weights: str = ""  # resnet50 only: a local torchvision state dict file
+    p_thld: float = DEFAULT_P_THLD
+    # active learning (Algorithm 1)
+    transfer_ratio: float = 0.4
+    max_rounds: int = 8  # fine-tuning rounds after the initial model
+    round_patience: int = 2  # rounds without a better validation loss before active learning stops
+
+    def __post_init__(self):
+        for name in ("epochs", "batch_size", "patience"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.fine_tune_epochs < 0 or self.max_rounds < 0 or self.round_patience < 1:
+            raise ValueError("fine_tune_epochs and max_rounds must be >= 0, round_patience >= 1")
+        if not 0.0 < self.transfer_ratio <= 1.0:
+            raise ValueError(f"transfer_ratio must be in (0, 1], got {self.transfer_ratio}")
+        if not 0.0 < self.validation_fraction < 1.0:
+            raise ValueError(f"validation_fraction must be in (0, 1), got {self.validation_fraction}")
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+Progress = Callable[[str], None]
+
+
+def stderr_progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+# ---------------------------------------------------------------------------- tensors
+
+@dataclass
+class PreparedSet:
+    """Samples as tensors; `ids[i]` is the data set sample id of row i."""
+
+    ids: list[str]
+    images: torch.Tensor  # (N, 224, 224) float16, observation_image output
+    grasps: torch.Tensor  # (N, 2) float32 in [0, 1]
+    actions: torch.Tensor  # (N,) int64 index into ACTIONS
+    labels: torch.Tensor  # (N,) float32 0/1
+    objects: list[int | None] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def subset(self, rows) -> "PreparedSet":
+        rows = torch.as_tensor(list(rows), dtype=torch.long)
+        return PreparedSet([self.ids[i] for i in rows.tolist()], self.images[rows], self.grasps[rows],
+                           self.actions[rows], self.labels[rows], [self.objects[i] for i in rows.tolist()])
+
+
+def usable(records: list[SampleRecord], include_empty_grasps: bool = False) -> list[SampleRecord]:
+    return [r for r in records if include_empty_grasps or r.extra.get("outcome") != "empty_grasp"]
+
+
+def prepare_samples(dataset: Dataset, records: list[SampleRecord], progress: Progress | None = None) -> PreparedSet:
+    n = len(records)
+    images = torch.empty((n, 224, 224), dtype=torch.float16)
+    grasps = np.empty((n, 2), np.float32)
+    started = time.monotonic()
+    for i, record in enumerate(records):
+        image, crop = observation_image(dataset.frame(record), record.workspace_xy_m)
+        images[i] = torch.from_numpy(image)
+        grasps[i] = grasp_features(crop, [(record.grasp.u_px, record.grasp.v_px)])[0]
+        if progress and (i + 1) % 1000 == 0:
+            progress(f"  prepared {i + 1}/{n} samples ({time.monotonic() - started:.0f} s)")
+    return PreparedSet([r.sample_id for r in records], images, torch.from_numpy(grasps),
+                       torch.tensor([r.action_index for r in records], dtype=torch.long),
+                       torch.tensor([float(r.success) for r in records], dtype=torch.float32),
+                       [r.objects for r in records])
+
+
+def _batches(n: int, size: int, generator: torch.Generator | None = None):
+    order = torch.randperm(n, generator=generator) if generator is not None else torch.arange(n)
+    for start in range(0, n, size):
+        yield order[start:start + size]
+
+
+def _augment(images: torch.Tensor, grasps: torch.Tensor, generator: torch.Generator):
+    """Random horizontal and vertical mirror per row (grasp mirrored with it)."""
+    grasps = grasps.clone()
+    for dim, column in ((2, 0), (1, 1)):  # image (B, H, W): W <-> u, H <-> v
+        flip = torch.rand(images.shape[0], generator=generator) < 0.5
+        if flip.any():
+            images = images.clone()
+            images[flip] = images[flip].flip(dim)
+            grasps[flip, column] = 1.0 - grasps[flip, column]
+    return images, grasps
+
+
+# ---------------------------------------------------------------------------- evaluation
+
+def score_all_actions(model: AspNet, data: PreparedSet, device, batch_size: int = 128) -> np.ndarray:
+    """(N, 7) success probabilities of every action at each sample's observation and grasp."""
+    model.eval()
+    out = np.empty((len(data), len(ACTIONS)), np.float32)
+    with torch.inference_mode():
+        for rows in _batches(len(data), batch_size):
+            features = model.encode(data.images[rows].to(device, torch.float32))
+            grasps = data.grasps[rows].to(device)
+            for a in range(len(ACTIONS)):
+                index = torch.full((len(rows),), a, dtype=torch.long, device=device)
+                out[rows.numpy(), a] = torch.sigmoid(model.logits_from_features(features, grasps, index)).cpu().numpy()
+    return out
+
+
+def evaluate(model: AspNet, data: PreparedSet, device, batch_size: int = 128) -> dict:
+    """BCE loss and accuracy (p >= 0.5 vs label) of the labelled action."""
+    if len(data) == 0:
+        return {"loss": float("nan"), "accuracy": float("nan"), "n": 0}
+    model.eval()
+    loss_sum, correct = 0.0, 0
+    bce = nn.BCEWithLogitsLoss(reduction="sum")
+    with torch.inference_mode():
+        for rows in _batches(len(data), batch_size):
+            logits = model(data.images[rows].to(device, torch.float32), data.grasps[rows].to(device),
+                           data.actions[rows].to(device))
+            labels = data.labels[rows].to(device)
+            loss_sum += float(bce(logits, labels))
+            correct += int(((logits >= 0) == (labels >= 0.5)).sum())
+    return {"loss": loss_sum / len(data), "accuracy": correct / len(data), "n": len(data)}
+
+
+def predicted_actions(scores: np.ndarray, p_thld: float) -> np.ndarray:
+    """A(pred) per sample: Module III on that sample's grasp alone."""
+    return np.array([predicted_action_index(row, p_thld) for row in scores], dtype=int)
+
+
+def logical_ratios(scores: np.ndarray, data: PreparedSet, p_thld: float) -> dict:
+    """Share of S=1 samples that are success-logical, of S=0 samples that are failure-logical."""
+    predicted = predicted_actions(scores, p_thld)
+    label = data.actions.numpy()
+    success = data.labels.numpy() >= 0.5
+    s_logical = success & (predicted <= label)
+    f_logical = ~success & (predicted > label)
+    return {"success_logical": float(s_logical.sum() / max(success.sum(), 1)),
+            "failure_logical": float(f_logical.sum() / max((~success).sum(), 1)),
+            "n_success": int(success.sum()), "n_failure": int((~success).sum())}
+
+
+def action_score_table(scores: np.ndarray, data: PreparedSet) -> dict:
+    """Table III: mean predicted score of the labelled action, per action, for S=1 and S=0 samples."""
+    label = data.actions.numpy()
+    success = data.labels.numpy() >= 0.5
+    table = {}
+    for s_name, mask in (("S=1", success), ("S=0", ~success)):
+        row = {}
+        for a, name in enumerate(ACTION_NAMES):
+            rows = mask & (label == a)
+            row[name] = {"mean": float(scores[rows, a].mean()) if rows.any() else None, "n": int(rows.sum())}
+        table[s_name] = row
+    return table
+
+
+# ---------------------------------------------------------------------------- fitting
+
+@dataclass
+class FitState:
+    """Where a fit stands after a finished epoch: enough to resume it."""
+
+    label: str
+    epochs: int
+    learning_rate: float
+    epoch_done: int = 0
+    best_loss: float = math.inf
+    best_weights: dict | None = None
+    bad_epochs: int = 0
+    optimizer: dict | None = None
+    finished: bool = False
+
+    def as_state(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @staticmethod
+    def from_state(d: dict) -> "FitState":
+        return FitState(**d)
+
+    def extended_to(self, epochs: int, patience: int) -> "FitState":
+        """The same fit with a (new) epoch budget, as `--resume` with another --epochs asks; an early stop stays."""
+        self.epochs = epochs
+        self.finished = self.bad_epochs >= patience or self.epoch_done >= epochs
+        return self
+
+
+class Fitter:
+    """Trains `model` on a training set, early-stopping on the validation loss; keeps the best weights."""
+
+    def __init__(self, model: AspNet, config: TrainConfig, device, history: list[dict], progress: Progress,
+                 persist: Callable[[FitState], None] | None = None):
+        self.model = model
+        self.config = config
+        self.device = device
+        self.history = history  # one dict per epoch, appended (the learning curve)
+        self.progress = progress
+        self.persist = persist or (lambda state: None)
+
+    def fit(self, train: PreparedSet, validation: PreparedSet, state: FitState, round_index: int) -> FitState:
+        c = self.config
+        optimizer = torch.optim.Adam(self.model.parameters(), lr=state.learning_rate, weight_decay=c.weight_decay)
+        if state.optimizer is not None:
+            optimizer.load_state_dict(state.optimizer)
+        bce = nn.BCEWithLogitsLoss()
+        while not state.finished and state.epoch_done < state.epochs:
+            epoch = state.epoch_done + 1
+            generator = torch.Generator().manual_seed(c.seed * 1_000_003 + round_index * 1009 + epoch)
+            self.model.train()
+            started, loss_sum, seen = time.monotonic(), 0.0, 0
+            for rows in _batches(len(train), c.batch_size, generator):
+                if len(rows) < 2:
+                    continue  # batch norm needs two rows
+                images, grasps = train.images[rows].to(torch.float32), train.grasps[rows]
+                if c.augment_flips:
+                    images, grasps = _augment(images, grasps, generator)
+                logits = self.model(images.to(self.device), grasps.to(self.device), train.actions[rows].to(self.device))
+                loss = bce(logits, train.labels[rows].to(self.device))
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+                loss_sum += loss.detach().item() * len(rows)
+                seen += len(rows)
+            val = evaluate(self.model, validation, self.device)
+            train_loss = loss_sum / max(seen, 1)
+            self.history.append({"label": state.label, "round": round_index, "epoch": epoch, "train_loss": train_loss,
+                                 "val_loss": val["loss"], "val_accuracy": val["accuracy"],
+                                 "n_train": len(train), "seconds": time.monotonic() - started})
+            improved = val["loss"] < state.best_loss - 1e-4
+            if improved:
+                state.best_loss = val["loss"]
+                state.best_weights = {k: v.detach().cpu().clone() for k, v in self.model.state_dict().items()}
+                state.bad_epochs = 0
+            else:
+                state.bad_epochs += 1
+            state.epoch_done = epoch
+            state.optimizer = optimizer.state_dict()
+            self.progress(f"[{state.label}] epoch {epoch}/{state.epochs}: train loss {train_loss:.4f}, val loss "
+                          f"{val['loss']:.4f}, val acc {val['accuracy']:.1%}{' *' if improved else ''} "
+                          f"({time.monotonic() - started:.0f} s, {len(train)} samples)")
+            if state.bad_epochs >= c.patience:
+                self.progress(f"[{state.label}] early stop: no better validation loss for {c.patience} epochs")
+                state.finished = True
+            self.persist(state)
+        state.finished = True
+        if state.best_weights is not None:
+            self.model.load_state_dict(state.best_weights)
+        return state
+
+
+# ---------------------------------------------------------------------------- plain supervised training
+
+def load_splits(data_dir: str | Path, config: TrainConfig, progress: Progress):
+    dataset = Dataset(data_dir)
+    records = usable(dataset.records, config.include_empty_grasps)
+    if len(records) < 4:
+        raise ValueError(f"{data_dir}: {len(records)} usable samples; need at least 4 to train")
+    train_records, val_records = split_by_scene(records, config.validation_fraction)
+    if not val_records:
+        raise ValueError(f"{data_dir}: all samples come from one scene; need two or more for a validation split")
+    progress(f"data set {data_dir}: {len(records)} usable samples ({len(dataset) - len(records)} left out), "
+             f"{len(train_records)} training / {len(val_records)} validation, by scene "
+             f"({len(dataset.scenes())} scenes)")
+    started = time.monotonic()
+    train = prepare_samples(dataset, train_records, progress)
+    validation = prepare_samples(dataset, val_records, progress)
+    progress(f"normalised {len(records)} observations in {time.monotonic() - started:.0f} s")
+    return dataset, train, validation
+
+
+def new_model(config: TrainConfig, device) -> AspNet:
+    torch.manual_seed(config.seed)
+    return AspNet(config.backbone, imagenet_weights=config.imagenet_weights or None).to(device)
+
+
+def save_state(out_dir: Path, state: dict) -> None:
+    tmp = out_dir / (STATE_NAME + ".tmp")
+    torch.save(state, tmp)
+    tmp.replace(out_dir / STATE_NAME)
+
+
+def load_state(out_dir: Path, kind: str, config: TrainConfig) -> dict:
+    path = out_dir / STATE_NAME
+    if not path.is_file():
+        raise FileNotFoundError(f"--resume: no {STATE_NAME} in {out_dir} to resume from")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as bad:
+        raise ValueError(f"--resume: {path} cannot be read: {type(bad).__name__}: {str(bad)[:200]}") from None
+    if state.get("kind") != kind:
+        raise ValueError(f"--resume: {path} is a {state.get('kind')!r} training, not {kind!r}")
+    if state.get("config", {}).get("backbone") != config.backbone:
+        raise ValueError(f"--resume: {path} trains a {state['config'].get('backbone')} model, not {config.backbone}")
+    return state
+
+
+def train_supervised(data_dir: str | Path, out_dir: str | Path, config: TrainConfig = TrainConfig(),
+                     resume: bool = False, progress: Progress = stderr_progress) -> dict:
+    """Plain recipe: fit on the whole training split; writes model.pt, report.md, learning_curve.png."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    device = resolve_device(config.device)
+    _, train, validation = load_splits(data_dir, config, progress)
+    model = new_model(config, device)
+    history: list[dict] = []
+    fit_state = FitState("supervised", config.epochs, config.learning_rate)
+    if resume:
+        state = load_state(out_dir, "supervised", config)
+        model.load_state_dict(state["model"])
+        history = state["history"]
+        fit_state = FitState.from_state(state["fit"]).extended_to(config.epochs, config.patience)
+        progress(f"resuming supervised training after epoch {fit_state.epoch_done}")
+
+    def persist(fs: FitState) -> None:
+        save_state(out_dir, {"kind": "supervised", "config": config.as_dict(), "model": model.state_dict(),
+                             "fit": fs.as_state(), "history": history})
+
+    Fitter(model, config, device, history, progress, persist).fit(train, validation, fit_state, 0)
+    row = round_metrics(model, "supervised", 0, train, validation, None, device, config.p_thld)
+    save_checkpoint(out_dir / "model.pt", model, metrics=row, train_config=config.as_dict())
+    write_report(out_dir, [row], history, config, title="ASP, plain supervised training")
+    progress(f"wrote {out_dir / 'model.pt'}: val acc {row['val_accuracy']:.1%}, val loss {row['val_loss']:.4f}")
+    return row
+
+
+def round_metrics(model: AspNet, name: str, round_index: int, train: PreparedSet, validation: PreparedSet,
+                  pool: PreparedSet | None, device, p_thld: float) -> dict:
+    """One column of Table II (and Table III) for a model."""
+    val_eval = evaluate(model, validation, device)
+    val_scores = score_all_actions(model, validation, device)
+    row = {"model": name, "round": round_index, "n_train": len(train), "n_pool": len(pool) if pool is not None else 0,
+           "val_loss": val_eval["loss"], "val_accuracy": val_eval["accuracy"], "n_validation": len(validation),
+           "validation_logical": logical_ratios(val_scores, validation, p_thld),
+           "action_scores": action_score_table(val_scores, validation)}
+    if pool is not None and len(pool):
+        row["pool_logical"] = logical_ratios(score_all_actions(model, pool, device), pool, p_thld)
+    return row
+
+
+# ---------------------------------------------------------------------------- report
+
+def _pct(x) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}"
+
+
+def markdown_tables(rows: list[dict]) -> str:
+    names = [r["model"] for r in rows]
+    lines = ["| | " + " | ".join(names) + " |", "|---|" + "---|" * len(rows)]
+    lines.append("| # samples in training data | " + " | ".join(str(r["n_train"]) for r in rows) + " |")
+    lines.append("| # samples in data pool | " + " | ".join(str(r["n_pool"]) for r in rows) + " |")
+    lines.append("| ratio of success-logical, validation (%) | "
+                 + " | ".join(_pct(r["validation_logical"]["success_logical"]) for r in rows) + " |")
+    lines.append("| ratio of failure-logical, validation (%) | "
+                 + " | ".join(_pct(r["validation_logical"]["failure_logical"]) for r in rows) + " |")
+    if any("pool_logical" in r for r in rows):
+        lines.append("| ratio of success-logical, pool (%) | "
+                     + " | ".join(_pct(r.get("pool_logical", {}).get("success_logical")) for r in rows) + " |")
+        lines.append("| ratio of failure-logical, pool (%) | "
+                     + " | ".join(_pct(r.get("pool_logical", {}).get("failure_logical")) for r in rows) + " |")
+    lines.append("| validation accuracy (%) | " + " | ".join(_pct(r["val_accuracy"]) for r in rows) + " |")
+    lines.append("| validation loss | " + " | ".join(f"{r['val_loss']:.4f}" for r in rows) + " |")
+    out = "\n".join(lines)
+    for r in rows:
+        table = r["action_scores"]
+        out += (f"\n\nAverage predicted score of the labelled action, validation samples, {r['model']}:\n\n"
+                "| | " + " | ".join(ACTION_NAMES) + " |\n|---|" + "---|" * len(ACTION_NAMES) + "\n")
+        for s_name in ("S=1", "S=0"):
+            cells = [("-" if c["mean"] is None else f"{c['mean']:.3f}") + f" ({c['n']})" for c in table[s_name].values()]
+            out += f"| {s_name} | " + " | ".join(cells) + " |\n"
+    return out
+
+
+def write_report(out_dir: Path, rows: list[dict], history: list[dict], config: TrainConfig, title: str) -> None:
+    (out_dir / "rounds.json").write_text(json.dumps({"rounds": rows, "history": history, "config": config.as_dict()},
+                                                    indent=1, default=float) + "\n")
+    (out_dir / "report.md").write_text(f"# {title}\n\nbackbone {config.backbone}, p_thld {config.p_thld}, "
+                                       f"transfer ratio {config.transfer_ratio}\n\n" + markdown_tables(rows) + "\n")
+    draw_learning_curve(out_dir / "learning_curve.png", history)
+
+
+def draw_learning_curve(path: Path, history: list[dict], size=(900, 420)) -> None:
+    """Validation accuracy (top) and loss (bottom) per epoch; the initial model gray, later rounds green."""
+    w, h = size
+    image = np.full((h, w, 3), 255, np.uint8)
+    if not history:
+        cv2.imwrite(str(path), image)
+        return
+    left, right, pad = 60, 20, 30
+    panel_h = (h - 3 * pad) // 2
+    n = len(history)
+    xs = [left + (w - left - right) * (i / max(n - 1, 1)) for i in range(n)]
+    for panel, (key, name) in enumerate((("val_accuracy", "val accuracy"), ("val_loss", "val loss"))):
+        top = pad + panel * (panel_h + pad)
+        values = np.array([e[key] for e in history], float)
+        if key == "val_loss":
+            values = np.concatenate([values, [e["train_loss"] for e in history]])
+        finite = values[np.isfinite(values)]
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        if hi - lo < 1e-6:
+            lo, hi = lo - 0.5, hi + 0.5
+        y = lambda v: int(top + panel_h - (v - lo) / (hi - lo) * panel_h)  # noqa: E731
+        cv2.rectangle(image, (left, top), (w - right, top + panel_h), (200, 200, 200), 1)
+        cv2.putText(image, f"{name}  [{lo:.3f}, {hi:.3f}]", (left + 5, top + 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    (0, 0, 0), 1, cv2.LINE_AA)
+        series = [("val_accuracy", None)] if key == "val_accuracy" else [("val_loss", None), ("train_loss", 1)]
+        for series_key, dashed in series:
+            for i in range(1, n):
+                a, b = history[i - 1][series_key], history[i][series_key]
+                if not (np.isfinite(a) and np.isfinite(b)):
+                    continue
+                colour = (150, 150, 150) if history[i]["round"] == 0 else (60, 170, 60)
+                if dashed:
+                    colour = tuple(int(0.5 * c + 127) for c in colour)
+                cv2.line(image, (int(xs[i - 1]), y(a)), (int(xs[i]), y(b)), colour, 2, cv2.LINE_AA)
+        for i in range(1, n):  # round boundaries
+            if history[i]["round"] != history[i - 1]["round"]:
+                cv2.line(image, (int(xs[i]), top), (int(xs[i]), top + panel_h), (220, 180, 180), 1)
+    cv2.putText(image, "epochs (gray: initial model, green: fine-tuning rounds; light: training loss)",
+                (left, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), image)
