@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 
 from cell.config import POLICIES, TASK_KINDS, CellConfig, ConfigError, load_config, to_toml
+from cell.learning_cli import COMMANDS as LEARNING_COMMANDS
+from cell.learning_cli import add_learning_commands, run_learning_command
 
 EXIT_OK, EXIT_FAULT, EXIT_USAGE = 0, 1, 2
 
@@ -23,6 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--task", choices=TASK_KINDS)
     run.add_argument("--objects", type=int, help="harnesses in the bin")
     run.add_argument("--policy", choices=POLICIES)
+    run.add_argument("--model", help="ASP checkpoint for --policy asp (IM or FM from `cell train`)")
     run.add_argument("--recovery", action="store_true", default=None,
                      help="put a harness that still drags others back into the bin (FM-R)")
     run.add_argument("--seed", type=int, help="seed of the bin and the policy")
@@ -33,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     init = commands.add_parser("init-config", help="write every setting with its default to a TOML file")
     init.add_argument("path")
+    add_learning_commands(commands)
     return parser
 
 
@@ -41,7 +45,8 @@ def config_from_args(args) -> CellConfig:
     task = dataclasses.replace(config.task, **{k: v for k, v in {
         "kind": args.task, "objects": args.objects, "recovery": args.recovery,
         "max_attempts": args.max_attempts}.items() if v is not None})
-    policy = dataclasses.replace(config.policy, name=args.policy or config.policy.name)
+    policy = dataclasses.replace(config.policy, name=args.policy or config.policy.name,
+                                 model_path=args.model or config.policy.model_path)
     backend = dataclasses.replace(config.backend, **{k: v for k, v in {
         "name": args.backend, "seed": args.seed}.items() if v is not None})
     run = dataclasses.replace(config.run, display=config.run.display and not args.no_display,
@@ -82,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
                                        + to_toml(CellConfig()))
             print(f"wrote {args.path}")
             return EXIT_OK
+        if args.command in LEARNING_COMMANDS:
+            return run_learning_command(args)
         return run_command(args)
     except ConfigError as bad:
         print(f"config error: {bad}", file=sys.stderr)

@@ -25,7 +25,9 @@ class ConfigError(ValueError):
 
 
 TASK_KINDS = ("consecutive", "randomized")
-POLICIES = ("dl", "rand", "tfs")
+POLICIES = ("dl", "rand", "tfs", "asp")
+DEVICES = ("auto", "cpu", "cuda")
+ASP_BACKBONES = ("auto", "compact", "resnet50")  # auto: whatever the checkpoint holds
 BACKENDS = ("fake",)
 
 
@@ -47,6 +49,12 @@ class TaskConfig:
 @dataclass(frozen=True)
 class PolicyConfig:
     name: str = "tfs"
+    # the learned policy ("asp"): its checkpoint (IM or FM, from `cell train`), Module III's
+    # threshold, where it runs, and the backbone the checkpoint must hold
+    model_path: str = ""
+    p_thld: float = 0.5
+    device: str = "auto"
+    backbone: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -125,6 +133,13 @@ class CellConfig:
     def validate(self) -> "CellConfig":
         _choice("task.kind", self.task.kind, TASK_KINDS)
         _choice("policy.name", self.policy.name, POLICIES)
+        _choice("policy.device", self.policy.device, DEVICES)
+        _choice("policy.backbone", self.policy.backbone, ASP_BACKBONES)
+        if not 0.0 <= self.policy.p_thld <= 1.0:
+            raise ConfigError(f"policy.p_thld must be in [0, 1], got {self.policy.p_thld}")
+        if self.policy.name == "asp" and not self.policy.model_path:
+            raise ConfigError("policy.name = 'asp' needs policy.model_path (a checkpoint from `cell train`; "
+                              "on the command line: --model PATH)")
         _choice("backend.name", self.backend.name, BACKENDS)
         _positive("task.objects", self.task.objects)
         _positive("run.tick_period_s", self.run.tick_period_s)

@@ -27,7 +27,23 @@ def make_policy(config: CellConfig, seed: int) -> Policy:
     name = config.policy.name
     if name in BASELINES:
         return make_baseline(name, config.fge_params(), seed, workspace_xy_m=bin_workspace(config))
-    raise ConfigError(f"policy.name = {name!r}: no such policy (available: {', '.join(BASELINES)})")
+    if name == "asp":
+        return make_asp_policy(config)
+    raise ConfigError(f"policy.name = {name!r}: no such policy (available: {', '.join(BASELINES)}, asp)")
+
+
+def make_asp_policy(config: CellConfig) -> Policy:
+    """The learned policy (IM, FM; FM-R with task.recovery) from the checkpoint in policy.model_path."""
+    from policy.asp_model import CheckpointError
+    from policy.asp_policy import AspPolicy, AspScorer
+    p = config.policy
+    if not p.model_path:
+        raise ConfigError("policy.name = 'asp' needs policy.model_path (--model PATH)")
+    try:
+        scorer = AspScorer.from_checkpoint(p.model_path, device=p.device, expect_backbone=p.backbone)
+    except (CheckpointError, RuntimeError) as bad:
+        raise ConfigError(f"policy.model_path: {bad}") from None
+    return AspPolicy(scorer, config.fge_params(), bin_workspace(config), p_thld=p.p_thld)
 
 
 def bin_workspace(config: CellConfig) -> tuple[float, float, float, float]:
