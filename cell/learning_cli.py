@@ -40,6 +40,7 @@ def add_learning_commands(commands) -> None:
     train.add_argument("--lr", type=float, help="learning rate of the plain fit and the initial model")
     train.add_argument("--p-thld", type=float, help="Module III threshold used to judge logical samples")
     train.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
+    train.add_argument("--threads", type=int, help="CPU threads for torch (default: one per core)")
     train.add_argument("--imagenet-weights", help="resnet50: local torchvision ImageNet state dict (never downloaded)")
     train.add_argument("--seed", type=int)
     train.add_argument("--resume", action="store_true", help="continue from OUT/state.pt after the last epoch done")
@@ -74,7 +75,7 @@ def _train(args, ok: int) -> int:
     changes = {"backbone": args.backbone, "device": args.device, "epochs": args.epochs,
                "fine_tune_epochs": args.fine_tune_epochs, "max_rounds": args.rounds, "transfer_ratio": args.ratio,
                "batch_size": args.batch_size, "learning_rate": args.lr, "p_thld": args.p_thld,
-               "imagenet_weights": args.imagenet_weights, "seed": args.seed}
+               "imagenet_weights": args.imagenet_weights, "seed": args.seed, "threads": args.threads}
     config = TrainConfig(**{k: v for k, v in changes.items() if v is not None})
     if args.active_learning:
         from policy.active_learning import train_active_learning

@@ -8,8 +8,8 @@
 Two image encoders (`backbone`):
 - `resnet50`: torchvision's ResNet-50, globally pooled to 2048 features, as in the paper;
   random init, or ImageNet weights from a local file the user names (never downloaded).
-- `compact`: a narrow CIFAR-style residual network (5 stride-2 stages, 16..96 channels,
-  ~70 M multiply-adds) that trains on a CPU in minutes. Besides its global average it keeps a
+- `compact`: a narrow CIFAR-style residual network (a 4x4 patch stem, then 3 stride-2 residual
+  stages of 32..96 channels, ~25 M multiply-adds) that trains on a CPU in minutes. Besides its global average it keeps a
   coarse 7x7 map (16 channels) of the image, so the head can relate the grasp location to
   what lies around it; a global pool alone says how full the bin is but not where.
 
@@ -124,15 +124,18 @@ class _BasicBlock(nn.Module):
 
 
 class CompactEncoder(nn.Module):
-    """224 -> 112 (stem) -> 56 -> 28 -> 14 -> 7; features = global mean (96) + 7x7 map of 16 channels."""
+    """224 -> 56 (4x4 patch stem) -> 28 -> 14 -> 7; features = global mean (96) + 7x7 map of 16 channels.
 
-    widths = (16, 24, 32, 64, 96)
+    The patch stem keeps every activation at or below 56x56: full-resolution feature maps are
+    what makes a CPU slow (memory-bound), while a cable (~5 px wide at 224) still spans a patch."""
+
+    widths = (24, 32, 64, 96)
     map_channels = 16
 
     def __init__(self):
         super().__init__()
         w = self.widths
-        self.stem = nn.Sequential(nn.Conv2d(3, w[0], 5, 2, 2, bias=False), nn.BatchNorm2d(w[0]), nn.ReLU())
+        self.stem = nn.Sequential(nn.Conv2d(3, w[0], 4, 4, bias=False), nn.BatchNorm2d(w[0]), nn.ReLU())
         self.stages = nn.Sequential(*[_BasicBlock(a, b, 2) for a, b in zip(w, w[1:])])
         self.to_map = nn.Sequential(nn.Conv2d(w[-1], self.map_channels, 1), nn.ReLU())
         self.out_features = w[-1] + self.map_channels * 7 * 7
@@ -195,8 +198,10 @@ class AspNet(nn.Module):
         return self.logits_from_features(self.encode(images), grasps_unit, action_index)
 
     def pair_logits(self, image: torch.Tensor, grasps_unit: torch.Tensor) -> torch.Tensor:
-        """One image (224, 224) and G grasps (G, 2) -> (G, 7) logits; the image is encoded once."""
-        features = self.encode(image.unsqueeze(0))
+        """One image ((224, 224) or a (1, 3, 224, 224) batch) and G grasps (G, 2) -> (G, 7) logits.
+
+        The image is encoded once; the head scores the G x 7 pairs in one batch."""
+        features = self.encode(image.unsqueeze(0) if image.dim() == 2 else image)
         g = grasps_unit.shape[0]
         actions = torch.arange(N_ACTIONS, device=features.device).repeat(g)
         rows = self.logits_from_features(features.expand(g * N_ACTIONS, -1),

@@ -78,10 +78,15 @@ def predicted_action_index(action_scores, p_thld: float = DEFAULT_P_THLD) -> int
 class AspScorer:
     """A loaded ASP model: one depth frame + grasps -> (n_grasps, 7) success probabilities."""
 
-    def __init__(self, model, device, info: dict | None = None):
+    def __init__(self, model, device, info: dict | None = None, channels_last: bool | None = None):
+        import torch
         self.model = model
         self.device = device
         self.info = info or {}
+        # NHWC convolutions: faster for ResNet-50 on a CPU (benchmarks/plan.py), not for the compact net
+        self.channels_last = model.backbone == "resnet50" if channels_last is None else channels_last
+        if self.channels_last:
+            self.model.to(memory_format=torch.channels_last)
 
     @staticmethod
     def from_checkpoint(path: str | Path, device: str = "auto", expect_backbone: str = "auto") -> "AspScorer":
@@ -97,13 +102,19 @@ class AspScorer:
     def backbone(self) -> str:
         return self.model.backbone
 
+    def model_input(self, image):
+        """(224, 224) tensor -> the (1, 3, 224, 224) batch the encoder takes, in this scorer's memory layout."""
+        import torch
+        x = image.to(self.device).reshape(1, 1, *image.shape).expand(1, 3, -1, -1)
+        return x.contiguous(memory_format=torch.channels_last if self.channels_last else torch.contiguous_format)
+
     def score_pairs(self, frame: DepthFrame, workspace_xy_m, grasps_uv_px) -> np.ndarray:
         import torch
 
         from policy.asp_model import grasp_features, observation_image
         image, crop = observation_image(frame, workspace_xy_m)
         with torch.inference_mode():
-            logits = self.model.pair_logits(torch.from_numpy(image).to(self.device),
+            logits = self.model.pair_logits(self.model_input(torch.from_numpy(image)),
                                             torch.from_numpy(grasp_features(crop, grasps_uv_px)).to(self.device))
             return torch.sigmoid(logits).float().cpu().numpy()
 

@@ -47,6 +47,7 @@ class TrainConfig:
     patience: int = 4  # epochs without a better validation loss before a fit stops
     validation_fraction: float = 0.2
     device: str = "auto"
+    threads: int = 0  # CPU threads for torch; 0 = torch's default (one per core). 1 on a busy machine.
     seed: int = 0
     augment_flips: bool = True  # mirror image and grasp: the bin and the outcome have no handedness
     include_empty_grasps: bool = False
@@ -318,6 +319,8 @@ def load_splits(data_dir: str | Path, config: TrainConfig, progress: Progress):
 
 
 def new_model(config: TrainConfig, device) -> AspNet:
+    if config.threads > 0:
+        torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     return AspNet(config.backbone, imagenet_weights=config.imagenet_weights or None).to(device)
 
