@@ -19,8 +19,9 @@ Seed set, "approximately optimal" made computable. The paper picked it by hand. 
    per action ((successes + 1) / (attempts + 2)): the lowest complexity reaching p_thld, else tfs;
 3. a sample is approximately optimal when its label agrees with a*(n) in the logical sense
    above: S = 1 with A(a) >= A(a*(n)), or S = 0 with A(a) < A(a*(n));
-4. actions balanced: an action with more candidates than the median count over actions is
-   cut to that count at random (seeded); the others keep all theirs.
+4. actions balanced and the seed kept small: each action keeps at most
+   min(median candidate count over actions, seed_fraction x N / 7) of its candidates, drawn at
+   random (seeded); seed_fraction = 0.4 is the paper's share (282 of 722 samples).
 Why this and not "low-complexity successes + high-complexity failures": that selection keeps
 exactly the evidence against Table I's premise (success grows with complexity) and trains an
 initial model that prefers dl. The rule above gives the initial model the clutter-level step
@@ -97,8 +98,11 @@ def neighbourhood_optimal_actions(label_actions, successes, hoods, p_thld: float
     return optimal
 
 
-def select_seed(label_actions, successes, objects, p_thld: float = DEFAULT_P_THLD, seed: int = 0
-                ) -> tuple[list[int], dict]:
+SEED_FRACTION = 0.4  # the paper's initial training data: 282 of its 722 samples
+
+
+def select_seed(label_actions, successes, objects, p_thld: float = DEFAULT_P_THLD, seed: int = 0,
+                seed_fraction: float = SEED_FRACTION) -> tuple[list[int], dict]:
     """Rows of the seed set (sorted) and how they were chosen (see the module docstring)."""
     label_actions = np.asarray(label_actions, dtype=int)
     successes = np.asarray(successes, dtype=bool)
@@ -108,7 +112,7 @@ def select_seed(label_actions, successes, objects, p_thld: float = DEFAULT_P_THL
     complexity = np.array([ACTIONS[a].complexity for a in label_actions])
     candidate = np.where(successes, complexity >= target, complexity < target)
     counts = [int((candidate & (label_actions == a)).sum()) for a in range(len(ACTIONS))]
-    quota = int(np.median(counts))
+    quota = min(int(np.median(counts)), int(seed_fraction * len(label_actions) / len(ACTIONS)))
     rng = np.random.default_rng(seed)
     chosen: list[int] = []
     for a in range(len(ACTIONS)):

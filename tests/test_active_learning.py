@@ -98,21 +98,23 @@ def test_seed_keeps_samples_consistent_with_the_neighbourhood_optimum_balanced_o
     spec = {(2, a): (8, 10) for a in ACTION_NAMES}
     spec.update({(18, a): (s, 10) for a, s in {"dl": 1, "h": 2, "hs": 3, "f": 4, "fs": 6, "tf": 7, "tfs": 8}.items()})
     actions, successes, objects = _table(spec)
-    rows, info = select_seed(actions, successes, objects, p_thld=0.5, seed=0)
+    rows, info = select_seed(actions, successes, objects, p_thld=0.5, seed=0, seed_fraction=1.0)
     assert info["neighbourhood_optimal"] == {"0": "dl", "5": "fs"}
-    chosen = set(rows)
     objects = np.array(objects)
-    for r in range(len(actions)):
-        name = ACTION_NAMES[actions[r]]
+
+    def consistent(r):
         if objects[r] == 2:  # optimum dl: every success is consistent, no failure is
-            consistent = bool(successes[r])
-        else:  # optimum fs: successes of fs and above, failures below fs
-            consistent = bool(successes[r]) == (actions[r] >= A["fs"])
-        if not consistent:
-            assert r not in chosen, (name, objects[r], successes[r])
+            return bool(successes[r])
+        return bool(successes[r]) == (actions[r] >= A["fs"])  # optimum fs: successes from fs, failures below
+
+    assert all(consistent(r) for r in rows)
     # candidates per action: dl 8 + 9 = 17, h 8 + 8, hs 8 + 7, f 8 + 6, fs 8 + 6, tf 8 + 7, tfs 8 + 8
     assert info["candidates_per_action"] == {"dl": 17, "h": 16, "hs": 15, "f": 14, "fs": 14, "tf": 15, "tfs": 16}
     assert info["quota_per_action"] == 15
     counts = np.bincount(actions[rows], minlength=7)
     assert counts.tolist() == [15, 15, 15, 14, 14, 15, 15]
-    assert rows == sorted(rows) and select_seed(actions, successes, objects, 0.5, seed=0)[0] == rows
+    assert rows == sorted(rows) and select_seed(actions, successes, objects, 0.5, 0, 1.0)[0] == rows
+    # the paper's seed share: at most 0.4 x 140 / 7 = 8 per action
+    small, info = select_seed(actions, successes, objects, p_thld=0.5, seed=0)
+    assert info["quota_per_action"] == 8 and np.bincount(actions[small], minlength=7).tolist() == [8] * 7
+    assert all(consistent(r) for r in small)

@@ -95,3 +95,17 @@ def test_running_asp_without_or_with_a_bad_model_is_a_usage_error(tmp_path, caps
 def test_training_on_a_folder_that_is_no_data_set_is_a_usage_error(tmp_path, capsys):
     assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "out"), "--epochs", "1"]) == 2
     assert "not a data set" in capsys.readouterr().err
+
+
+def test_active_learning_resumes_where_it_stopped(collected, tmp_path):
+    out = tmp_path / "al"
+    common = ["train", "--data", str(collected), "--out", str(out), "--active-learning", "--epochs", "1",
+              "--fine-tune-epochs", "1", "--device", "cpu"]
+    assert main(common + ["--rounds", "0"]) == 0  # the initial model only: FM is IM
+    first = json.loads((out / "rounds.json").read_text())
+    assert [r["model"] for r in first["rounds"]] == ["IM"] and (out / "fm.pt").is_file()
+    assert main(common + ["--rounds", "1", "--resume"]) == 0
+    again = json.loads((out / "rounds.json").read_text())
+    assert again["history"][0] == first["history"][0]  # IM was not trained again
+    assert again["rounds"][0]["n_train"] == first["rounds"][0]["n_train"]
+    assert len(again["rounds"]) <= 2 and all(h["round"] <= 1 for h in again["history"])
