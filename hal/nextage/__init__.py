@@ -1,1 +1,1 @@
-"""NEXTAGE Open backend: kinematic model, IK, time parametrisation and motion planning for the left arm."""
+"""NEXTAGE Open backend: arm model, IK, trajectories, the controller bridge and the wrist F/T sensor."""
