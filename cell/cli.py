@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from cell.config import POLICIES, TASK_KINDS, CellConfig, ConfigError, load_config, to_toml
+from cell.config import BACKENDS, POLICIES, TASK_KINDS, CellConfig, ConfigError, load_config, to_toml
 from cell.learning_cli import COMMANDS as LEARNING_COMMANDS
 from cell.learning_cli import add_learning_commands, run_learning_command
 
@@ -21,7 +21,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = commands.add_parser("run", help="run a picking task (default: fake cell, 10 objects, consecutive)")
     run.add_argument("--config", help="TOML config file (defaults for every key not in it)")
-    run.add_argument("--backend", help="fake (sim and nextage come later)")
+    run.add_argument("--backend", choices=BACKENDS, help="fake, or nextage (with --dry-run)")
+    run.add_argument("--dry-run", action="store_true", default=None,
+                     help="nextage: plan and play every motion on a simulated controller over the bridge")
+    run.add_argument("--resume", metavar="RUN_DIR",
+                     help="continue the task of this run folder (its config and attempts), appending to its log")
     run.add_argument("--task", choices=TASK_KINDS)
     run.add_argument("--objects", type=int, help="harnesses in the bin")
     run.add_argument("--policy", choices=POLICIES)
@@ -48,7 +52,7 @@ def config_from_args(args) -> CellConfig:
     policy = dataclasses.replace(config.policy, name=args.policy or config.policy.name,
                                  model_path=args.model or config.policy.model_path)
     backend = dataclasses.replace(config.backend, **{k: v for k, v in {
-        "name": args.backend, "seed": args.seed}.items() if v is not None})
+        "name": args.backend, "seed": args.seed, "dry_run": args.dry_run}.items() if v is not None})
     run = dataclasses.replace(config.run, display=config.run.display and not args.no_display,
                               runs_dir=args.runs_dir or config.run.runs_dir)
     return dataclasses.replace(config, task=task, policy=policy, backend=backend, run=run).validate()
@@ -56,19 +60,28 @@ def config_from_args(args) -> CellConfig:
 
 def run_command(args) -> int:
     from cell.display import make_view
+    from cell.resume import resume_point
     from cell.factory import make_backend, make_policy
     from cell.run_log import RunLog
     from cell.runner import CellRunner
 
-    config = config_from_args(args)
-    seed = config.backend.seed
+    if args.resume:
+        point = resume_point(args.resume)
+        config, seed, previous, log = point.config, point.seed, point.records, RunLog(Path(args.resume))
+        task = config.task if args.max_attempts is None else dataclasses.replace(
+            config.task, max_attempts=args.max_attempts)  # the one setting a resume may change: how long to go on
+        config = dataclasses.replace(config, task=task, run=dataclasses.replace(
+            config.run, display=config.run.display and not args.no_display))
+    else:
+        config = config_from_args(args)
+        seed, previous = config.backend.seed, []
+        label = f"{config.backend.name}-{config.policy.name}{'-r' if config.task.recovery else ''}" \
+                f"-{config.task.kind}-{config.task.objects}-s{seed}"
+        log = RunLog.create(config.run.runs_dir, label)
     backend = make_backend(config, seed)
     policy = make_policy(config, seed)
-    label = f"{config.backend.name}-{config.policy.name}{'-r' if config.task.recovery else ''}-{config.task.kind}" \
-            f"-{config.task.objects}-s{seed}"
-    log = RunLog.create(config.run.runs_dir, label)
     runner = CellRunner(config, backend, policy, log=log, view=make_view(config.run.display),
-                        summary_json=args.summary_json, seed=seed)
+                        summary_json=args.summary_json, seed=seed, previous_records=previous)
     result = runner.run()
     print(json.dumps(result.summary, indent=2))
     if result.fault is not None:

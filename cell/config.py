@@ -8,6 +8,7 @@ does not exist, or a value of the wrong type or range, is a `ConfigError` naming
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -16,6 +17,7 @@ from pathlib import Path
 from behaviors.force_check import ForceCheckParams
 from hal.fake.config import FakeConfig
 from hal.geometry import BinGeometry, GripperGeometry
+from hal.nextage.model import NextageConfig
 from hal.primitives import HelixParams, PickGeometry
 from policy.fge import FgeParams
 
@@ -28,7 +30,7 @@ TASK_KINDS = ("consecutive", "randomized")
 POLICIES = ("dl", "rand", "tfs", "asp")
 DEVICES = ("auto", "cpu", "cuda")
 ASP_BACKBONES = ("auto", "compact", "resnet50")  # auto: whatever the checkpoint holds
-BACKENDS = ("fake",)
+BACKENDS = ("fake", "nextage")
 
 
 @dataclass(frozen=True)
@@ -98,7 +100,12 @@ class CameraConfig:
 class BackendConfig:
     name: str = "fake"
     seed: int = 0
+    # nextage: plan every motion (IK, toppra) and play it on a simulated controller over the
+    # real bridge, on the fake cell; the only way to run the nextage backend here (no hardware)
+    dry_run: bool = False
+    dry_run_time_scale: float = 20.0  # the simulated controller plays trajectories this much faster
     fake: FakeConfig = field(default_factory=FakeConfig)
+    nextage: NextageConfig = field(default_factory=NextageConfig)
 
 
 @dataclass(frozen=True)
@@ -142,6 +149,7 @@ class CellConfig:
                               "on the command line: --model PATH)")
         _choice("backend.name", self.backend.name, BACKENDS)
         _positive("task.objects", self.task.objects)
+        _positive("backend.dry_run_time_scale", self.backend.dry_run_time_scale)
         _positive("run.tick_period_s", self.run.tick_period_s)
         _positive("camera.capture_timeout_s", self.camera.capture_timeout_s)
         _positive("camera.width_px", self.camera.width_px)
@@ -218,7 +226,7 @@ def _coerce(value, hint, key: str, source: str):
         if isinstance(value, int) and not isinstance(value, bool):
             return value
     elif hint is float:
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
             return float(value)
     elif hint is str:
         if isinstance(value, str):
@@ -238,7 +246,7 @@ def _coerce(value, hint, key: str, source: str):
 def _type_name(hint) -> str:
     if typing.get_origin(hint) is tuple:
         return "a list of " + ", ".join(_type_name(h) for h in typing.get_args(hint) if h is not Ellipsis)
-    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(hint, str(hint))
+    return {bool: "true or false", int: "an integer", float: "a finite number", str: "a string"}.get(hint, str(hint))
 
 
 def to_toml(config, prefix: str = "") -> str:

@@ -17,10 +17,25 @@ def camera_model(config: CellConfig) -> CameraModel:
 def make_backend(config: CellConfig, seed: int) -> Backend:
     name = config.backend.name
     if name == "fake":
-        from hal.fake import build_fake_backend
-        return build_fake_backend(config.backend.fake, camera_model(config), config.bin, config.hand.geometry(),
-                                  config.task.objects, seed)
-    raise ConfigError(f"backend.name = {name!r}: no such backend (available: fake)")
+        return _fake_backend(config, seed)
+    if name == "nextage":
+        if not config.backend.dry_run:
+            raise ConfigError("backend nextage: only --dry-run (backend.dry_run = true) runs here; the real cell "
+                              "also needs a gripper driver, which the project does not have yet")
+        from hal.nextage.dry_run import with_dry_run_arm
+        from hal.nextage.planner import NextagePlanner
+        try:
+            planner = NextagePlanner(config.backend.nextage)
+        except ValueError as bad:
+            raise ConfigError(f"[backend.nextage]: {bad}") from None
+        return with_dry_run_arm(_fake_backend(config, seed), planner, config.backend.dry_run_time_scale)
+    raise ConfigError(f"backend.name = {name!r}: no such backend (available: fake, nextage)")
+
+
+def _fake_backend(config: CellConfig, seed: int) -> Backend:
+    from hal.fake import build_fake_backend
+    return build_fake_backend(config.backend.fake, camera_model(config), config.bin, config.hand.geometry(),
+                              config.task.objects, seed)
 
 
 def make_policy(config: CellConfig, seed: int) -> Policy:

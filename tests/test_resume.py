@@ -38,3 +38,18 @@ def test_resume_continues_numbering_metrics_and_the_bin(tmp_path):
 def test_resume_refuses_what_is_not_a_run_folder(tmp_path):
     with pytest.raises(ConfigError, match="not a run folder"):
         resume_point(tmp_path)
+
+
+def test_cli_resume_appends_to_the_same_run(tmp_path):
+    from cell.cli import main
+    from cell.run_log import read_log
+    assert main(["run", "--objects", "6", "--policy", "dl", "--max-attempts", "2", "--no-display",
+                 "--runs-dir", str(tmp_path)]) == 0
+    (run_dir,) = list(tmp_path.iterdir())
+    assert len(read_attempts(run_dir)) == 2
+    assert main(["run", "--resume", str(run_dir), "--no-display"]) == 0  # its limit of 2 is reached already
+    assert len(read_attempts(run_dir)) == 2
+    assert main(["run", "--resume", str(run_dir), "--max-attempts", "5", "--no-display"]) == 0
+    records = read_attempts(run_dir)
+    assert 2 < len(records) <= 5 and [r["attempt"] for r in records] == list(range(1, len(records) + 1))
+    assert [e["event"] for e in read_log(run_dir) if "event" in e] == ["stop", "stop", "stop"]
