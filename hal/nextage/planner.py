@@ -1,0 +1,214 @@
+"""Cartesian motion -> timed joint trajectory for the NEXTAGE left arm; shared by the robot and the simulator.
+
+`NextagePlanner.plan(motion, q_start)` densifies the motion's TCP waypoints in Cartesian space (position
+linear, yaw linear, a few cm / degrees apart) so that the joints follow the Cartesian path and not a
+joint-space chord, solves IK along it warm-started from `q_start` (every waypoint checked, branch jumps
+refused), and times the joint path with toppra under the configured limits.
+
+Yaw flips. A two-finger top-down grasp at yaw and at yaw + pi is the same grasp. For motions that end
+wherever the gripper may be turned freely (FLIP_FREE_KINDS: approach, place, recover, home) the planner
+tries both, and for `approach` keeps the one that leaves the wrist roll (LARM_JOINT5) the most room to
+either side, so that the helix and the +-theta_S spin that follow the grasp stay within its limits.
+Motions done while holding the harness for the action (descend, lift, helix, spin, waypoints) keep the
+rotation the primitive asks for: their yaws are shifted as a whole by the multiple of pi that matches
+the gripper's actual yaw, so a spin from a flipped grasp still turns by exactly +theta_S and -theta_S.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from hal.errors import Unreachable
+from hal.nextage.ik import DlsIkSolver, IkParams
+from hal.nextage.model import (CHEST_JOINT_NAME, NextageConfig, R_DOWN, load_arm_model, reference_configuration,
+                               rot_z, tcp_pose_of, tool_target)
+from hal.nextage.trajectory import JointLimits, JointTrajectory, TimingParams, time_parametrize
+from hal.types import Motion, TcpPose
+
+FLIP_FREE_KINDS = ("approach", "place", "recover", "home")
+WRIST_ROLL_JOINT = "LARM_JOINT5"
+DEVICE = "arm"
+_CHEST_WEIGHT = 1.0  # moving the chest costs this many times an arm joint
+_CHEST_POSTURE_GAIN = 0.05  # per IK step, share of the way back to chest_rad in the null space
+
+
+@dataclass(frozen=True)
+class JointPath:
+    """A motion's IK result: the start and one joint row per dense Cartesian pose."""
+
+    motion: Motion
+    poses: tuple[pin.SE3, ...]  # dense tool targets in the cell frame, not counting the start
+    waypoint_of_pose: tuple[int, ...]  # which motion waypoint each dense pose leads to
+    joints_rad: np.ndarray  # (1 + len(poses), n): q_start, then the solution of every dense pose
+    yaws_rad: tuple[float, ...]  # the motion's waypoint yaws as planned (after any flip)
+
+
+class NextagePlanner:
+    def __init__(self, config: NextageConfig = NextageConfig()):
+        self.config = config
+        self.model, self.tcp_frame_id = load_arm_model(config.tcp_offset_m)
+        self.joint_names = config.active_joint_names
+        self.T_cell_base = config.T_cell_base()
+        q_reference = reference_configuration(self.model, config.chest_rad)
+        idx_q = [self.model.joints[self.model.getJointId(n)].idx_q for n in self.joint_names]
+        lower = self.model.lowerPositionLimit[idx_q].copy()
+        upper = self.model.upperPositionLimit[idx_q].copy()
+        velocity, acceleration = config.active_limits()
+        self.limits = JointLimits(lower, upper, velocity, acceleration)
+        chest = np.array([n == CHEST_JOINT_NAME for n in self.joint_names])
+        margin = config.joint_limit_margin_rad
+        self.ik = DlsIkSolver(
+            self.model, self.tcp_frame_id, self.joint_names, q_reference,
+            IkParams(position_tolerance_m=config.ik_position_tolerance_m,
+                     orientation_tolerance_rad=config.ik_orientation_tolerance_rad,
+                     max_iterations=config.ik_max_iterations, restarts=config.ik_restarts,
+                     max_joint_step_rad=config.max_joint_step_rad),
+            lower=lower + margin, upper=upper - margin, device=DEVICE,
+            joint_weights=np.where(chest, _CHEST_WEIGHT, 1.0),
+            posture_gains=np.where(chest, _CHEST_POSTURE_GAIN, 0.0),
+            q_posture=np.where(chest, config.chest_rad, 0.0))
+        self.timing = TimingParams(sample_period_s=config.sample_period_s, check_period_s=config.control_period_s,
+                                   tolerance=config.limit_tolerance, grid_step_rad=config.toppra_grid_step_rad,
+                                   min_grid_points=config.toppra_min_grid_points,
+                                   max_grid_points=config.toppra_max_grid_points)
+        self._wrist_roll = self.joint_names.index(WRIST_ROLL_JOINT)
+
+    # --- kinematics in the cell frame
+
+    @property
+    def home_q(self) -> np.ndarray:
+        return self.config.home_q()
+
+    def tool_pose(self, q: np.ndarray) -> pin.SE3:
+        """The tool frame (LARM_TCP) in the cell frame."""
+        return self.T_cell_base * self.ik.forward(np.asarray(q, dtype=float))
+
+    def tcp_pose(self, q: np.ndarray) -> TcpPose:
+        """Forward kinematics to the cell frame: the TCP position and the yaw of the closing direction."""
+        return tcp_pose_of(self.tool_pose(q))
+
+    def solve_pose(self, pose: TcpPose, q_seed: np.ndarray | None = None) -> np.ndarray:
+        """Joints for one TcpPose (or its flip) from a cold seed, e.g. to start a simulation at a grasp."""
+        seed = self.home_q if q_seed is None else np.asarray(q_seed, dtype=float)
+        yaws = (pose.yaw_rad, pose.yaw_rad + math.pi) if self.config.allow_yaw_flip else (pose.yaw_rad,)
+        best = None
+        for yaw in yaws:
+            target = self.T_cell_base.actInv(tool_target(TcpPose(pose.x_m, pose.y_m, pose.z_m, yaw)))
+            solution = self.ik.solve(target, seed)
+            if solution.converged and (best is None or self._wrist_room(solution.q) > self._wrist_room(best)):
+                best = solution.q
+        if best is None:
+            raise Unreachable(DEVICE, f"pose {pose.as_list()} has no IK solution within the joint limits",
+                              waypoint_index=0)
+        return best
+
+    # --- planning
+
+    def plan(self, motion: Motion, q_start: np.ndarray) -> JointTrajectory:
+        """The timed joint trajectory of `motion` from joints `q_start`; raises `Unreachable` before moving."""
+        return self.time(self.solve_motion(motion, q_start))
+
+    def time(self, path: JointPath) -> JointTrajectory:
+        return time_parametrize(path.joints_rad, self.joint_names, self.limits, self.timing, device=DEVICE)
+
+    def solve_motion(self, motion: Motion, q_start: np.ndarray) -> JointPath:
+        """IK along the densified motion; with a flip-free motion, the better of the two grasp yaws."""
+        q_start = np.clip(np.asarray(q_start, dtype=float), self.limits.lower_rad, self.limits.upper_rad)
+        if q_start.shape != (len(self.joint_names),):
+            raise ValueError(f"q_start must have {len(self.joint_names)} joints ({', '.join(self.joint_names)})")
+        T_start = self.tool_pose(q_start)
+        start_yaw = tcp_pose_of(T_start).yaw_rad
+        candidates = _yaw_candidates(motion, start_yaw, self.config.allow_yaw_flip)
+        solved, first_error = [], None
+        for yaws in candidates:
+            try:
+                solved.append(self._solve_with_yaws(motion, yaws, T_start, q_start))
+            except Unreachable as error:
+                first_error = first_error or error
+            if solved and motion.kind != "approach":
+                break  # the first that works; only an approach compares the two
+        if not solved:
+            raise first_error
+        return max(solved, key=lambda path: self._wrist_room(path.joints_rad[-1]))
+
+    def _solve_with_yaws(self, motion: Motion, yaws: list[float], T_start: pin.SE3, q_start: np.ndarray) -> JointPath:
+        poses, owner = densify(T_start, motion.waypoints, yaws, self.config.path_step_m, self.config.path_step_rad)
+        targets = [self.T_cell_base.actInv(T) for T in poses]
+        try:
+            joints = self.ik.solve_path(targets, q_start)
+        except Unreachable as error:
+            k = owner[error.waypoint_index]
+            waypoint = motion.waypoints[k]
+            raise Unreachable(DEVICE, f"{motion.kind} waypoint {k} {waypoint.as_list()} (yaw planned "
+                                      f"{yaws[k]:.3f} rad): dense pose {error.waypoint_index} of {len(poses)}: "
+                                      f"{error.message}", waypoint_index=k) from None
+        return JointPath(motion, tuple(poses), tuple(owner), np.vstack((q_start, joints)), tuple(yaws))
+
+    def _wrist_room(self, q: np.ndarray) -> float:
+        """How far the wrist roll is from its nearer limit."""
+        j = self._wrist_roll
+        return float(min(q[j] - self.ik.lower[j], self.ik.upper[j] - q[j]))
+
+
+def densify(T_start: pin.SE3, waypoints, yaws: list[float], step_m: float, step_rad: float
+            ) -> tuple[list[pin.SE3], list[int]]:
+    """Vertical tool poses every `step_m` / `step_rad` along the waypoints (yaws as given), from T_start.
+
+    Position and yaw are interpolated linearly, segment by segment. A start that is not pointing
+    straight down (a home pose, say) is turned down over the first segment: its tilt shrinks to zero
+    along it while the yaw turns linearly. Returns the poses and, for each, its waypoint's index.
+    """
+    start_yaw = tcp_pose_of(T_start).yaw_rad
+    R_tilt = (rot_z(start_yaw) @ R_DOWN).T @ T_start.rotation  # what keeps the start from pointing down
+    tilt = pin.log3(R_tilt)
+    tilt_rad = float(np.linalg.norm(tilt))
+    poses, owner = [], []
+    p_prev, yaw_prev = T_start.translation, start_yaw
+    for k, (waypoint, yaw) in enumerate(zip(waypoints, yaws)):
+        p_next = waypoint.position
+        rotation_rad = abs(yaw - yaw_prev) + (tilt_rad if k == 0 else 0.0)
+        n = max(1, math.ceil(max(np.linalg.norm(p_next - p_prev) / step_m, rotation_rad / step_rad)))
+        for i in range(1, n + 1):
+            t = i / n
+            R = rot_z(yaw_prev + t * (yaw - yaw_prev)) @ R_DOWN
+            if k == 0 and tilt_rad > 1e-9:
+                R = R @ pin.exp3((1.0 - t) * tilt)
+            poses.append(pin.SE3(R, (1.0 - t) * p_prev + t * p_next))
+            owner.append(k)
+        p_prev, yaw_prev = p_next, yaw
+    return poses, owner
+
+
+def _yaw_candidates(motion: Motion, start_yaw: float, allow_flip: bool) -> list[list[float]]:
+    """The waypoint yaw sequences worth trying, best guess first (see the module docstring)."""
+    given = [w.yaw_rad for w in motion.waypoints]
+    if motion.kind not in FLIP_FREE_KINDS:
+        # one rigid shift by a multiple of pi: the gripper's actual yaw is the motion's last yaw (mod pi)
+        period = math.pi if allow_flip else 2 * math.pi
+        shift = period * round((start_yaw - given[-1]) / period)
+        return [[y + shift for y in given]]
+    period = math.pi if allow_flip else 2 * math.pi
+    nearest, previous = [], start_yaw  # every waypoint turned the shortest way (mod pi) from the one before
+    for y in given:
+        previous = y + period * round((previous - y) / period)
+        nearest.append(previous)
+    if not allow_flip:
+        return [nearest]
+    # the other grasp: the trailing waypoints that share the final yaw (mod pi) turned by pi
+    run_start = len(given) - 1
+    while run_start > 0 and _same_mod_pi(given[run_start - 1], given[-1]):
+        run_start -= 1
+    before = start_yaw if run_start == 0 else nearest[run_start - 1]
+    sign = -1.0 if nearest[run_start] >= before else 1.0  # the turn the other way round
+    flipped = nearest[:run_start] + [y + sign * math.pi for y in nearest[run_start:]]
+    return [nearest, flipped]
+
+
+def _same_mod_pi(a: float, b: float) -> bool:
+    d = (a - b) % math.pi
+    return min(d, math.pi - d) < 1e-6
+
