@@ -20,13 +20,14 @@ from hal.sim.clock import PhysicsClock
 from hal.sim.config import HARNESS_KINDS, SimConfig
 from hal.sim.devices import SimForceTorque, SimGripper
 from hal.sim.referee import SimReferee
+from hal.sim.scene import Placement
 from hal.sim.trajectory import CartesianSource, NextageSource, TrajectorySource
 from hal.sim.world import AttemptRecord, SimWorld, Snapshot
 from policy.observation import CameraModel
 
 __all__ = ["FAULT_KINDS", "HARNESS_KINDS", "AttemptRecord", "CartesianSource", "NextageSource", "PhysicsClock",
            "SimArm", "SimBackend", "SimCamera", "SimConfig", "SimForceTorque", "SimGripper", "SimReferee",
-           "SimWorld", "Snapshot", "TrajectorySource", "build_sim_backend"]
+           "SimWorld", "Snapshot", "Placement", "TrajectorySource", "build_sim_backend"]
 
 
 @dataclass
@@ -39,6 +40,13 @@ class SimBackend(Backend):
         if not self.arm.is_idle or self.gripper.is_moving():
             raise DeviceFault("sim", "snapshot only while the arm and the gripper are still")
         return self.world.snapshot(), self.clock.now()
+
+    def load_scene(self, placements: list[Placement], settle: bool = True) -> None:
+        """Replace the bin by exactly these harnesses (hand-built scenes); the gripper lets go."""
+        self.world.load(placements, settle)
+        self.clock.resync()
+        self.arm.resync()
+        self.gripper.resync()
 
     def restore(self, saved: tuple[Snapshot, float]) -> None:
         snapshot, now_s = saved

@@ -47,14 +47,18 @@ class SimConfig:
     joint_armature_kgm2: float = 2e-6  # per ball joint: keeps 3 g segments stable at 4 ms
     cable_mass_per_m_kg: float = 0.08
     connector_size_m: tuple[float, float, float] = (0.020, 0.015, 0.012)  # along the cable, across, high
+    clips_per_harness: int = 2  # clip tabs along the main line (the real harness has them; they hook)
+    clip_size_m: tuple[float, float, float] = (0.012, 0.012, 0.008)  # along, sticking out, high
+    clip_mass_kg: float = 0.0005
     connector_mass_kg: float = 0.002  # a harness then weighs 0.74-0.87 N, as the force check expects
-    friction: float = 0.6  # sliding friction of cables and connectors on each other and on the bin
+    friction: float = 0.5  # sliding friction of cables and connectors on each other and on the bin
     loop_ellipticity_max: float = 0.15  # rest shape: rings are not circles
     loop_spiral_max: float = 0.15  # rest shape: radius drift per turn, the overlapping ends do not coincide
     loop_pitch_max_m: float = 0.03  # rest shape: a coil rises up to this much per turn (rings are not flat)
+    loop_wave_max_m: float = 0.03  # rest shape: up-and-down waves along the main line (1.5-3 per turn)
 
     # --- how a bin is filled: rings dropped in random tilted poses, packed at the lowest free height ---
-    drop_tilt_max_rad: float = 0.8  # tilt of each ring from the horizontal; tilted rings thread into others
+    drop_tilt_max_rad: float = 1.3  # tilt of each ring from the horizontal; tilted rings thread into others
     drop_clearance_m: float = 0.004  # gap kept between harnesses in the initial packing
     drop_gap_m: float = 0.01  # extra height above the packing each harness falls from
     settle_time_max_s: float = 3.0  # simulated seconds a fresh bin may take to come to rest
@@ -119,8 +123,11 @@ class SimConfig:
     ft_filter_time_s: float = 0.02  # the weld force is averaged over this long (one sample of a real sensor)
 
     # --- referee ---
-    out_of_bin_share: float = 0.5  # a harness with more than this share of its length outside the bin is out
+    out_of_bin_share: float = 0.5  # the held harness is out with more than this share of its length out of the bin
+    dragged_share: float = 0.1  # any other harness with more than this share out was dragged out with it
     inside_margin_m: float = 0.02  # "inside the bin": within the bin box grown by this much
+    output_carry_m: float = 0.3  # after a place the held harness is carried this much further out, then judged
+    output_carry_s: float = 3.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -150,12 +157,15 @@ class SimConfig:
             bad("contact_timeconst_s", f"must be at least two timesteps ({2 * self.timestep_s} s)")
         if not 0.0 <= self.dropout_fraction < 1.0:
             bad("dropout_fraction", "must be in [0, 1)")
-        if not 0.0 < self.out_of_bin_share < 1.0:
-            bad("out_of_bin_share", "must be in (0, 1)")
+        for name in ("out_of_bin_share", "dragged_share"):
+            if not 0.0 < getattr(self, name) < 1.0:
+                bad(name, "must be in (0, 1)")
         if not 0.0 <= self.drop_tilt_max_rad <= math.pi / 2:
             bad("drop_tilt_max_rad", "must be in [0, pi/2]")
-        for name, n in (("connector_size_m", 3), ("helix_center_xy_m", 2), ("home_pose", 4), ("reach_min_m", 3),
-                        ("reach_max_m", 3), ("park_origin_m", 3)):
+        if self.clips_per_harness < 0:
+            bad("clips_per_harness", "must be >= 0")
+        for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("helix_center_xy_m", 2), ("home_pose", 4),
+                        ("reach_min_m", 3), ("reach_max_m", 3), ("park_origin_m", 3)):
             if len(getattr(self, name)) != n:
                 bad(name, f"must have {n} values")
         for kind in MOTION_KINDS:

@@ -134,7 +134,7 @@ class SimForceTorque(ForceTorqueSensor):
     def _raw(self) -> tuple[np.ndarray, float]:
         c = self._config
         sample = int(math.floor(self._clock.now() * c.ft_sample_rate_hz + 1e-9))
-        stamp = sample / c.ft_sample_rate_hz
+        stamp = min(sample / c.ft_sample_rate_hz, self._clock.now())  # never stamped in the future
         yaw = self._world.tcp.yaw_rad
         force_cell = self._world.load_n + np.array([0.0, 0.0, -c.gripper_mass_kg * GRAVITY_M_S2])
         cy, sy = math.cos(yaw), math.sin(yaw)

@@ -14,7 +14,7 @@ import numpy as np
 
 from hal.geometry import BinGeometry
 from hal.sim.config import SimConfig
-from hal.sim.harness import HarnessLayout
+from hal.sim.harness import HarnessLayout, blocks, segment_tree
 from hal.sim.scene import Placement
 
 _SAMPLE_M = 0.01  # packing resolution along the cables
@@ -43,19 +43,17 @@ def pack(rng: np.random.Generator, layouts: list[HarnessLayout], config: SimConf
 
 
 def _samples(layout: HarnessLayout) -> tuple[np.ndarray, np.ndarray]:
-    """Points along the cables every centimetre; connector ends count with a fatter radius."""
+    """Points along the cables every centimetre; connectors and clips count as balls around their boxes."""
     points, radii = [], []
     for line in layout.lines:
         s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
         t = np.linspace(0.0, s[-1], max(2, int(math.ceil(s[-1] / _SAMPLE_M)) + 1))
         points.append(np.column_stack([np.interp(t, s, line[:, k]) for k in range(3)]))
         radii.append(np.full(len(t), layout.radius_m))
-    for spec in layout.connectors:
-        line = layout.lines[spec.line_index]
-        end, inner = (line[0], line[1]) if spec.at_start else (line[-1], line[-2])
-        out = (end - inner) / max(np.linalg.norm(end - inner), 1e-9)
-        points.append((end + out * 0.2 * spec.size_m[0])[None])  # the block's centre (see scene.py)
-        radii.append(np.array([0.5 * float(np.linalg.norm(spec.size_m))]))
+    for segment in segment_tree(layout):
+        for block in blocks(segment, layout):
+            points.append((segment.start + segment.frame @ block.pos)[None])
+            radii.append(np.array([float(np.linalg.norm(block.half_size))]))
     return np.concatenate(points), np.concatenate(radii)
 
 

@@ -38,7 +38,7 @@ def caught_segments(world: SimWorld, pose: TcpPose, gripper: GripperGeometry,
             held = between & (p[:, 2] + r > tip_z) & (tip_z <= p[:, 2] + tolerance_m) & (p[:, 2] - r < reach_z)
             if held.any():
                 caught.append((index, k, 2 * r))
-        for geom in h.connector_geoms:
+        for geom in np.concatenate([h.connector_geoms, h.clip_geoms]):
             width = _connector_width(world, int(geom), centre, closing, across, tip_z, reach_z, gripper, tolerance_m)
             if width > 0:
                 body = world.model.geom_bodyid[geom]

@@ -27,6 +27,8 @@ class HarnessLayout:
     branch_starts: tuple[int, ...]  # for lines[1:]: the main-line point each starts from
     connectors: tuple[ConnectorSpec, ...]
     radius_m: float
+    clips: tuple[tuple[int, float], ...] = ()  # (main-line point, side +-1): a clip tab on the segment leaving it
+    clip_size_m: tuple[float, float, float] = (0.012, 0.012, 0.008)
 
     @property
     def cable_length_m(self) -> float:
@@ -50,10 +52,33 @@ class Segment:
     at_parent_end: bool
     connector: ConnectorSpec | None  # the connector block at this segment's end, if it ends the harness
     frame: np.ndarray  # (3, 3) rest orientation in the harness frame: x along the segment
+    clip_side: float = 0.0  # +-1: a clip tab sticks out to this side (segment y) at its middle; 0: none
 
     @property
     def length_m(self) -> float:
         return float(np.linalg.norm(self.end - self.start))
+
+
+@dataclass(frozen=True)
+class Block:
+    """A rigid box on a segment (connector or clip), in the segment's frame."""
+
+    name: str  # "k" connector, "p" clip
+    pos: np.ndarray
+    half_size: np.ndarray
+
+
+def blocks(segment: Segment, layout: HarnessLayout) -> list[Block]:
+    """The connector at the segment's end (the cable runs a little way into it) and its clip tab, if any."""
+    out = []
+    if segment.connector is not None:
+        size = np.asarray(segment.connector.size_m, float)
+        out.append(Block("k", np.array([segment.length_m + 0.2 * size[0], 0.0, 0.0]), size / 2))
+    if segment.clip_side:
+        size = np.asarray(layout.clip_size_m, float)
+        offset = layout.radius_m + 0.3 * size[1]  # mostly outside the cable, a tab to one side
+        out.append(Block("p", np.array([segment.length_m / 2, segment.clip_side * offset, 0.0]), size / 2))
+    return out
 
 
 def make_layout(rng: np.random.Generator, config: SimConfig) -> HarnessLayout:
@@ -71,17 +96,30 @@ def make_layout(rng: np.random.Generator, config: SimConfig) -> HarnessLayout:
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(main_xy, axis=0), axis=1))])
     turn_m = math.pi * 2 * float(np.mean(np.linalg.norm(main_xy - main_xy.mean(axis=0), axis=1)))
     pitch = rng.uniform(-config.loop_pitch_max_m, config.loop_pitch_max_m)
-    main = np.column_stack([main_xy, pitch * s / max(turn_m, 1e-6)])
+    # not flat: the coil rises per turn and waves up and down, arching over whatever lies under it
+    waves = rng.uniform(1.5, 3.0) * s[-1] / max(turn_m, 1e-6)
+    wave = rng.uniform(0.0, config.loop_wave_max_m) * np.sin(2 * math.pi * waves * s / s[-1] + rng.uniform(0, 2 * math.pi))
+    z = pitch * s / max(turn_m, 1e-6) + wave
+    # the plan shrinks a little so that the main line keeps its length with the rises and waves
+    plan_scale = 1.0
+    for _ in range(3):
+        length = np.linalg.norm(np.diff(np.column_stack([main_xy * plan_scale, z]), axis=0), axis=1).sum()
+        plan_scale *= kind.length_m / length
+    main = np.column_stack([main_xy * plan_scale, z])
     lines, starts = [main], []
     for branch_xy in shape.lines_xy[1:]:
         i = int(np.argmin(np.linalg.norm(main_xy - branch_xy[0], axis=1)))
-        branch = np.column_stack([branch_xy, np.full(len(branch_xy), main[i, 2])])
+        branch = np.column_stack([main[i, :2] + (branch_xy - branch_xy[0]), np.full(len(branch_xy), main[i, 2])])
         branch[0] = main[i]  # the branch starts exactly on its junction point
         lines.append(branch)
         starts.append(i)
     centre = np.concatenate(lines).mean(axis=0)
+    # clips on the main line, away from its ends and junctions
+    free = [i for i in range(2, len(main) - 3) if all(abs(i - j) > 1 for j in starts)]
+    chosen = rng.choice(free, size=min(config.clips_per_harness, len(free)), replace=False) if free else []
+    clips = tuple((int(i), float(rng.choice([-1.0, 1.0]))) for i in sorted(chosen))
     return HarnessLayout(tuple(line - centre for line in lines), tuple(starts), shape.connectors,
-                         shape.radius_m)
+                         shape.radius_m, clips, config.clip_size_m)
 
 
 def segment_tree(layout: HarnessLayout) -> list[Segment]:
@@ -116,11 +154,15 @@ def segment_tree(layout: HarnessLayout) -> list[Segment]:
     root = min(max(root, 0), len(main) - 2)
     segments: list[Segment] = []
 
+    clip_at = dict(layout.clips)
+
     def add(u, v, parent, at_end, parent_frame):
         direction = nodes[v] - nodes[u]
         direction = direction / max(np.linalg.norm(direction), 1e-12)
         frame = _root_frame(direction) if parent_frame is None else _transport(parent_frame, direction)
-        segments.append(Segment(len(segments), parent, nodes[u], nodes[v], at_end, leaf_connector.get(v), frame))
+        side = clip_at.get(u, 0.0) if u < len(main) and v < len(main) else 0.0
+        segments.append(Segment(len(segments), parent, nodes[u], nodes[v], at_end, leaf_connector.get(v), frame,
+                                side))
 
     first = root + 1
     add(root, first, -1, False, None)

@@ -17,7 +17,7 @@ import numpy as np
 
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim.config import SimConfig
-from hal.sim.harness import HarnessLayout, Segment, segment_tree
+from hal.sim.harness import HarnessLayout, Segment, blocks, segment_tree
 
 GRIPPER_GROUP = 3
 _ALL_BITS = 0x7FFFFFFF
@@ -43,6 +43,7 @@ class HarnessIndex:
     bodies: np.ndarray  # body id per segment
     cable_geoms: np.ndarray  # capsule geom id per segment
     connector_geoms: np.ndarray
+    clip_geoms: np.ndarray
     welds: np.ndarray  # weld equality id per segment (gripper -> segment)
     qpos_adr: int  # the root's free joint
     dof_adr: int
@@ -77,18 +78,20 @@ def build_scene(config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGe
     for k, (placement, segments) in enumerate(zip(placements, names)):
         bodies = np.array([model.body(f"h{k}s{s.index}").id for s in segments])
         cable = np.array([model.geom(f"h{k}s{s.index}c").id for s in segments])
-        connectors = np.array([model.geom(f"h{k}s{s.index}k").id for s in segments if s.connector is not None])
+        connectors = np.array([model.geom(f"h{k}s{s.index}k").id for s in segments if s.connector is not None], int)
+        clips = np.array([model.geom(f"h{k}s{s.index}p").id for s in segments if s.clip_side], int)
         welds = np.array([model.equality(f"h{k}s{s.index}w").id for s in segments])
         joint = model.body_jntadr[bodies[0]]
         tree_dofs = model.body_dofnum[bodies].sum()
         mass = float(model.body_mass[bodies].sum())
         harnesses.append(HarnessIndex(first_harness_id + k, placement.layout, segments, bodies, cable, connectors,
-                                      welds, int(model.jnt_qposadr[joint]), int(model.jnt_dofadr[joint]),
+                                      clips, welds, int(model.jnt_qposadr[joint]), int(model.jnt_dofadr[joint]),
                                       int(tree_dofs), mass))
     geom_harness = np.full(model.ngeom, -1, np.int32)
     for k, h in enumerate(harnesses):
         geom_harness[h.cable_geoms] = k
         geom_harness[h.connector_geoms] = k
+        geom_harness[h.clip_geoms] = k
     gripper_body = model.body("gripper").id
     return Scene(model, harnesses, gripper_body, int(model.body_mocapid[gripper_body]), geom_harness)
 
@@ -183,13 +186,11 @@ def _harness(spec: mujoco.MjSpec, config: SimConfig, k: int, placement: Placemen
                               pos=[length / 2, 0, 0], quat=_Z_TO_X, mass=config.cable_mass_per_m_kg * length,
                               rgba=[0.85, 0.55, 0.2, 1])
         _contact(cable, config, contype, conaffinity)
-        if s.connector is not None:
-            along, across, high = s.connector.size_m
-            # the cable runs a little way into its connector
-            block = body.add_geom(name=f"h{k}s{s.index}k", type=mujoco.mjtGeom.mjGEOM_BOX,
-                                  size=[along / 2, across / 2, high / 2], pos=[length + 0.2 * along, 0, 0],
-                                  mass=config.connector_mass_kg, rgba=[0.9, 0.9, 0.9, 1])
-            _contact(block, config, contype, conaffinity)
+        for block in blocks(s, layout):
+            mass = config.connector_mass_kg if block.name == "k" else config.clip_mass_kg
+            geom = body.add_geom(name=f"h{k}s{s.index}{block.name}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                                 size=block.half_size, pos=block.pos, mass=mass, rgba=[0.9, 0.9, 0.9, 1])
+            _contact(geom, config, contype, conaffinity)
         spec.add_equality(name=f"h{k}s{s.index}w", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
                           name1="gripper", name2=f"h{k}s{s.index}", active=False)
     return segments

@@ -20,7 +20,7 @@ from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim.config import SimConfig
 from hal.sim.drop import pack
 from hal.sim.harness import make_layout
-from hal.sim.scene import HarnessIndex, Scene, build_scene
+from hal.sim.scene import HarnessIndex, Placement, Scene, build_scene
 from hal.types import TcpPose
 
 _EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
@@ -102,9 +102,12 @@ class SimWorld:
     def reload(self, n_objects: int) -> None:
         """A fresh bin of `n_objects` harnesses, dropped and settled; the gripper lets go of anything."""
         layouts = [make_layout(self._rng, self.config) for _ in range(int(n_objects))]
-        placements = pack(self._rng, layouts, self.config, self.bin_geometry)
+        self.load(pack(self._rng, layouts, self.config, self.bin_geometry))
+
+    def load(self, placements: list[Placement], settle: bool = True) -> None:
+        """A bin holding exactly these harnesses where they are placed (hand-built scenes in tests)."""
         self.scene = build_scene(self.config, self.bin_geometry, self.gripper, placements, self.next_harness_id)
-        self.next_harness_id += len(layouts)
+        self.next_harness_id += len(placements)
         self.model = self.scene.model
         time_s = self.data.time if self.data is not None else 0.0
         self.data = mujoco.MjData(self.model)
@@ -113,7 +116,8 @@ class SimWorld:
         self.parked = set()
         self.load_n = np.zeros(3)
         self.set_gripper_pose(self.tcp)
-        self.settle_time_s = self.settle()
+        mujoco.mj_forward(self.model, self.data)
+        self.settle_time_s = self.settle() if settle else 0.0
 
     def settle(self) -> float:
         """Let the bin come to rest (speculative contacts on if configured); returns the simulated time taken.
@@ -189,8 +193,14 @@ class SimWorld:
         return float(lengths[~inside].sum() / lengths.sum())
 
     def outside_bin(self) -> list[int]:
-        """Indices of harnesses not parked but mostly out of the bin."""
-        return [i for i in self.in_bin_indices() if self.share_outside_bin(i) > self.config.out_of_bin_share]
+        """Indices of harnesses out of the bin: a held one mostly out, any other one partly out (dragged)."""
+        held = set(self.held_indices())
+        out = []
+        for i in self.in_bin_indices():
+            share = self.share_outside_bin(i)
+            if share > (self.config.out_of_bin_share if i in held else self.config.dragged_share):
+                out.append(i)
+        return out
 
     def park(self, index: int) -> None:
         """Take a harness out to the output bin: its rest shape laid on the table far from the cell."""
@@ -327,7 +337,15 @@ class SimWorld:
             listener(kind)
 
     def deliver(self) -> None:
-        """The place motion is over: whatever lies mostly out of the bin went to the output bin."""
+        """The place motion is over: carry on into the output bin, then whatever is out of the bin went there
+        (the held harness, and any it drags along) and is parked.
+
+        The cell's place pose is only just outside the bin, where a harness still hooked on another can
+        hang back over the rim; the carry (`output_carry_m` further out at place speed, outside the cell's
+        clock, as far as the robot's real output bin) settles which it is.
+        """
+        if self.held_welds:
+            self._carry_out()
         delivered = self.outside_bin()
         held = set(self.held_indices())
         if held & set(delivered):
@@ -340,6 +358,21 @@ class SimWorld:
             self.attempt.placed_ids = ids
             if self.attempt.disposition == "pending":
                 self.attempt.disposition = "placed"
+
+    def _carry_out(self) -> None:
+        c, d, b = self.config, self.data, self.bin_geometry
+        start = self.tcp
+        away = np.array([start.x_m - b.center_x_m, start.y_m - b.center_y_m])
+        away = away / max(np.linalg.norm(away), 1e-9)
+        t0, steps = d.time, max(1, int(round(c.output_carry_s / c.timestep_s)))
+        for i in range(1, steps + 1):
+            s = c.output_carry_m * 0.5 * (1 - math.cos(math.pi * i / steps))  # smooth start and stop
+            self.set_gripper_pose(TcpPose(start.x_m + s * away[0], start.y_m + s * away[1], start.z_m, start.yaw_rad))
+            mujoco.mj_step(self.model, d)
+            self._update_load()
+        d.time = t0
+        self.set_gripper_pose(start)
+        self._check_finite()
 
     # ------------------------------------------------------------------ snapshots
 

@@ -1,0 +1,210 @@
+"""The paper's data collection (Table I) on the physics-simulated cell, at small scale.
+
+    .venv/bin/python benchmarks/sim_actions.py [--objects 6 10 12 18] [--trials 2] [--seed 0]
+        [--actions dl h hs f fs tf tfs] [--kind training] [--set key=value ...] [--no-rtf]
+
+For every object count and trial: a fresh settled pile, one depth capture, the best FGE grasp (the next
+one where the fingers close on nothing), approach, descend and close once, then a saved physics state;
+every action of Table I starts from that same state (same pile, same grasp): lift, helix, spin, a 0.5 s
+hold, place. A success is a place that delivered exactly one harness (the referee's count). Prints each
+action's success rate beside Table I (of 80 real attempts), then the real-time factor of a `tfs`
+action at 10 and 20 objects and the settle and capture times. `--set` overrides SimConfig fields.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+import typing
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from hal import primitives  # noqa: E402
+from hal.geometry import BinGeometry, GripperGeometry  # noqa: E402
+from hal.sim import SimBackend, SimConfig, build_sim_backend  # noqa: E402
+from hal.types import Motion, MotionState, TcpPose  # noqa: E402
+from policy.actions import ACTIONS, action_by_name, nominal_phase_durations_s  # noqa: E402
+from policy.baselines import detect_grasps_in  # noqa: E402
+from policy.fge import FgeParams  # noqa: E402
+from policy.observation import CameraModel  # noqa: E402
+from policy.plan import NoGraspFound  # noqa: E402
+
+CAMERA = CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0))
+BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
+HAND = GripperGeometry()
+PICK = primitives.PickGeometry()
+HELIX = primitives.HelixParams()
+HOLD_S = 0.5  # the force check's still window
+MAX_GRASP_TRIES = 4
+
+
+def workspace() -> tuple[float, float, float, float]:
+    m = PICK.wall_margin_m
+    return (BIN.center_x_m - BIN.size_x_m / 2 + m, BIN.center_x_m + BIN.size_x_m / 2 - m,
+            BIN.center_y_m - BIN.size_y_m / 2 + m, BIN.center_y_m + BIN.size_y_m / 2 - m)
+
+
+def run_motion(backend: SimBackend, motion: Motion, step_s: float = 0.05) -> None:
+    backend.arm.start_motion(motion)
+    while backend.arm.poll_motion().state is MotionState.RUNNING:
+        backend.clock.sleep(step_s)
+
+
+def grasp_pile(backend: SimBackend, skipped: list | None = None) -> TcpPose | None:
+    """Capture, then approach, descend and close on FGE grasps best first until the fingers hold exactly one
+    harness. Grasps that close on nothing or on two harnesses at once are tried no further (no action can
+    make those a single pick) and noted in `skipped`."""
+    frame = backend.camera.capture(3.0)
+    try:
+        grasps = detect_grasps_in(frame, FgeParams(), workspace())
+    except NoGraspFound:
+        return None
+    start = backend.snapshot()
+    for g in grasps[:MAX_GRASP_TRIES]:
+        backend.restore(start)
+        pose = TcpPose(g.x_m, g.y_m, g.z_m, g.yaw_rad)
+        run_motion(backend, primitives.approach(backend.arm.tcp_pose(), pose, PICK))
+        run_motion(backend, primitives.descend(pose))
+        backend.gripper.close()
+        while backend.gripper.is_moving():
+            backend.clock.sleep(0.05)
+        held = len(backend.world.held_ids())
+        if held == 1:
+            return pose
+        if skipped is not None:
+            skipped.append("empty" if held == 0 else "double")
+    return None
+
+
+def run_action(backend: SimBackend, grasp: TcpPose, name: str) -> dict:
+    action = action_by_name(name)
+    lift_s, helix_s, spin_s = nominal_phase_durations_s(action)
+    wall, sim = time.perf_counter(), backend.clock.now()
+    run_motion(backend, primitives.lift(grasp, HELIX, lift_s))
+    if action.has_helix:
+        run_motion(backend, primitives.helix_motion(backend.arm.tcp_pose(), HELIX, action, helix_s))
+    if action.has_spin:
+        run_motion(backend, primitives.spin_motion(backend.arm.tcp_pose(), action, spin_s))
+    action_wall, action_sim = time.perf_counter() - wall, backend.clock.now() - sim
+    backend.clock.sleep(HOLD_S)
+    hold_n = float(backend.wrist.read(0.2).force_magnitude_n)
+    run_motion(backend, primitives.place(backend.arm.tcp_pose(), PICK))
+    backend.gripper.open()
+    record = backend.referee.last_attempt()
+    placed = backend.referee.last_placed_count()
+    return {"action": name, "success": placed == 1 and record.outcome == "single", "placed": placed,
+            "outcome": record.outcome, "hold_n": hold_n, "peak_n": record.peak_pull_n,
+            "action_sim_s": action_sim, "action_wall_s": action_wall}
+
+
+def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool) -> dict:
+    results = {n: {a: [] for a in actions} for n in counts}
+    skipped: list[str] = []
+    for n in counts:
+        for trial in range(trials):
+            pile_seed = seed * 100_003 + n * 1009 + trial
+            backend = build_sim_backend(config, CAMERA, BIN, HAND, n, pile_seed)
+            backend.connect()
+            backend.wrist.set_bias()
+            grasp = grasp_pile(backend, skipped)
+            if grasp is None:
+                print(f"  {n} objects, trial {trial}: no grasp held one harness, skipped", flush=True)
+                continue
+            saved = backend.snapshot()
+            line = []
+            for name in actions:
+                backend.restore(saved)
+                outcome = run_action(backend, grasp, name)
+                results[n][name].append(outcome)
+                line.append(f"{name}:{'ok' if outcome['success'] else outcome['outcome'] + str(outcome['placed'])}"
+                            f"({outcome['peak_n']:.1f}N)")
+            if verbose:
+                print(f"  {n} objects, trial {trial}: " + " ".join(line), flush=True)
+    print(f"grasps passed over: {skipped.count('empty')} closed on nothing, {skipped.count('double')} on two "
+          "harnesses at once")
+    return results
+
+
+def format_table(results: dict, actions) -> str:
+    header = f"{'objects':>8} " + " ".join(f"{a:>6}" for a in actions) + "  trials"
+    lines = [header]
+    totals = {a: [0, 0] for a in actions}
+    for n, per_action in results.items():
+        cells, trials = [], 0
+        for a in actions:
+            outcomes = per_action[a]
+            wins = sum(o["success"] for o in outcomes)
+            totals[a][0] += wins
+            totals[a][1] += len(outcomes)
+            trials = max(trials, len(outcomes))
+            cells.append(f"{wins:>3}/{len(outcomes):<2}")
+        lines.append(f"{n:>8} " + " ".join(cells) + f"  {trials}")
+    lines.append(f"{'all':>8} " + " ".join(f"{100 * w / max(t, 1):5.0f}%" for w, t in totals.values()))
+    paper = {a.name: a.paper_successes_of_80 for a in ACTIONS}
+    lines.append(f"{'paper':>8} " + " ".join(f"{100 * paper[a] / 80:5.0f}%" for a in actions) + "  (of 80, Table I)")
+    return "\n".join(lines)
+
+
+def real_time_factor(config: SimConfig, n_objects: int, seed: int) -> str:
+    """Wall and simulated time of the bin's settling, one capture and one `tfs` action."""
+    wall = time.perf_counter()
+    backend = build_sim_backend(config, CAMERA, BIN, HAND, n_objects, seed)
+    settle_wall = time.perf_counter() - wall
+    backend.connect()
+    backend.wrist.set_bias()
+    wall = time.perf_counter()
+    backend.camera.render_clean()
+    capture_wall = time.perf_counter() - wall
+    grasp = grasp_pile(backend)
+    if grasp is None:
+        return f"{n_objects} objects: no grasp held"
+    outcome = run_action(backend, grasp, "tfs")
+    return (f"{n_objects} objects: settle {backend.world.settle_time_s:.2f} s sim in {settle_wall:.2f} s wall "
+            f"(with build); ray-cast depth {capture_wall * 1000:.0f} ms; tfs action {outcome['action_sim_s']:.1f} s "
+            f"sim in {outcome['action_wall_s']:.1f} s wall: real-time factor "
+            f"{outcome['action_sim_s'] / outcome['action_wall_s']:.2f}")
+
+
+def parse_overrides(pairs: list[str]) -> dict:
+    hints = typing.get_type_hints(SimConfig)
+    changes = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        if key not in hints:
+            raise SystemExit(f"--set {pair}: SimConfig has no field {key!r}")
+        hint = hints[key]
+        if hint is bool:
+            changes[key] = value.lower() in ("1", "true", "yes")
+        elif typing.get_origin(hint) is tuple:
+            changes[key] = tuple(float(v) for v in value.split(","))
+        else:
+            changes[key] = hint(value)
+    return changes
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", type=int, nargs="+", default=[6, 10, 12, 18])
+    parser.add_argument("--trials", type=int, default=2, help="piles per object count")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--actions", nargs="+", default=[a.name for a in ACTIONS])
+    parser.add_argument("--kind", default="training", help="harness kind: training, short, long")
+    parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="SimConfig overrides")
+    parser.add_argument("--no-rtf", action="store_true", help="skip the real-time factor runs")
+    parser.add_argument("--quiet", action="store_true", help="no per-trial lines")
+    args = parser.parse_args(argv)
+    config = dataclasses.replace(SimConfig(harness_kind=args.kind), **parse_overrides(args.set))
+    started = time.perf_counter()
+    results = collect(config, args.objects, args.trials, args.seed, args.actions, not args.quiet)
+    print(format_table(results, args.actions))
+    if not args.no_rtf:
+        for n in (10, 20):
+            print(real_time_factor(config, n, args.seed + 7))
+    print(f"({time.perf_counter() - started:.0f} s wall, one core)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,150 @@
+"""The simulated bin: harness trees, determinism for a seed, bit-identical replays, config checks."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from hal.geometry import BinGeometry, GripperGeometry
+from hal.sim import HARNESS_KINDS, SimConfig, build_sim_backend
+from hal.sim.harness import make_layout, segment_tree
+from hal.types import Motion, MotionState, TcpPose
+from policy.observation import CameraModel
+
+CAMERA = CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0))
+BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
+HAND = GripperGeometry()
+
+
+def make(n_objects=4, seed=0, **config):
+    return build_sim_backend(SimConfig(**config), CAMERA, BIN, HAND, n_objects, seed)
+
+
+def run(backend, motion, step_s=0.05):
+    backend.arm.start_motion(motion)
+    while backend.arm.poll_motion().state is MotionState.RUNNING:
+        backend.clock.sleep(step_s)
+
+
+# ---------------------------------------------------------------- harness shapes
+
+
+@pytest.mark.parametrize("kind", sorted(HARNESS_KINDS))
+def test_harness_kinds_have_their_length_branches_and_connectors(kind):
+    config = SimConfig(harness_kind=kind)
+    for seed in range(5):
+        layout = make_layout(np.random.default_rng(seed), config)
+        main = layout.lines[0]
+        main_length = np.linalg.norm(np.diff(main, axis=0), axis=1).sum()
+        assert main_length == pytest.approx(HARNESS_KINDS[kind].length_m, rel=0.03)
+        assert HARNESS_KINDS[kind].branches_min <= len(layout.lines) - 1 <= HARNESS_KINDS[kind].branches_max
+        assert len(layout.connectors) == len(layout.lines) + 1  # both main ends and every branch end
+        assert 2 * config.cable_radius_min_m <= 2 * layout.radius_m <= 2 * config.cable_radius_max_m
+
+
+def test_segment_tree_is_connected_parents_first_with_a_connector_on_every_end():
+    layout = make_layout(np.random.default_rng(3), SimConfig())
+    segments = segment_tree(layout)
+    n_points = sum(len(line) for line in layout.lines) - len(layout.branch_starts)
+    assert len(segments) == n_points - 1  # a tree over all the points
+    for s in segments[1:]:
+        parent = segments[s.parent]
+        assert s.parent < s.index
+        np.testing.assert_allclose(s.start, parent.end if s.at_parent_end else parent.start)
+        np.testing.assert_allclose(s.frame[:, 0], (s.end - s.start) / s.length_m, atol=1e-9)
+    assert sum(s.connector is not None for s in segments) == len(layout.connectors)
+    assert all(0.02 < s.length_m < 0.06 for s in segments)
+
+
+def test_model_gives_each_harness_its_own_contact_bit():
+    backend = make(3)
+    model = backend.world.model
+    for h in backend.world.harnesses:
+        types = set(model.geom_contype[h.cable_geoms])
+        assert len(types) == 1
+        bit = types.pop()
+        assert all(model.geom_conaffinity[h.cable_geoms] & bit == 0)  # not itself
+        assert all(model.geom_conaffinity[h.cable_geoms] & 1)  # the bin
+    bits = [model.geom_contype[h.cable_geoms[0]] for h in backend.world.harnesses]
+    assert len(set(bits)) == len(bits)
+
+
+# ---------------------------------------------------------------- determinism
+
+
+def test_a_settled_bin_is_inside_the_walls_at_rest_and_deterministic_for_a_seed():
+    a, b, c = make(5, seed=1), make(5, seed=1), make(5, seed=2)
+    np.testing.assert_array_equal(a.world.data.qpos, b.world.data.qpos)
+    assert not np.array_equal(a.world.data.qpos[:7], c.world.data.qpos[:7])
+    depth_a, ids_a = a.camera.render_clean()
+    depth_b, ids_b = b.camera.render_clean()
+    np.testing.assert_array_equal(depth_a, depth_b)
+    np.testing.assert_array_equal(ids_a, ids_b)
+    np.testing.assert_array_equal(a.camera.capture(3.0).depth_m, b.camera.capture(3.0).depth_m)
+    world = a.world
+    assert world.max_speed_m_s() < SimConfig().settle_speed_m_s
+    for i in range(len(world.harnesses)):
+        starts, ends = world.segment_ends(i)
+        points = np.vstack([starts, ends])
+        assert world.share_outside_bin(i) == 0.0
+        assert points[:, 2].min() > -0.002  # nothing sank through the floor
+
+
+def test_snapshot_replays_are_bit_identical():
+    backend = make(4, seed=5)
+    world = backend.world
+    top = max(range(len(world.harnesses)), key=lambda i: world.segment_ends(i)[0][:, 2].max())
+    starts, _ = world.segment_ends(top)
+    p = starts[int(np.argmax(starts[:, 2]))]
+    saved = backend.snapshot()
+
+    def lift():
+        run(backend, Motion("approach", (TcpPose(p[0], p[1], p[2], 0.3),), 1.0))
+        run(backend, Motion("lift", (TcpPose(p[0], p[1], 0.2, 0.3),), 1.0))
+        return world.data.qpos.copy(), backend.wrist.read(0.1).force_n, backend.clock.now()
+
+    first = lift()
+    backend.restore(saved)
+    second = lift()
+    np.testing.assert_array_equal(first[0], second[0])
+    np.testing.assert_array_equal(first[1], second[1])
+    assert first[2] == second[2]
+
+
+def test_physics_clock_is_physics_time_and_splits_like_one_sleep():
+    a, b = make(2, seed=4), make(2, seed=4)
+    for backend in (a, b):
+        backend.arm.start_motion(Motion("approach", (TcpPose(0.5, 0.1, 0.2, 0.0),), 1.0))
+    a.clock.sleep(0.6)
+    for _ in range(12):
+        b.clock.sleep(0.05)
+    assert a.clock.now() == pytest.approx(b.clock.now())
+    assert abs(a.world.data.time - a.clock.now()) <= a.world.model.opt.timestep / 2 + 1e-12
+    np.testing.assert_array_equal(a.world.data.mocap_pos, b.world.data.mocap_pos)
+
+
+# ---------------------------------------------------------------- config
+
+
+def test_config_names_a_bad_value():
+    with pytest.raises(ValueError, match="backend.sim.harness_kind"):
+        SimConfig(harness_kind="huge")
+    with pytest.raises(ValueError, match="contact_timeconst_s"):
+        SimConfig(timestep_s=0.01, contact_timeconst_s=0.008)
+    with pytest.raises(ValueError, match="trajectory_source"):
+        SimConfig(trajectory_source="teleport")
+    config = SimConfig(reach_min_m=[0.0, -0.5, 0.0])  # TOML arrays arrive as lists
+    assert config.reach_min_m == (0.0, -0.5, 0.0)
+    assert dataclasses.replace(config, harness_kind="long").kind.length_m == 1.15
+
+
+def test_solver_settings_are_the_ones_that_hold_up_in_big_piles():
+    model = make(1).world.model
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_DISCRETE
+    assert model.opt.solver == mujoco.mjtSolver.mjSOL_CG
+    assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP
+    assert model.opt.timestep == pytest.approx(0.004)
