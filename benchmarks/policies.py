@@ -1,14 +1,19 @@
 """The paper's Table V on the fake cell: baselines and the learned policies, consecutive picking.
 
     .venv/bin/python benchmarks/policies.py --im RUN/im.pt --fm RUN/fm.pt [--sup PLAIN/model.pt]
-        [--objects 10 15] [--seeds 5] [--p-thld 0.5 [0.8 ...]] [--threads 1] [--out table.md]
+        [--objects 10 15] [--seeds 5] [--p-thld 0.5 ...] [--tune 0.5 0.6 0.7 0.8 0.9]
+        [--tune-seeds 10] [--threads 1] [--out table.md]
 
 Rows DL, RAND, TFS (best FGE grasp; direct lift / random action / tfs), IM and FM (the initial
-and final active-learning models), FM-R (FM with recovery) and, given --sup, SUP (a plainly
-supervised model) with its recovery variant; learned rows once per --p-thld. Cells: success
-rate % (single picks / placing attempts, with the counts), PPH, average action complexity,
-pooled over seeds 0..N-1 (the data collection used other bins, seeds from 100000). Planning
-time is measured and added to the fake cell's clock, so it counts against PPH.
+and final active-learning models), FM-R (FM with recovery) and, given --sup, SUP and SUP-R (a
+plainly supervised model), once per --p-thld. Cells: success rate % (single picks / placing
+attempts, with the counts), PPH, average action complexity, pooled over seeds 0..N-1 (the
+data collection used other bins, seeds from 100000). Planning time is measured and added to
+the fake cell's clock, so it counts against PPH.
+
+--tune: for each model, sweep these Module III thresholds on other bins (seeds 1000.., same
+bin sizes), print the sweep, and add rows at the threshold with the highest success rate x PPH
+(both matter: PPH alone would take any threshold that trades picks for speed).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from cell.config import CellConfig  # noqa: E402
 from cell.experiment import configure, pooled, run_task  # noqa: E402
 from cell.factory import make_asp_policy  # noqa: E402
 
@@ -32,31 +38,44 @@ PAPER = {  # Table V, consecutive picking, 10 and 15 objects: (success %, PPH, a
     "FM": {10: (88.0, 140, 2.8), 15: (86.0, 143, 2.3)},
     "FM-R": {10: (89.8, 142, 2.8), 15: (84.4, 123, 2.9)},
 }
+TUNE_FIRST_SEED = 1000
 
 
-def rows_to_run(args) -> list[tuple[str, str, str | None, bool, float | None]]:
-    """(label, policy name, model path, recovery, p_thld)"""
-    rows = [("DL", "dl", None, False, None), ("RAND", "rand", None, False, None), ("TFS", "tfs", None, False, None)]
-    for p in args.p_thld:
-        suffix = "" if len(args.p_thld) == 1 else f" p{p:g}"
-        if args.im:
-            rows.append((f"IM{suffix}", "asp", args.im, False, p))
-        if args.fm:
-            rows += [(f"FM{suffix}", "asp", args.fm, False, p), (f"FM-R{suffix}", "asp", args.fm, True, p)]
-        if args.sup:
-            rows += [(f"SUP{suffix}", "asp", args.sup, False, p), (f"SUP-R{suffix}", "asp", args.sup, True, p)]
-    return rows
+def run_row(policy: str, model: str | None, recovery: bool, p_thld: float | None, objects: int,
+            seeds: range) -> dict:
+    return pooled(run_summaries(policy, model, recovery, p_thld, objects, seeds))
 
 
-def run_row(policy: str, model: str | None, recovery: bool, p_thld: float | None, objects: int, seeds: int) -> dict:
-    config = configure(policy=policy, objects=objects, recovery=recovery)
-    prebuilt = None
+def run_summaries(policy: str, model: str | None, recovery: bool, p_thld: float | None, objects: int,
+                  seeds: range) -> list[dict]:
+    base = CellConfig()
     if model:
-        config = dataclasses.replace(config, policy=dataclasses.replace(config.policy, model_path=model,
-                                                                        p_thld=p_thld, device="cpu")).validate()
-        prebuilt = make_asp_policy(config)  # load once, reuse for every seed (it keeps no state)
-    summaries = [run_task(config, seed, policy=prebuilt)[0].summary for seed in range(seeds)]
-    return pooled(summaries)
+        base = dataclasses.replace(base, policy=dataclasses.replace(base.policy, name=policy, model_path=model,
+                                                                    p_thld=p_thld, device="cpu"))
+    config = configure(base, policy=policy, objects=objects, recovery=recovery)
+    prebuilt = make_asp_policy(config) if model else None  # load once, reuse for every seed (it keeps no state)
+    return [run_task(config, seed, policy=prebuilt)[0].summary for seed in seeds]
+
+
+def cell(p: dict, show_complexity: bool) -> str:
+    avg = f"{p['avg_action_complexity']:.1f}" if show_complexity and p["avg_action_complexity"] is not None else "-"
+    return f"{100 * p['success_rate']:.1f} ({p['successes']}/{p['attempts']}) | {p['pph']:.0f} | {avg}"
+
+
+def tune(label: str, model: str, thresholds: list[float], objects: list[int], seeds: range, emit) -> float:
+    """The threshold with the highest success rate x PPH on the tuning bins (all bin sizes pooled)."""
+    best, best_value = thresholds[0], -1.0
+    for p_thld in thresholds:
+        per_size = [run_summaries("asp", model, False, p_thld, n, seeds) for n in objects]
+        results = [pooled(summaries) for summaries in per_size]
+        merged = pooled([s for summaries in per_size for s in summaries])
+        value = merged["success_rate"] * merged["pph"]
+        emit(f"| tune {label} p{p_thld:g} | " + " | ".join(cell(r, True) for r in results)
+             + f" | {100 * merged['success_rate']:.1f} % x {merged['pph']:.0f} = {value:.0f} |")
+        if value > best_value:
+            best, best_value = p_thld, value
+    emit(f"  -> {label}: p_thld {best:g}")
+    return best
 
 
 def main() -> None:
@@ -67,6 +86,8 @@ def main() -> None:
     parser.add_argument("--objects", type=int, nargs="+", default=[10, 15])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--p-thld", type=float, nargs="+", default=[0.5])
+    parser.add_argument("--tune", type=float, nargs="*", help="thresholds to sweep on the tuning bins")
+    parser.add_argument("--tune-seeds", type=int, default=10)
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads for planning")
     parser.add_argument("--out", help="also write the table (markdown) here")
     args = parser.parse_args()
@@ -74,27 +95,42 @@ def main() -> None:
     import torch
     torch.set_num_threads(args.threads)
     started = time.monotonic()
-    lines = ["| method | " + " | ".join(f"{n} obj: success % | PPH | avg A" for n in args.objects) + " |",
-             "|---|" + "---|---|---|" * len(args.objects)]
-    print(lines[0])
-    print(lines[1])
-    for label, policy, model, recovery, p_thld in rows_to_run(args):
-        cells = []
-        for objects in args.objects:
-            p = run_row(policy, model, recovery, p_thld, objects, args.seeds)
-            avg = "-" if policy in ("dl", "tfs") or p["avg_action_complexity"] is None \
-                else f"{p['avg_action_complexity']:.1f}"
-            cells.append(f"{100 * p['success_rate']:.1f} ({p['successes']}/{p['attempts']}) | {p['pph']:.0f} | {avg}")
-        line = f"| {label} | " + " | ".join(cells) + " |"
+    lines: list[str] = []
+
+    def emit(line: str) -> None:
         lines.append(line)
         print(line, flush=True)
-    footer = (f"\nfake backend, consecutive picking, seeds 0..{args.seeds - 1} pooled; "
-              f"{time.monotonic() - started:.0f} s wall.\npaper (real robot, Table V):\n"
-              + "\n".join(f"  {k}: " + ", ".join(f"{n} obj {s:.1f} % / {pph} PPH / A {a if a is not None else '-'}"
-                                                  for n, (s, pph, a) in v.items()) for k, v in PAPER.items()))
-    print(footer)
+
+    models = [(name, path) for name, path in (("IM", args.im), ("FM", args.fm), ("SUP", args.sup)) if path]
+    thresholds = {name: list(args.p_thld) for name, _ in models}
+    if args.tune:
+        emit(f"threshold sweep on tuning bins (seeds {TUNE_FIRST_SEED}..{TUNE_FIRST_SEED + args.tune_seeds - 1}):")
+        tuning_seeds = range(TUNE_FIRST_SEED, TUNE_FIRST_SEED + args.tune_seeds)
+        for name, path in models:
+            chosen = tune(name, path, args.tune, args.objects, tuning_seeds, emit)
+            if chosen not in thresholds[name]:
+                thresholds[name].append(chosen)
+        emit("")
+
+    emit("| method | " + " | ".join(f"{n} obj: success % | PPH | avg A" for n in args.objects) + " |")
+    emit("|---|" + "---|---|---|" * len(args.objects))
+    seeds = range(args.seeds)
+    for label, policy in (("DL", "dl"), ("RAND", "rand"), ("TFS", "tfs")):
+        emit(f"| {label} | " + " | ".join(cell(run_row(policy, None, False, None, n, seeds), policy == "rand")
+                                          for n in args.objects) + " |")
+    for name, path in models:
+        for p_thld in thresholds[name]:
+            for recovery in ((False, True) if name != "IM" else (False,)):
+                label = f"{name}{'-R' if recovery else ''} p{p_thld:g}"
+                emit(f"| {label} | " + " | ".join(cell(run_row("asp", path, recovery, p_thld, n, seeds), True)
+                                                  for n in args.objects) + " |")
+    emit(f"\nfake backend, consecutive picking, seeds 0..{args.seeds - 1} pooled; "
+         f"{time.monotonic() - started:.0f} s wall.\npaper (real robot, Table V):")
+    for k, v in PAPER.items():
+        emit(f"  {k}: " + ", ".join(f"{n} obj {s:.1f} % / {pph} PPH / A {a if a is not None else '-'}"
+                                    for n, (s, pph, a) in v.items()))
     if args.out:
-        Path(args.out).write_text("\n".join(lines) + "\n" + footer + "\n")
+        Path(args.out).write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

@@ -39,6 +39,8 @@ def add_learning_commands(commands) -> None:
     train.add_argument("--batch-size", type=int)
     train.add_argument("--lr", type=float, help="learning rate of the plain fit and the initial model")
     train.add_argument("--p-thld", type=float, help="Module III threshold used to judge logical samples")
+    train.add_argument("--seed-p-thld", type=float,
+                       help="threshold of the seed set's optimal action per clutter (default: --p-thld)")
     train.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     train.add_argument("--threads", type=int, help="CPU threads for torch (default: one per core)")
     train.add_argument("--imagenet-weights", help="resnet50: local torchvision ImageNet state dict (never downloaded)")
@@ -75,7 +77,8 @@ def _train(args, ok: int) -> int:
     changes = {"backbone": args.backbone, "device": args.device, "epochs": args.epochs,
                "fine_tune_epochs": args.fine_tune_epochs, "max_rounds": args.rounds, "transfer_ratio": args.ratio,
                "batch_size": args.batch_size, "learning_rate": args.lr, "p_thld": args.p_thld,
-               "imagenet_weights": args.imagenet_weights, "seed": args.seed, "threads": args.threads}
+               "imagenet_weights": args.imagenet_weights, "seed": args.seed, "threads": args.threads,
+               "seed_p_thld": args.seed_p_thld}
     config = TrainConfig(**{k: v for k, v in changes.items() if v is not None})
     if args.active_learning:
         from policy.active_learning import train_active_learning

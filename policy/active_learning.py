@@ -16,7 +16,9 @@ Seed set, "approximately optimal" made computable. The paper picked it by hand. 
 1. neighbourhood of a sample = its clutter: the object count before the attempt, in buckets
    1-3, 4-6, ..., 16-18, 19+ (a bin of 6, 10, 12 or 18 passes through several as it empties);
 2. the neighbourhood's optimal action a*(n) = Module III on the neighbourhood's success rate
-   per action ((successes + 1) / (attempts + 2)): the lowest complexity reaching p_thld, else tfs;
+   per action ((successes + 1) / (attempts + 2)): the lowest complexity reaching p_thld (or
+   `seed_p_thld` when set: a higher bar makes a*(n) and so the initial model more cautious),
+   else tfs;
 3. a sample is approximately optimal when its label agrees with a*(n) in the logical sense
    above: S = 1 with A(a) >= A(a*(n)), or S = 0 with A(a) < A(a*(n));
 4. actions balanced and the seed kept small: each action keeps at most
@@ -155,7 +157,8 @@ def train_active_learning(data_dir: str | Path, out_dir: str | Path, config: Tra
         progress(f"resuming active learning in round {round_index} ({len(train_rows)} training, "
                  f"{len(pool_rows)} pool)")
     else:
-        train_rows, seed_info = select_seed(labels_action, labels_success, data.objects, config.p_thld, config.seed)
+        seed_p_thld = config.p_thld if config.seed_p_thld is None else config.seed_p_thld
+        train_rows, seed_info = select_seed(labels_action, labels_success, data.objects, seed_p_thld, config.seed)
         chosen = set(train_rows)
         pool_rows = [i for i in range(len(data)) if i not in chosen]
         progress(f"seed set: {len(train_rows)} samples (optimal action per clutter bucket "

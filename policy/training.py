@@ -55,6 +55,8 @@ class TrainConfig:
     p_thld: float = DEFAULT_P_THLD
     # active learning (Algorithm 1)
     transfer_ratio: float = 0.4
+    # threshold defining the seed set's neighbourhood-optimal action a*(n); None: p_thld (see active_learning)
+    seed_p_thld: float | None = None
     max_rounds: int = 8  # fine-tuning rounds after the initial model
     round_patience: int = 2  # rounds without a better validation loss before active learning stops
 

@@ -109,3 +109,17 @@ def test_active_learning_resumes_where_it_stopped(collected, tmp_path):
     assert again["history"][0] == first["history"][0]  # IM was not trained again
     assert again["rounds"][0]["n_train"] == first["rounds"][0]["n_train"]
     assert len(again["rounds"]) <= 2 and all(h["round"] <= 1 for h in again["history"])
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[policy]\nname = 'asp'\n", "model_path"),
+    ("[policy]\np_thld = 1.5\n", "policy.p_thld"),
+    ("[policy]\ndevice = 'tpu'\n", "policy.device"),
+    ("[policy]\nbackbone = 'vgg'\n", "policy.backbone"),
+])
+def test_learned_policy_settings_are_checked(tmp_path, text, message):
+    from cell.config import ConfigError, load_config
+    path = tmp_path / "cell.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_config(path)
