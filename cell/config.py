@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from behaviors.force_check import ForceCheckParams
+from cell.safety import SafetyConfig
 from hal.fake.config import FakeConfig
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.nextage.model import NextageConfig
@@ -128,6 +129,7 @@ class CellConfig:
     helix: HelixParams = field(default_factory=HelixParams)
     pick: PickGeometry = field(default_factory=PickGeometry)
     force_check: ForceCheckParams = field(default_factory=ForceCheckParams)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     backend: BackendConfig = field(default_factory=BackendConfig)
     run: RunConfig = field(default_factory=RunConfig)
 

@@ -23,7 +23,8 @@ from cell.factory import make_backend, make_policy
 from cell.run_log import RunLog, read_attempts, read_log
 from cell.runner import CellRunner
 from hal.errors import Unreachable
-from hal.interfaces import Arm, DepthCamera
+from hal.interfaces import Arm, DepthCamera, ForceTorqueSensor
+from hal.types import Wrench
 from policy.observation import DepthFrame
 
 PHASES = ("capture", "plan", "approach", "descend", "close", "lift", "helix", "spin", "force check",
@@ -42,6 +43,7 @@ FAULTS: dict[str, str | None] = {
     "estop": "SafetyStop",
     "unreachable": "Unreachable",
     "device_bug": "RuntimeError",
+    "force_spike": "SafetyStop",  # the wrist reads far over the limit from then on (a collision, a snag)
 }
 _FAKE_FAULTS = {"camera_timeout", "nan_frame", "ft_silence", "empty_grasp", "motion_fault", "estop"}
 
@@ -75,6 +77,32 @@ class FaultyCamera(DepthCamera):
             depth[::7, ::5] = -1.0  # garbage a broken driver might hand over
             return dataclasses.replace(frame, depth_m=depth)
         return dataclasses.replace(frame, stamp_s=self.clock.now() - 60.0)  # stale
+
+
+class FaultyWrist(ForceTorqueSensor):
+    """Passes wrenches through until a force spike strikes; then reads 60 N for good."""
+
+    SPIKE_N = 60.0
+
+    def __init__(self, wrist: ForceTorqueSensor, state: FaultState):
+        self.wrist, self.state, self.spiking = wrist, state, False
+
+    def read(self, timeout_s: float) -> Wrench:
+        wrench = self.wrist.read(timeout_s)
+        if self.state.pending == "force_spike":
+            self.state.pending, self.state.struck, self.spiking = None, True, True
+        if self.spiking:
+            return dataclasses.replace(wrench, force_n=np.array([0.0, 0.0, self.SPIKE_N]))
+        return wrench
+
+    def set_bias(self) -> None:
+        self.wrist.set_bias()
+
+    def connect(self):
+        self.wrist.connect()
+
+    def disconnect(self):
+        self.wrist.disconnect()
 
 
 class CommandRecorder(Arm):
@@ -137,8 +165,8 @@ def run_cell_with_fault(fault: str, phase: str, seed: int = 3, objects: int = 6)
     state = FaultState()
     backend = make_backend(config, seed)
     _mark_when_fake_faults_strike(backend.faults, state)
-    backend.camera = FaultyCamera(backend.camera, state, backend.clock)
-    arm = backend.arm = CommandRecorder(backend.arm, state)
+    install_fault_wrappers(backend, state)
+    arm = backend.arm
     result = CellResult(fault, phase)
     with tempfile.TemporaryDirectory() as tmp:
         log = RunLog(Path(tmp) / "run")
@@ -153,6 +181,13 @@ def run_cell_with_fault(fault: str, phase: str, seed: int = 3, objects: int = 6)
         if result.reached:
             _judge(result, run, log, arm, state)
     return result
+
+
+def install_fault_wrappers(backend, state: FaultState) -> None:
+    """Camera, wrist and arm wrappers that strike on `state.pending`; the arm one records commands."""
+    backend.camera = FaultyCamera(backend.camera, state, backend.clock)
+    backend.wrist = FaultyWrist(backend.wrist, state)
+    backend.arm = CommandRecorder(backend.arm, state)
 
 
 def _arm(fault: str, faults, state: FaultState) -> None:

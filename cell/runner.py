@@ -20,6 +20,7 @@ from cell.display import LineView, LiveView
 from cell.metrics import TaskMetrics
 from cell.plan_image import save_plan_image
 from cell.run_log import RunLog
+from cell.safety import SafetySupervisor, workspace_fence
 from cell.tree import build_pick_tree
 from hal.errors import HalError
 from hal.interfaces import Backend, WallClock
@@ -57,7 +58,10 @@ class CellRunner:
         self.summary_json = summary_json
         self.seed = seed
         self.attempt_listeners = list(attempt_listeners)
-        self.tree = build_pick_tree(config, backend, policy)
+        self.safety = SafetySupervisor(backend.arm, backend.wrist,
+                                       workspace_fence(config.bin, config.pick, config.safety), config.safety,
+                                       watchdog_thread=isinstance(backend.clock, WallClock))
+        self.tree = build_pick_tree(config, backend, policy, arm=self.safety)
         self.bb = keys.client(self.tree, writes=keys.ATTEMPT_KEYS)
         # a resumed task carries on counting from the attempts its log already holds
         self.records: list[dict] = list(previous_records)
@@ -77,6 +81,7 @@ class CellRunner:
         restore = self._install_signal_handlers()
         try:
             self.backend.connect()
+            self.safety.connect_watchdog()
             self.backend.wrist.set_bias()  # gripper empty and still: this load is zero
             cell_start = clock.now()
             empty_in_a_row = 0
@@ -114,6 +119,7 @@ class CellRunner:
         finally:
             self.tree.stop(Status.INVALID)  # terminate() of whatever still runs stops its motion
             self._stop_arm()
+            self.safety.disconnect_watchdog()
             self.backend.disconnect()
             restore()
         if self._stop_signal and fault is None:

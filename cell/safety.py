@@ -102,21 +102,28 @@ class SafetySupervisor(Arm):
         self._stop_watchdog = threading.Event()
         self._want_watchdog = watchdog_thread and config.heartbeat_timeout_s > 0
 
-    # ---- lifecycle: the watchdog runs while connected
+    # ---- lifecycle: the watchdog runs while connected. The arm itself is connected by its
+    # backend; connect()/disconnect() here are for a supervisor used as the arm on its own.
 
     def connect(self) -> None:
         self.arm.connect()
+        self.connect_watchdog()
+
+    def disconnect(self) -> None:
+        self.disconnect_watchdog()
+        self.arm.disconnect()
+
+    def connect_watchdog(self) -> None:
         if self._want_watchdog and self._watchdog is None:
             self._stop_watchdog.clear()
             self._watchdog = threading.Thread(target=self._watch, name="heartbeat-watchdog", daemon=True)
             self._watchdog.start()
 
-    def disconnect(self) -> None:
+    def disconnect_watchdog(self) -> None:
         self._stop_watchdog.set()
         if self._watchdog is not None:
             self._watchdog.join(timeout=2.0)
             self._watchdog = None
-        self.arm.disconnect()
 
     # ---- Arm
 
@@ -124,6 +131,7 @@ class SafetySupervisor(Arm):
         self.heartbeat()
         if self.latched_reason:
             raise SafetyStop(self.name, f"{self.latched_reason}; an operator must reset it before anything moves")
+        self._check_force()  # a load over the limit while still (a collision, a stuck pull): nothing moves
         start = self.arm.tcp_pose()
         path = np.array([p.position for p in (start, *motion.waypoints)])
         outside = first_point_outside(path, self.fence, self.config.path_check_step_m)

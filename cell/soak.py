@@ -19,8 +19,8 @@ import numpy as np
 from cell.display import SilentView
 from cell.experiment import configure
 from cell.factory import make_backend, make_policy
-from cell.fault_matrix import (FAULTS, PHASES, CommandRecorder, FaultState, FaultyCamera, _arm,
-                               _mark_when_fake_faults_strike, on_phase_start)
+from cell.fault_matrix import (FAULTS, PHASES, FaultState, _arm, _mark_when_fake_faults_strike,
+                               install_fault_wrappers, on_phase_start)
 from cell.run_log import RunLog, read_attempts, read_log
 from cell.runner import CellRunner
 
@@ -36,8 +36,8 @@ def run_soak(picks: int = 1000, fault_rate: float = 0.05, seed: int = 0, objects
     backend = make_backend(config, seed)
     state = FaultState()
     _mark_when_fake_faults_strike(backend.faults, state)
-    backend.camera = FaultyCamera(backend.camera, state, backend.clock)
-    arm = backend.arm = CommandRecorder(backend.arm, state)
+    install_fault_wrappers(backend, state)
+    arm = backend.arm
     policy = make_policy(config, seed)
     rng = np.random.default_rng(seed)
     fault_names = list(FAULTS)

@@ -10,13 +10,19 @@ from behaviors.force_check import ForceCheck
 from behaviors.grasp import Approach, CloseGripper, Descend, OpenGripper
 from behaviors.perception import Capture, PlanPick
 from cell.config import CellConfig
-from hal.interfaces import Backend
+from hal.interfaces import Arm, Backend
 from policy.plan import Policy
 
 
-def build_pick_tree(config: CellConfig, backend: Backend, policy: Policy) -> py_trees.behaviour.Behaviour:
-    """One pick attempt as a sequence with memory; the runner ticks it again for the next attempt."""
-    arm, gripper, wrist, clock = backend.arm, backend.gripper, backend.wrist, backend.clock
+def build_pick_tree(config: CellConfig, backend: Backend, policy: Policy, arm: Arm | None = None
+                    ) -> py_trees.behaviour.Behaviour:
+    """One pick attempt as a sequence with memory; the runner ticks it again for the next attempt.
+
+    `arm` is what the behaviours command: the runner passes the safety supervisor wrapping
+    the backend's arm, so nothing reaches the hardware unchecked.
+    """
+    arm = arm or backend.arm
+    gripper, wrist, clock = backend.gripper, backend.wrist, backend.clock
     ft_timeout_s = config.force_check.read_timeout_s
     bin_center_xy_m = (config.bin.center_x_m, config.bin.center_y_m)
     grasp = py_trees.composites.Sequence("grasp", memory=True, children=[

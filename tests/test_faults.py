@@ -54,10 +54,11 @@ def test_camera_faults_stop_before_any_motion(fault, kind, word):
     assert result.summary["attempts"] == 0
 
 
-def test_force_torque_silence_stops_during_the_lift():
+def test_force_torque_silence_stops_before_the_first_motion():
+    # the safety supervisor reads the wrist before it lets a motion start: no force limit, no motion
     result, backend, stops = run_with("ft_silence", times=None)
-    assert_stopped(result, "DeviceTimeout", "wrist", "lift")
-    assert motion_kinds(backend)[-1] == "lift"  # the lift it was sampling in: nothing after
+    assert_stopped(result, "DeviceTimeout", "wrist", "approach")
+    assert motion_kinds(backend) == []
     assert stops, "the arm was not stopped"
 
 
