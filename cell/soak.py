@@ -81,6 +81,7 @@ def run_soak(picks: int = 1000, fault_rate: float = 0.05, seed: int = 0, objects
             # operator reset before the next run: nothing restarts by itself
             backend.faults.clear()
             backend.faults.reset_estop()
+            backend.wrist.spiking = False
             state.pending, state.struck = None, False
             if rss_after_100 is None and done >= 100:
                 rss_after_100 = resident_memory_bytes()
