@@ -41,11 +41,13 @@ class PlanPick(CellBehaviour):
     READS = (keys.FRAME,)
     WRITES = (keys.PLAN, keys.BIN_EMPTY)
 
-    def __init__(self, policy: Policy, clock: Clock, max_frame_age_s: float, name: str = "plan"):
+    def __init__(self, policy: Policy, clock: Clock, max_frame_age_s: float, name: str = "plan",
+                 last_motion_end_s=None):
         super().__init__(name)
         self.policy = policy
         self.clock = clock
         self.max_frame_age_s = max_frame_age_s
+        self.last_motion_end_s = last_motion_end_s  # () -> s: when the arm last stopped moving, if known
 
     def step(self) -> Status:
         frame = self.bb.get(keys.FRAME)
@@ -53,6 +55,9 @@ class PlanPick(CellBehaviour):
         if age_s > self.max_frame_age_s:
             self.raise_fault("StaleFrame", f"depth frame is {age_s:.2f} s old (limit {self.max_frame_age_s} s): "
                                            "the scene may have moved since; capture again")
+        if self.last_motion_end_s is not None and frame.stamp_s < self.last_motion_end_s():
+            self.raise_fault("StaleFrame", f"depth frame {frame.sequence} was taken before the last motion ended: "
+                                           "the bin has changed since; capture again")
         started = time.monotonic()
         try:
             plan = self.policy.plan(frame)

@@ -60,7 +60,7 @@ class CellRunner:
         self.attempt_listeners = list(attempt_listeners)
         self.safety = SafetySupervisor(backend.arm, backend.wrist,
                                        workspace_fence(config.bin, config.pick, config.safety), config.safety,
-                                       watchdog_thread=isinstance(backend.clock, WallClock))
+                                       watchdog_thread=isinstance(backend.clock, WallClock), clock=backend.clock)
         self.tree = build_pick_tree(config, backend, policy, arm=self.safety)
         self.bb = keys.client(self.tree, writes=keys.ATTEMPT_KEYS)
         # a resumed task carries on counting from the attempts its log already holds

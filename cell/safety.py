@@ -89,8 +89,10 @@ class SafetySupervisor(Arm):
     name = "safety"
 
     def __init__(self, arm: Arm, wrist: ForceTorqueSensor, fence: tuple[Box, ...], config: SafetyConfig,
-                 watchdog_thread: bool = False):
+                 watchdog_thread: bool = False, clock=None):
         self.arm = arm
+        self.clock = clock
+        self.last_motion_end_s = float("-inf")  # on `clock`: a frame older than this shows a scene since moved
         self.wrist = wrist
         self.fence = fence
         self.config = config
@@ -148,7 +150,9 @@ class SafetySupervisor(Arm):
         if self.latched_reason:
             raise SafetyStop(self.name, self.latched_reason)
         progress = self.arm.poll_motion()
-        self._moving = progress.state is MotionState.RUNNING
+        was_moving, self._moving = self._moving, progress.state is MotionState.RUNNING
+        if was_moving and not self._moving and self.clock is not None:
+            self.last_motion_end_s = self.clock.now()
         if self._moving:
             self._check_force()
         return progress

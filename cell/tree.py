@@ -10,6 +10,7 @@ from behaviors.force_check import ForceCheck
 from behaviors.grasp import Approach, CloseGripper, Descend, OpenGripper
 from behaviors.perception import Capture, PlanPick
 from cell.config import CellConfig
+from cell.safety import SafetySupervisor
 from hal.interfaces import Arm, Backend
 from policy.plan import Policy
 
@@ -33,7 +34,8 @@ def build_pick_tree(config: CellConfig, backend: Backend, policy: Policy, arm: A
     ])
     return py_trees.composites.Sequence("pick", memory=True, children=[
         Capture(backend.camera, clock, config.camera.capture_timeout_s),
-        PlanPick(policy, clock, config.camera.max_frame_age_s),
+        PlanPick(policy, clock, config.camera.max_frame_age_s,
+                 last_motion_end_s=(lambda: arm.last_motion_end_s) if isinstance(arm, SafetySupervisor) else None),
         grasp,
         Lift(arm, wrist, config.helix, ft_timeout_s),
         Helix(arm, wrist, config.helix, ft_timeout_s),

@@ -90,6 +90,17 @@ def test_plan_refuses_a_stale_frame(cell):
     assert board.fault.kind == "StaleFrame" and board.plan is None
 
 
+def test_plan_refuses_a_frame_taken_before_the_last_motion_ended(cell):
+    config, backend, board = cell
+    tick_until_done(Capture(backend.camera, backend.clock, 1.0), backend)
+    backend.clock.sleep(0.5)
+    moved_at = backend.clock.now()  # the arm finished a motion after the frame was taken
+    plan = PlanPick(make_policy(config, 0), backend.clock, max_frame_age_s=5.0, last_motion_end_s=lambda: moved_at)
+    with pytest.raises(FaultRaised, match="before the last motion ended"):
+        tick_until_done(plan, backend)
+    assert board.fault.kind == "StaleFrame"
+
+
 def test_approach_is_stopped_when_preempted(cell):
     config, backend, board = cell
     capture_and_plan(config, backend, board)
