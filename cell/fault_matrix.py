@@ -22,7 +22,8 @@ from cell.experiment import configure
 from cell.factory import make_backend, make_policy
 from cell.run_log import RunLog, read_attempts, read_log
 from cell.runner import CellRunner
-from hal.errors import Unreachable
+from hal.errors import DeviceFault, Unreachable
+from hal.nextage.rft import RftFrameError
 from hal.interfaces import Arm, DepthCamera, ForceTorqueSensor
 from hal.types import Wrench
 from policy.observation import DepthFrame
@@ -44,6 +45,8 @@ FAULTS: dict[str, str | None] = {
     "unreachable": "Unreachable",
     "device_bug": "RuntimeError",
     "force_spike": "SafetyStop",  # the wrist reads far over the limit from then on (a collision, a snag)
+    "can_malformed": "RftFrameError",  # the RFT driver's error for CAN frames that form no data field
+    "bridge_drop": "DeviceFault",  # the controller bridge's error when its link stays down
 }
 _FAKE_FAULTS = {"camera_timeout", "nan_frame", "ft_silence", "empty_grasp", "motion_fault", "estop"}
 
@@ -89,6 +92,10 @@ class FaultyWrist(ForceTorqueSensor):
 
     def read(self, timeout_s: float) -> Wrench:
         wrench = self.wrist.read(timeout_s)
+        if self.state.pending == "can_malformed":
+            self.state.pending, self.state.struck = None, True
+            raise RftFrameError("wrist_ft", "8 malformed CAN frames in a row (ids 0x01/0x02 out of pairing; "
+                                            "injected fault can_malformed)")
         if self.state.pending == "force_spike":
             self.state.pending, self.state.struck, self.spiking = None, True, True
         if self.spiking:
@@ -122,6 +129,10 @@ class CommandRecorder(Arm):
         self.commands.append((motion.kind, struck_before))
 
     def poll_motion(self):
+        if self.state.pending == "bridge_drop":
+            self.state.pending, self.state.struck = None, True
+            raise DeviceFault("arm", "link to the bridge at 127.0.0.1 is down: status failed after 3 tries "
+                                     "(injected fault bridge_drop)")
         return self.arm.poll_motion()
 
     def stop(self):
