@@ -186,13 +186,15 @@ class DlsIkSolver:
         residual = error
         for _ in range(self.n):
             Jf = Jw[:, free]
-            solved = np.linalg.solve(Jf @ Jf.T + damping * np.eye(6), residual)
-            step_free = (Jf.T @ solved) * scale[free]
-            if self._posture_gains is not None:
-                # pull towards the posture in the task's null space: z - J^+ J z with J^+ = W^-1/2 Jf^T (..)^-1
+            A = Jf @ Jf.T
+            A[np.diag_indices(6)] += damping
+            if self._posture_gains is None:
+                step_free = (Jf.T @ np.linalg.solve(A, residual)) * scale[free]
+            else:
+                # pull towards the posture in the task's null space: z - J^+ J z with J^+ = W^-1/2 Jf^T A^-1
                 z = (self._posture_gains * (self._q_posture - q))[free]
-                Jz = Jf @ (z / scale[free])
-                step_free += z - (Jf.T @ np.linalg.solve(Jf @ Jf.T + damping * np.eye(6), Jz)) * scale[free]
+                solved = np.linalg.solve(A, np.column_stack((residual, Jf @ (z / scale[free]))))
+                step_free = (Jf.T @ (solved[:, 0] - solved[:, 1])) * scale[free] + z
             largest = np.max(np.abs(step_free)) if step_free.size else 0.0
             if largest > self.params.max_step_rad:
                 step_free *= self.params.max_step_rad / largest

@@ -63,22 +63,30 @@ class NextageConfig:
     """
 
     # --- where the robot stands: its WAIST frame in the cell frame ---
-    # Identity: the paper gives c_H = (0.525, 0.065) m and its grasp heights in the WAIST frame with the
-    # bin floor at z = 0 (README), and the cell config puts the bin at (0.525, 0.065) on z = 0, so the
-    # paper's own placement is this one. The bin and the helix then lie in front of the robot, a little
-    # to its left, under the left shoulder; tests/test_nextage_trajectory.py checks that every action
-    # is reachable from a grid of grasps over the whole default bin.
-    base_x_m: float = 0.0
-    base_y_m: float = 0.0
-    base_z_m: float = 0.0
-    base_yaw_rad: float = 0.0
+    # Chosen by search, not taken from the paper. The paper's numbers read as WAIST coordinates (README)
+    # would put the robot at the identity, but with this joint table a vertical tool there reaches only
+    # 30 of 81 points of the 4 pi helix and none of the bin's far half at z = 0.02. The default below
+    # stands the robot 6 cm forward, 15 cm to the right, its WAIST 15 cm above the bin floor and turned
+    # 0.3 rad clockwise, so that the bin and the helix lie in front of it and to its left, under the
+    # left shoulder. It maximised, over a grid of candidates, the share of (grasp, action) pairs that
+    # plan for grasps on a 5 x 5 grid over the default bin (3 cm margin, z 0.03, 6 yaws): 51 %. The arm
+    # alone cannot do better: it never reaches grasps more than ~0.25 m beyond the bin centre together
+    # with the helix, and its wrist roll (+-163 deg) cannot hold the +-90 deg spin at every grasp yaw.
+    # With use_chest_joint = true, the placement (0.12, -0.10, 0.05, 0.0) plans ~99 % of them
+    # (see hal/nextage/planner.py and tests/test_nextage_trajectory.py).
+    base_x_m: float = 0.06
+    base_y_m: float = -0.15
+    base_z_m: float = 0.15
+    base_yaw_rad: float = -0.3
 
     # --- the gripper ---
     tcp_offset_m: float = 0.17  # wrist flange (LARM_JOINT5_Link) to the fingertip centre, along -x_wrist
     # (the paper's two-finger hands: 0.16-0.19 m, README)
 
     # --- joints ---
-    use_chest_joint: bool = False  # let IK turn the chest too (7 joints); off: the chest holds chest_rad
+    # Let IK turn the chest too (7 joints). Off by default: the controller bridge plays the `larm` group
+    # only (hal/nextage/arm.py); on, the chest both extends the reach and takes the spin's excess yaw.
+    use_chest_joint: bool = False  # off: the chest holds chest_rad
     chest_rad: float = 0.0
     # Half the hardware maxima (HARDWARE_MAX_VELOCITY_RAD_S): a conservative working speed for pulling
     # a harness out of a bin next to people; raise it towards the maxima once the cell is proven.
@@ -107,9 +115,10 @@ class NextageConfig:
 
     # --- time parametrisation ---
     limit_tolerance: float = 0.01  # sampled velocities / accelerations may exceed a limit by this share
-    toppra_grid_step_rad: float = 0.05  # toppra's grid: about this much joint motion between gridpoints
+    toppra_grid_step_rad: float = 0.05  # toppra's grid: at most this much joint motion between gridpoints,
+    toppra_knot_splits: int = 2  # and at least this many grid intervals between two dense waypoints
     toppra_min_grid_points: int = 20
-    toppra_max_grid_points: int = 400
+    toppra_max_grid_points: int = 600
 
     def __post_init__(self):
         for f in fields(self):
@@ -120,7 +129,7 @@ class NextageConfig:
 
     def _check(self) -> None:
         def bad(name, why):
-            raise ValueError(f"nextage.{name}: {why} (got {getattr(self, name)!r})")
+            raise ValueError(f"backend.nextage.{name}: {why} (got {getattr(self, name)!r})")
 
         n = len(LIMITED_JOINT_NAMES)
         for name in ("velocity_limits_rad_s", "acceleration_limits_rad_s2"):
@@ -143,6 +152,8 @@ class NextageConfig:
                 bad(name, "must be positive")
         if self.sample_period_s < self.control_period_s:
             bad("sample_period_s", f"must not be shorter than control_period_s={self.control_period_s}")
+        if self.toppra_knot_splits < 1:
+            bad("toppra_knot_splits", "must be at least 1")
         for name in ("ik_max_iterations", "toppra_min_grid_points"):
             if getattr(self, name) < 2:
                 bad(name, "must be at least 2")

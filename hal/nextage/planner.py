@@ -7,8 +7,10 @@ refused), and times the joint path with toppra under the configured limits.
 
 Yaw flips. A two-finger top-down grasp at yaw and at yaw + pi is the same grasp. For motions that end
 wherever the gripper may be turned freely (FLIP_FREE_KINDS: approach, place, recover, home) the planner
-tries both, and for `approach` keeps the one that leaves the wrist roll (LARM_JOINT5) the most room to
-either side, so that the helix and the +-theta_S spin that follow the grasp stay within its limits.
+tries both. For `approach` it keeps the one from which more of the seven actions can follow: it looks
+ahead (lift, each helix angle, each spin of policy.actions, with `lookahead_helix`) from both, because
+the wrist roll (LARM_JOINT5, +-163 deg) cannot hold a +-90 deg spin at every grasp yaw, and which of
+the two grasps can depends on where the helix ends. Ties go to the one with more wrist-roll room.
 Motions done while holding the harness for the action (descend, lift, helix, spin, waypoints) keep the
 rotation the primitive asks for: their yaws are shifted as a whole by the multiple of pi that matches
 the gripper's actual yaw, so a spin from a flipped grasp still turns by exactly +theta_S and -theta_S.
@@ -22,12 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from hal import primitives
 from hal.errors import Unreachable
 from hal.nextage.ik import DlsIkSolver, IkParams
 from hal.nextage.model import (CHEST_JOINT_NAME, NextageConfig, R_DOWN, load_arm_model, reference_configuration,
                                rot_z, tcp_pose_of, tool_target)
 from hal.nextage.trajectory import JointLimits, JointTrajectory, TimingParams, time_parametrize
 from hal.types import Motion, TcpPose
+from policy.actions import ACTIONS, Action
 
 FLIP_FREE_KINDS = ("approach", "place", "recover", "home")
 WRIST_ROLL_JOINT = "LARM_JOINT5"
@@ -48,8 +52,13 @@ class JointPath:
 
 
 class NextagePlanner:
-    def __init__(self, config: NextageConfig = NextageConfig()):
+    """`lookahead_helix`: the helix the cell runs (the paper's by default), used to pick the grasp flip;
+    None picks by wrist-roll room alone."""
+
+    def __init__(self, config: NextageConfig = NextageConfig(),
+                 lookahead_helix: primitives.HelixParams | None = primitives.HelixParams()):
         self.config = config
+        self.lookahead_helix = lookahead_helix
         self.model, self.tcp_frame_id = load_arm_model(config.tcp_offset_m)
         self.joint_names = config.active_joint_names
         self.T_cell_base = config.T_cell_base()
@@ -73,6 +82,7 @@ class NextagePlanner:
             q_posture=np.where(chest, config.chest_rad, 0.0))
         self.timing = TimingParams(sample_period_s=config.sample_period_s, check_period_s=config.control_period_s,
                                    tolerance=config.limit_tolerance, grid_step_rad=config.toppra_grid_step_rad,
+                                   knot_splits=config.toppra_knot_splits,
                                    min_grid_points=config.toppra_min_grid_points,
                                    max_grid_points=config.toppra_max_grid_points)
         self._wrist_roll = self.joint_names.index(WRIST_ROLL_JOINT)
@@ -81,7 +91,10 @@ class NextagePlanner:
 
     @property
     def home_q(self) -> np.ndarray:
+        """The start pose (NextageConfig.home_larm_rad, and chest_rad when the chest is active)."""
         return self.config.home_q()
+
+    q_home = home_q  # the name the simulator's motion source asks for
 
     def tool_pose(self, q: np.ndarray) -> pin.SE3:
         """The tool frame (LARM_TCP) in the cell frame."""
@@ -95,22 +108,39 @@ class NextagePlanner:
         """Joints for one TcpPose (or its flip) from a cold seed, e.g. to start a simulation at a grasp."""
         seed = self.home_q if q_seed is None else np.asarray(q_seed, dtype=float)
         yaws = (pose.yaw_rad, pose.yaw_rad + math.pi) if self.config.allow_yaw_flip else (pose.yaw_rad,)
-        best = None
+        solutions = []
         for yaw in yaws:
             target = self.T_cell_base.actInv(tool_target(TcpPose(pose.x_m, pose.y_m, pose.z_m, yaw)))
             solution = self.ik.solve(target, seed)
-            if solution.converged and (best is None or self._wrist_room(solution.q) > self._wrist_room(best)):
-                best = solution.q
-        if best is None:
+            if solution.converged:
+                solutions.append(solution.q)
+        if not solutions:
             raise Unreachable(DEVICE, f"pose {pose.as_list()} has no IK solution within the joint limits",
                               waypoint_index=0)
-        return best
+        return max(solutions, key=self._grasp_preference)
 
     # --- planning
 
     def plan(self, motion: Motion, q_start: np.ndarray) -> JointTrajectory:
         """The timed joint trajectory of `motion` from joints `q_start`; raises `Unreachable` before moving."""
         return self.time(self.solve_motion(motion, q_start))
+
+    def plan_action(self, grasp: TcpPose, action: Action, helix: primitives.HelixParams, q_grasp: np.ndarray
+                    ) -> list[tuple[Motion, JointTrajectory]]:
+        """Lift, helix and spin of `action` from joints `q_grasp` at `grasp`, built as the behaviours build
+        them (the lift from the grasp pose, helix and spin from the arm's pose after the motion before)."""
+        planned, q = [], np.asarray(q_grasp, dtype=float)
+        steps = [lambda pose: primitives.lift(grasp, helix)]
+        if action.has_helix:
+            steps.append(lambda pose: primitives.helix_motion(pose, helix, action))
+        if action.has_spin:
+            steps.append(lambda pose: primitives.spin_motion(pose, action))
+        for make in steps:
+            motion = make(self.tcp_pose(q))
+            trajectory = self.plan(motion, q)
+            planned.append((motion, trajectory))
+            q = trajectory.end
+        return planned
 
     def time(self, path: JointPath) -> JointTrajectory:
         return time_parametrize(path.joints_rad, self.joint_names, self.limits, self.timing, device=DEVICE)
@@ -133,7 +163,9 @@ class NextagePlanner:
                 break  # the first that works; only an approach compares the two
         if not solved:
             raise first_error
-        return max(solved, key=lambda path: self._wrist_room(path.joints_rad[-1]))
+        if len(solved) == 1:
+            return solved[0]
+        return max(solved, key=lambda path: self._grasp_preference(path.joints_rad[-1]))
 
     def _solve_with_yaws(self, motion: Motion, yaws: list[float], T_start: pin.SE3, q_start: np.ndarray) -> JointPath:
         poses, owner = densify(T_start, motion.waypoints, yaws, self.config.path_step_m, self.config.path_step_rad)
@@ -147,6 +179,62 @@ class NextagePlanner:
                                       f"{yaws[k]:.3f} rad): dense pose {error.waypoint_index} of {len(poses)}: "
                                       f"{error.message}", waypoint_index=k) from None
         return JointPath(motion, tuple(poses), tuple(owner), np.vstack((q_start, joints)), tuple(yaws))
+
+    def _grasp_preference(self, q: np.ndarray) -> tuple[int, float]:
+        """(actions that can follow from q, wrist-roll room): the larger, the better a grasp configuration."""
+        return (self.actions_possible_from(q) if self.lookahead_helix is not None else 0, self._wrist_room(q))
+
+    def actions_possible_from(self, q: np.ndarray) -> int:
+        """How many of the seven actions plan from joints q at (or right above) a grasp: lift to h_0,
+        then each action's helix and spin, built as the behaviours build them. IK only, no timing."""
+        helix = self.lookahead_helix or primitives.HelixParams()
+        here = self.tcp_pose(q)
+        try:
+            q_lifted = self.solve_motion(primitives.lift(here, helix), q).joints_rad[-1]
+        except Unreachable:
+            return 0
+        lifted = self.tcp_pose(q_lifted)
+        helix_ends = self._helix_ends(lifted, q_lifted, helix, sorted({a.helix_angle_rad for a in ACTIONS}))
+        possible = 0
+        for action in ACTIONS:
+            q_end = helix_ends.get(action.helix_angle_rad)
+            if q_end is None:
+                continue
+            if action.has_spin:
+                try:
+                    self.solve_motion(primitives.spin_motion(self.tcp_pose(q_end), action), q_end)
+                except Unreachable:
+                    continue
+            possible += 1
+        return possible
+
+    def _helix_ends(self, lifted: TcpPose, q_lifted: np.ndarray, helix: primitives.HelixParams,
+                    angles_rad: list[float]) -> dict[float, np.ndarray]:
+        """Joints at the end of the helix for each angle that plans; one IK pass along the longest helix
+        serves the shorter ones whose waypoints are its first ones (theta_H picks a stop on one H)."""
+        ends = {0.0: q_lifted}
+        longest = Motion("helix", primitives.helix_path(lifted, helix, max(angles_rad)))
+        try:
+            path, reached = self.solve_motion(longest, q_lifted), len(longest.waypoints)
+        except Unreachable as error:
+            path, reached = None, error.waypoint_index
+        for angle in angles_rad:
+            if angle <= 0.0:
+                continue
+            waypoints = primitives.helix_path(lifted, helix, angle)
+            n = len(waypoints)
+            is_prefix = waypoints == longest.waypoints[:n]
+            if is_prefix and path is not None:
+                last_pose = max(i for i, k in enumerate(path.waypoint_of_pose) if k == n - 1)
+                ends[angle] = path.joints_rad[1 + last_pose]
+            elif is_prefix and n > reached:
+                continue  # it holds the waypoint the longest one failed on
+            else:
+                try:
+                    ends[angle] = self.solve_motion(Motion("helix", waypoints), q_lifted).joints_rad[-1]
+                except Unreachable:
+                    continue
+        return ends
 
     def _wrist_room(self, q: np.ndarray) -> float:
         """How far the wrist roll is from its nearer limit."""

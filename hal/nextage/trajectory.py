@@ -26,6 +26,9 @@ logging.getLogger("toppra").setLevel(logging.ERROR)  # toppra logs infeasible pr
 
 _MIN_PATH_STEP = 1e-9  # rad: joint rows closer than this are one waypoint
 _MAX_REFINEMENTS = 6  # rounds of splitting the grid intervals where a tick broke a limit
+# toppra is given this share of the limits: its constant-acceleration segments bulge a few per cent
+# past their end values where the path bends, and headroom is far cheaper than a finer grid
+_TOPPRA_HEADROOM = 0.95
 _SPLIT = 3  # points added inside each such interval per round
 
 
@@ -68,6 +71,17 @@ class JointTrajectory:
     def end(self) -> np.ndarray:
         return self.positions_rad[-1]
 
+    q_end = end  # the name the simulator's motion source asks for
+
+    def q_at(self, t_s: float) -> np.ndarray:
+        """Joint positions at time t (linear between samples, clamped to [0, duration])."""
+        t = min(max(float(t_s), 0.0), self.duration_s)
+        i = int(np.clip(np.searchsorted(self.times_s, t, side="right") - 1, 0, len(self.times_s) - 1))
+        if i == len(self.times_s) - 1:
+            return self.positions_rad[-1].copy()
+        w = (t - self.times_s[i]) / (self.times_s[i + 1] - self.times_s[i])
+        return (1.0 - w) * self.positions_rad[i] + w * self.positions_rad[i + 1]
+
     def __len__(self) -> int:
         return len(self.times_s)
 
@@ -77,9 +91,10 @@ class TimingParams:
     sample_period_s: float = 0.02  # spacing of the returned samples
     check_period_s: float = 0.005  # limits are also checked at this rate between samples (controller tick)
     tolerance: float = 0.01  # share by which a sampled velocity / acceleration may exceed its limit
-    grid_step_rad: float = 0.05  # toppra gridpoints about this much joint motion (largest joint) apart
+    grid_step_rad: float = 0.05  # toppra gridpoints at most this much joint motion (largest joint) apart
+    knot_splits: int = 2  # ... and at least this many grid intervals between two path waypoints
     min_grid_points: int = 20
-    max_grid_points: int = 400
+    max_grid_points: int = 600
 
 
 def time_parametrize(path_rad: np.ndarray, joint_names: tuple[str, ...], limits: JointLimits,
@@ -95,6 +110,8 @@ def time_parametrize(path_rad: np.ndarray, joint_names: tuple[str, ...], limits:
     path_rad = np.asarray(path_rad, dtype=float)
     if path_rad.ndim != 2 or path_rad.shape[1] != len(joint_names):
         raise ValueError(f"path must be (M, {len(joint_names)}), got {path_rad.shape}")
+    if not np.all(np.isfinite(path_rad)):
+        raise DeviceFault(device, f"joint path row {int(np.argwhere(~np.isfinite(path_rad))[0, 0])} is not finite")
     _check_positions(path_rad, limits, device, what="path waypoint")
     keep = np.concatenate(([True], np.max(np.abs(np.diff(path_rad, axis=0)), axis=1) > _MIN_PATH_STEP))
     path_rad = path_rad[keep]
@@ -105,10 +122,7 @@ def time_parametrize(path_rad: np.ndarray, joint_names: tuple[str, ...], limits:
     # chord-length parameter: the spline then moves about evenly between waypoints
     ss = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path_rad, axis=0), axis=1))))
     spline = toppra.SplineInterpolator(ss, path_rad)
-    largest_motion = float(np.sum(np.max(np.abs(np.diff(path_rad, axis=0)), axis=1)))
-    n_grid = int(np.clip(math.ceil(largest_motion / params.grid_step_rad), params.min_grid_points,
-                         params.max_grid_points))
-    gridpoints = np.linspace(0.0, ss[-1], n_grid + 1)
+    gridpoints = _initial_grid(ss, path_rad, params)
 
     for _ in range(_MAX_REFINEMENTS + 1):
         timed = ConstAccelTrajectory(spline, gridpoints, _toppra_path_velocities(spline, gridpoints, limits, device))
@@ -173,9 +187,10 @@ def check_trajectory(trajectory: JointTrajectory, limits: JointLimits, tolerance
 
 def _toppra_path_velocities(spline, gridpoints: np.ndarray, limits: JointLimits, device: str) -> np.ndarray:
     """toppra's time-optimal path velocities sd at the gridpoints, rest to rest."""
-    velocity = toppra.constraint.JointVelocityConstraint(limits.velocity_rad_s)
+    velocity = toppra.constraint.JointVelocityConstraint(limits.velocity_rad_s * _TOPPRA_HEADROOM)
+    acceleration_limit = limits.acceleration_rad_s2 * _TOPPRA_HEADROOM
     acceleration = toppra.constraint.JointAccelerationConstraint(
-        np.column_stack((-limits.acceleration_rad_s2, limits.acceleration_rad_s2)))
+        np.column_stack((-acceleration_limit, acceleration_limit)))
     try:
         instance = toppra.algorithm.TOPPRA([velocity, acceleration], spline, gridpoints=gridpoints,
                                            solver_wrapper="seidel", parametrizer="ParametrizeConstAccel")
@@ -191,6 +206,19 @@ def _toppra_path_velocities(spline, gridpoints: np.ndarray, limits: JointLimits,
     if not np.all(np.isfinite(sd)) or np.any(segment_sd <= 0):
         raise Unreachable(device, "time parametrisation returned a path speed of zero inside the path")
     return sd
+
+
+def _initial_grid(ss: np.ndarray, path_rad: np.ndarray, params: TimingParams) -> np.ndarray:
+    """toppra's gridpoints: the spline's knots (where its curvature peaks), each interval split so that no
+    joint moves more than `grid_step_rad` between gridpoints (at least `knot_splits` parts per interval)."""
+    largest_step = np.max(np.abs(np.diff(path_rad, axis=0)), axis=1)
+    parts = np.maximum(params.knot_splits, np.ceil(largest_step / params.grid_step_rad)).astype(int)
+    while parts.sum() + 1 > params.max_grid_points and parts.max() > 1:
+        parts = np.maximum(1, parts - 1)
+    if parts.sum() + 1 < params.min_grid_points:
+        parts = parts * math.ceil((params.min_grid_points - 1) / parts.sum())
+    pieces = [ss[i] + (ss[i + 1] - ss[i]) * np.arange(parts[i]) / parts[i] for i in range(len(ss) - 1)]
+    return np.append(np.concatenate(pieces), ss[-1])
 
 
 def _split_intervals(gridpoints: np.ndarray, intervals: np.ndarray) -> np.ndarray:

@@ -1,0 +1,252 @@
+"""toppra timing under the limits, typed failures, and the NEXTAGE planner on the paper's primitives."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import toppra.algorithm
+
+from hal import primitives
+from hal.errors import DeviceFault, Unreachable
+from hal.geometry import BinGeometry
+from hal.nextage import trajectory as trajectory_module
+from hal.nextage.model import NextageConfig
+from hal.nextage.planner import NextagePlanner
+from hal.nextage.trajectory import JointLimits, TimingParams, check_trajectory, time_parametrize
+from hal.types import Motion, TcpPose
+from policy.actions import ACTIONS, action_by_name
+
+LIMITS = JointLimits(lower_rad=[-2.0, -2.0, -2.0], upper_rad=[2.0, 2.0, 2.0],
+                     velocity_rad_s=[1.0, 0.5, 2.0], acceleration_rad_s2=[2.0, 1.0, 4.0])
+NAMES = ("a", "b", "c")
+
+
+def _cornered_path() -> np.ndarray:
+    """Out along one joint, then sharply along another, densely sampled: the shape of a primitive's corner."""
+    leg1 = np.linspace([0.0, 0.0, 0.0], [1.0, 0.0, 0.5], 30)
+    leg2 = np.linspace([1.0, 0.0, 0.5], [1.0, 1.2, -0.5], 40)[1:]
+    return np.vstack((leg1, leg2))
+
+
+def _assert_within(trajectory, limits, tolerance=0.01):
+    assert check_trajectory(trajectory, limits, tolerance) is None
+    assert np.all(np.abs(trajectory.velocities_rad_s) <= limits.velocity_rad_s * (1 + tolerance) + 1e-9)
+    assert np.all(np.abs(trajectory.accelerations_rad_s2) <= limits.acceleration_rad_s2 * (1 + tolerance) + 1e-9)
+    assert np.all(trajectory.positions_rad >= limits.lower_rad) and np.all(trajectory.positions_rad <= limits.upper_rad)
+
+
+def test_timed_trajectory_keeps_every_limit_at_every_sample():
+    path = _cornered_path()
+    params = TimingParams(sample_period_s=0.02, check_period_s=0.005)
+    trajectory = time_parametrize(path, NAMES, LIMITS, params)
+    _assert_within(trajectory, LIMITS)
+    np.testing.assert_allclose(trajectory.start, path[0], atol=1e-9)
+    np.testing.assert_allclose(trajectory.end, path[-1], atol=1e-9)
+    np.testing.assert_allclose(trajectory.velocities_rad_s[[0, -1]], 0.0, atol=1e-6)  # rest to rest
+    steps = np.diff(trajectory.times_s)
+    assert np.all(steps > 0) and np.all(steps[:-1] == pytest.approx(0.02)) and steps[-1] <= 1.25 * 0.02  # no sliver
+    assert trajectory.duration_s == trajectory.times_s[-1]
+    # the velocities are those of the positions (no separate, inconsistent spline)
+    finite_difference = np.diff(trajectory.positions_rad, axis=0) / steps[:, None]
+    mean_velocity = 0.5 * (trajectory.velocities_rad_s[1:] + trajectory.velocities_rad_s[:-1])
+    assert np.max(np.abs(finite_difference - mean_velocity)) < 0.05
+    # some joint runs at its limit somewhere: the timing is time-optimal, not merely safe
+    assert np.max(np.abs(trajectory.velocities_rad_s) / LIMITS.velocity_rad_s) > 0.95
+
+
+def test_limits_hold_between_the_returned_samples_too():
+    timed_params = TimingParams(sample_period_s=0.02, check_period_s=0.005)
+    trajectory = time_parametrize(_cornered_path(), NAMES, LIMITS, timed_params)
+    fine = TimingParams(sample_period_s=0.001, check_period_s=0.001)
+    finely = time_parametrize(_cornered_path(), NAMES, LIMITS, fine)  # re-timed, checked every millisecond
+    _assert_within(finely, LIMITS)
+    assert finely.duration_s == pytest.approx(trajectory.duration_s, rel=0.05)
+
+
+def test_default_toppra_spline_would_overshoot_and_is_not_used():
+    # why the constant-acceleration parametrizer: toppra's default output breaks the acceleration limit here
+    path = _cornered_path()
+    ss = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
+    spline = toppra.SplineInterpolator(ss, path)
+    constraints = [toppra.constraint.JointVelocityConstraint(LIMITS.velocity_rad_s),
+                   toppra.constraint.JointAccelerationConstraint(
+                       np.column_stack((-LIMITS.acceleration_rad_s2, LIMITS.acceleration_rad_s2)))]
+    default = toppra.algorithm.TOPPRA(constraints, spline, gridpoints=np.linspace(0, ss[-1], 60),
+                                      solver_wrapper="seidel").compute_trajectory(0, 0)
+    times = np.linspace(0, default.duration, 2000)
+    assert np.max(np.abs(default(times, 2)) / LIMITS.acceleration_rad_s2) > 1.05
+    ours = time_parametrize(path, NAMES, LIMITS, TimingParams(min_grid_points=60, max_grid_points=60))
+    _assert_within(ours, LIMITS)
+
+
+def test_a_standing_path_is_a_single_sample():
+    trajectory = time_parametrize(np.zeros((4, 3)), NAMES, LIMITS)
+    assert len(trajectory) == 1 and trajectory.duration_s == 0.0
+
+
+def test_toppra_failure_becomes_unreachable(monkeypatch):
+    def fail(self, sd_start, sd_end, return_data=False):
+        self.problem_data.return_code = toppra.algorithm.ParameterizationReturnCode.ErrUnknown
+        self.problem_data.sd_vec = None
+
+    monkeypatch.setattr(toppra.algorithm.TOPPRA, "compute_parameterization", fail)
+    with pytest.raises(Unreachable, match="time parametrisation"):
+        time_parametrize(_cornered_path(), NAMES, LIMITS)
+
+
+def test_a_path_outside_the_joint_range_is_refused_with_its_index():
+    path = _cornered_path()
+    path[12, 1] = 2.5
+    with pytest.raises(Unreachable) as caught:
+        time_parametrize(path, NAMES, LIMITS)
+    assert caught.value.waypoint_index == 12
+
+
+def test_limits_that_cannot_be_met_become_a_device_fault(monkeypatch):
+    monkeypatch.setattr(trajectory_module, "_MAX_REFINEMENTS", 0)
+    params = TimingParams(tolerance=0.0, min_grid_points=4, max_grid_points=4)
+    with pytest.raises(DeviceFault, match="breaks the joint limits"):
+        time_parametrize(_cornered_path(), NAMES, LIMITS, params)
+
+
+def test_non_finite_path_is_a_device_fault():
+    path = _cornered_path()
+    path[3, 0] = math.nan
+    with pytest.raises(DeviceFault, match="not finite"):
+        time_parametrize(path, NAMES, LIMITS)
+
+
+# --- the planner on the paper's primitives ------------------------------------------------------------
+
+HELIX = primitives.HelixParams()
+BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)  # the cell config's default bin
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return NextagePlanner(NextageConfig())
+
+
+def _grasps(margin_m: float, heights_m=(0.01, 0.06), yaws_deg=range(-180, 180, 45)):
+    xs = np.linspace(BIN.center_x_m - BIN.size_x_m / 2 + margin_m, BIN.center_x_m + BIN.size_x_m / 2 - margin_m, 5)
+    ys = np.linspace(BIN.center_y_m - BIN.size_y_m / 2 + margin_m, BIN.center_y_m + BIN.size_y_m / 2 - margin_m, 5)
+    return [TcpPose(float(x), float(y), z, math.radians(yaw)) for x in xs for y in ys for z in heights_m
+            for yaw in yaws_deg]
+
+
+def _polyline_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """Distance of each point to the polyline through `polyline`'s rows."""
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    t = np.clip(np.einsum("pij,ij->pi", points[:, None, :] - a[None], ab) / np.maximum((ab * ab).sum(1), 1e-12),
+                0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    return np.min(np.linalg.norm(points[:, None, :] - closest, axis=2), axis=1)
+
+
+def test_tcp_pose_is_forward_kinematics_in_the_cell_frame():
+    config = NextageConfig(base_x_m=0.3, base_y_m=-0.2, base_z_m=0.1, base_yaw_rad=0.4)
+    placed = NextagePlanner(config)
+    at_origin = NextagePlanner(dataclasses.replace(config, base_x_m=0.0, base_y_m=0.0, base_z_m=0.0, base_yaw_rad=0.0))
+    q = placed.home_q + 0.1
+    T = config.T_cell_base() * at_origin.tool_pose(q)
+    pose = placed.tcp_pose(q)
+    np.testing.assert_allclose(pose.position, T.translation, atol=1e-12)
+    assert pose.yaw_rad == pytest.approx(at_origin.tcp_pose(q).yaw_rad + 0.4)
+
+
+def test_solve_pose_round_trips_through_tcp_pose(planner):
+    grasp = TcpPose(0.45, 0.05, 0.04, 0.5)
+    q = planner.solve_pose(grasp)
+    reached = planner.tcp_pose(q)
+    assert np.linalg.norm(reached.position - grasp.position) < 1e-4
+    assert math.remainder(reached.yaw_rad - grasp.yaw_rad, math.pi) == pytest.approx(0.0, abs=1e-3)  # or its flip
+
+
+def test_unreachable_waypoint_of_a_motion_is_named(planner):
+    q = planner.solve_pose(TcpPose(0.45, 0.05, 0.10, 0.5))
+    here = planner.tcp_pose(q)
+    motion = Motion("waypoints", (TcpPose(here.x_m, here.y_m, here.z_m + 0.02, here.yaw_rad),
+                                  TcpPose(here.x_m + 0.02, here.y_m, here.z_m + 0.02, here.yaw_rad),
+                                  TcpPose(1.5, 0.0, 0.3, here.yaw_rad)))
+    with pytest.raises(Unreachable) as caught:
+        planner.plan(motion, q)
+    assert caught.value.waypoint_index == 2
+    assert "waypoints waypoint 2 [1.5, 0.0, 0.3" in str(caught.value) and "residual" in str(caught.value)
+
+
+def test_joint_path_follows_the_cartesian_helix_not_a_chord(planner):
+    grasp = TcpPose(0.525, 0.02, 0.03, 0.5)
+    q = planner.solve_pose(grasp)
+    q = planner.plan(primitives.lift(grasp, HELIX), q).end
+    motion = primitives.helix_motion(planner.tcp_pose(q), HELIX, action_by_name("f"))
+    path = planner.solve_motion(motion, q)
+    corners = np.vstack((planner.tcp_pose(q).position, [w.position for w in motion.waypoints]))
+    dense = np.array([T.translation for T in path.poses])
+    assert np.max(_polyline_distance(dense, corners)) < 1e-9  # the dense poses lie on the primitive's path
+    assert np.max(np.linalg.norm(np.diff(dense, axis=0), axis=1)) <= planner.config.path_step_m + 1e-9
+    reached = np.array([planner.tool_pose(row).translation for row in path.joints_rad[1:]])
+    assert np.max(np.linalg.norm(reached - dense, axis=1)) < 2e-4
+    trajectory = planner.time(path)
+    swept = np.array([planner.tool_pose(row).translation for row in trajectory.positions_rad])
+    assert np.max(_polyline_distance(swept, corners)) < 0.005  # the timed spline stays on it too
+
+
+def test_helix_end_matches_the_primitive_through_forward_kinematics(planner):
+    grasp = TcpPose(0.525, 0.02, 0.03, 0.5)
+    for action in (action_by_name("h"), action_by_name("tf")):
+        planned = planner.plan_action(grasp, action, HELIX, planner.solve_pose(grasp))
+        motion, trajectory = planned[-1]
+        assert motion.kind == "helix"
+        end, expected = planner.tcp_pose(trajectory.end), motion.waypoints[-1]
+        assert np.linalg.norm(end.position - expected.position) < 1e-3
+        assert math.remainder(end.yaw_rad - expected.yaw_rad, 2 * math.pi) == pytest.approx(0.0, abs=2e-3)
+
+
+def test_spin_turns_by_plus_and_minus_theta_s_from_a_flipped_grasp_too(planner):
+    action = action_by_name("hs")
+    for flip in (0.0, math.pi):
+        grasp = TcpPose(0.525, 0.02, 0.03, 0.5 + flip)
+        q = planner.solve_pose(grasp)
+        planned = planner.plan_action(grasp, action, HELIX, q)
+        motion, trajectory = planned[-1]
+        assert motion.kind == "spin"
+        yaws = np.unwrap([planner.tcp_pose(row).yaw_rad for row in trajectory.positions_rad])
+        turn = yaws - yaws[0]
+        assert np.max(turn) == pytest.approx(action.spin_angle_rad, abs=2e-3)
+        assert np.min(turn) == pytest.approx(-action.spin_angle_rad, abs=2e-3)
+        assert turn[-1] == pytest.approx(0.0, abs=2e-3)
+
+
+def test_approach_from_home_ends_on_the_grasp_or_its_flip(planner):
+    grasp = TcpPose(0.525, 0.02, 0.03, 0.5)
+    q = planner.home_q
+    for motion in (primitives.approach(planner.tcp_pose(q), grasp, primitives.PickGeometry()),
+                   primitives.descend(grasp)):
+        q = planner.plan(motion, q).end
+    end = planner.tcp_pose(q)
+    assert np.linalg.norm(end.position - grasp.position) < 1e-3
+    assert math.remainder(end.yaw_rad - grasp.yaw_rad, math.pi) == pytest.approx(0.0, abs=2e-3)
+
+
+def test_action_trajectories_chain_and_keep_the_limits(planner):
+    grasp = TcpPose(0.525, 0.02, 0.03, 0.5)
+    planned = planner.plan_action(grasp, action_by_name("tfs"), HELIX, planner.solve_pose(grasp))
+    assert [m.kind for m, _ in planned] == ["lift", "helix", "spin"]
+    for (_, before), (_, after) in zip(planned, planned[1:]):
+        np.testing.assert_allclose(after.start, before.end, atol=1e-12)
+    for _, trajectory in planned:
+        assert trajectory.joint_names == planner.joint_names
+        assert check_trajectory(trajectory, planner.limits, planner.config.limit_tolerance) is None
+        assert np.all(np.diff(trajectory.times_s) > 0)
+
+
+def test_chest_joint_can_take_part():
+    planner = NextagePlanner(NextageConfig(use_chest_joint=True))
+    assert planner.joint_names[0] == "CHEST_JOINT0"
+    grasp = TcpPose(0.525, 0.02, 0.03, 0.5)
+    planned = planner.plan_action(grasp, action_by_name("hs"), HELIX, planner.solve_pose(grasp))
+    assert all(t.positions_rad.shape[1] == 7 for _, t in planned)
