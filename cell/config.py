@@ -106,7 +106,10 @@ class BackendConfig:
     dry_run: bool = False
     dry_run_time_scale: float = 20.0  # the simulated controller plays trajectories this much faster
     fake: FakeConfig = field(default_factory=FakeConfig)
-    nextage: NextageConfig = field(default_factory=NextageConfig)
+    # With the chest as a seventh joint the arm plans ~99 % of (grasp, action) pairs over the bin,
+    # against ~51 % for the arm alone (hal/nextage/model.py explains the placement search).
+    nextage: NextageConfig = field(default_factory=lambda: NextageConfig(
+        use_chest_joint=True, base_x_m=0.12, base_y_m=-0.10, base_z_m=0.05, base_yaw_rad=0.0))
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from hal.nextage.trajectory import JointTrajectory
 from hal.types import Motion, MotionProgress, MotionState, TcpPose
 
 ARM_GROUP = "larm"
+CHEST_GROUP = "torso"  # hrpsys's group holding CHEST_JOINT0
 # the controller has stopped at the trajectory's end when every joint is this close to it
 ARRIVED_RAD = 0.01
 
@@ -26,10 +27,8 @@ class NextageArm(Arm):
     name = "arm"
 
     def __init__(self, planner: NextagePlanner, bridge: BridgeClient, clock: Clock, time_scale: float = 1.0):
-        if planner.config.use_chest_joint:
-            raise ValueError("the bridge plays one group per motion: use_chest_joint needs torso + larm "
-                             "sequences in step, which is not implemented yet")
         self.planner = planner
+        self.with_chest = planner.config.use_chest_joint  # then joints are (CHEST_JOINT0, LARM_JOINT0..5)
         self.bridge = bridge
         self.clock = clock
         self.time_scale = time_scale  # > 1 plays trajectories faster (dry runs only)
@@ -46,14 +45,20 @@ class NextageArm(Arm):
         self.stop()
 
     def joint_angles(self) -> np.ndarray:
-        return self.bridge.joint_angles(ARM_GROUP)
+        arm = self.bridge.joint_angles(ARM_GROUP)
+        return np.concatenate([self.bridge.joint_angles(CHEST_GROUP), arm]) if self.with_chest else arm
 
     def start_motion(self, motion: Motion) -> None:
         if self.bridge.status().moving:  # raises SafetyStop when the controller is stopped
             raise DeviceFault(self.name, f"cannot start {motion.kind}: the controller is still moving")
         trajectory = self.planner.plan(motion, self.joint_angles())  # raises Unreachable: nothing sent
         durations = np.diff(trajectory.times_s) / self.time_scale
-        self.bridge.play(ARM_GROUP, trajectory.positions_rad[1:], durations)
+        points = trajectory.positions_rad[1:]
+        if self.with_chest:
+            # two sequences of the same timing, sent back to back: the chest and the arm move together
+            self.bridge.play(CHEST_GROUP, points[:, :1], durations)
+            points = points[:, 1:]
+        self.bridge.play(ARM_GROUP, points, durations)
         self.last_trajectory = trajectory
         self._kind, self._started_s, self._state = motion.kind, self.clock.now(), MotionState.RUNNING
 

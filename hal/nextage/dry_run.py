@@ -85,7 +85,10 @@ class LoopbackController:
     def __init__(self, planner: NextagePlanner, control_period_s: float):
         # the other groups keep the controller's own initial pose; the arm starts where the planner's home is
         home = {g: np.radians(pose).tolist() for g, pose in INITIAL_POSE_DEG.items()}
-        home["larm"] = np.asarray(planner.home_q, dtype=float).tolist()
+        q_home = np.asarray(planner.home_q, dtype=float)
+        if planner.config.use_chest_joint:
+            home["torso"], q_home = q_home[:1].tolist(), q_home[1:]
+        home["larm"] = q_home.tolist()
         self.controller = SimController(control_period_s=control_period_s, initial_pose_rad=home)
         self.server = BridgeServer(self.controller, host="127.0.0.1", port=0)
         self.server.start()

@@ -1,0 +1,45 @@
+"""`cell run --backend nextage --dry-run`: every motion of a whole task planned, played on the simulated
+controller over the real bridge, and checked, with the cell running on the fake bin."""
+
+import numpy as np
+
+from cell.cli import main
+from cell.config import ConfigError
+from cell.experiment import configure
+from cell.factory import make_backend, make_policy
+from cell.display import SilentView
+from cell.runner import CellRunner
+import dataclasses
+import pytest
+
+
+def dry_run_config(objects=3):
+    config = configure(policy="tfs", objects=objects)
+    return dataclasses.replace(config, backend=dataclasses.replace(config.backend, name="nextage", dry_run=True))
+
+
+def test_a_whole_task_plans_and_plays_every_motion():
+    config = dry_run_config()
+    backend = make_backend(config, 1)
+    result = CellRunner(config, backend, make_policy(config, 1), view=SilentView(), seed=1).run()
+    assert result.fault is None, result.summary["stop_reason"]
+    assert result.summary["stop_reason"].startswith("bin empty")
+    report = backend.arm.report
+    kinds = set(report.planned_s)
+    assert {"approach", "descend", "lift", "helix", "spin", "place"} <= kinds
+    assert report.motions == sum(len(v) for v in report.planned_s.values())
+    assert report.max_arrival_error_rad < 0.01
+    # the fake arm ran each motion for its NEXTAGE duration, so the cell clock follows the real timing
+    assert all(d > 0 for v in report.planned_s.values() for d in v)
+
+
+def test_without_dry_run_the_nextage_backend_says_what_is_missing():
+    config = dry_run_config()
+    config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, dry_run=False))
+    with pytest.raises(ConfigError, match="gripper driver"):
+        make_backend(config, 0)
+
+
+def test_cli_dry_run(tmp_path):
+    assert main(["run", "--backend", "nextage", "--dry-run", "--objects", "2", "--seed", "1", "--no-display",
+                 "--runs-dir", str(tmp_path)]) == 0
