@@ -7,7 +7,7 @@ duration of the timed trajectories under the default joint limits, next to the p
 times (the paper moved at a uniform, slower speed). Prints a table; the last line is
 `plan_tfs_ms=<median planning time of tfs>`.
 
-    .venv/bin/python benchmarks/motion.py [--repeats N]
+    .venv/bin/python benchmarks/motion.py [--repeats N] [--chest-assisted]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from hal import primitives  # noqa: E402
-from hal.nextage.model import NextageConfig  # noqa: E402
+from hal.nextage.model import NextageConfig, chest_assisted_config  # noqa: E402
 from hal.nextage.planner import NextagePlanner  # noqa: E402
 from hal.types import TcpPose  # noqa: E402
 from policy.actions import ACTIONS  # noqa: E402
@@ -67,16 +67,18 @@ def time_action(planner: NextagePlanner, action, grasp: TcpPose, q_grasp, helix,
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15, help="timed runs per action (default 15)")
+    parser.add_argument("--chest-assisted", action="store_true",
+                        help="plan with chest_assisted_config() (chest joint on, its placement) instead of the default")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
 
-    config = NextageConfig()
+    config = chest_assisted_config() if args.chest_assisted else NextageConfig()
     planner = NextagePlanner(config)
     helix = primitives.HelixParams()
     grasp = REPRESENTATIVE_GRASP
     q_grasp = planner.solve_pose(grasp)
-    print(f"NEXTAGE left arm, default NextageConfig (base {config.base_x_m, config.base_y_m, config.base_z_m} m, "
+    print(f"NEXTAGE left arm, {'chest_assisted_config()' if args.chest_assisted else 'default NextageConfig'} (base {config.base_x_m, config.base_y_m, config.base_z_m} m, "
           f"yaw {config.base_yaw_rad} rad, chest {'on' if config.use_chest_joint else 'off'}); grasp "
           f"{grasp.as_list()}; {args.repeats} runs per action")
     print(f"{'action':6s} {'waypoints':>9s} {'IK ms/wp':>9s} {'plan ms':>8s} {'traj s':>7s} {'paper s':>8s}")

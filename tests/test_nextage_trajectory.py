@@ -13,7 +13,7 @@ from hal import primitives
 from hal.errors import DeviceFault, Unreachable
 from hal.geometry import BinGeometry
 from hal.nextage import trajectory as trajectory_module
-from hal.nextage.model import NextageConfig
+from hal.nextage.model import NextageConfig, chest_assisted_config
 from hal.nextage.planner import NextagePlanner
 from hal.nextage.trajectory import JointLimits, TimingParams, check_trajectory, time_parametrize
 from hal.types import Motion, TcpPose
@@ -80,6 +80,14 @@ def test_default_toppra_spline_would_overshoot_and_is_not_used():
     assert np.max(np.abs(default(times, 2)) / LIMITS.acceleration_rad_s2) > 1.05
     ours = time_parametrize(path, NAMES, LIMITS, TimingParams(min_grid_points=60, max_grid_points=60))
     _assert_within(ours, LIMITS)
+
+
+def test_positions_between_samples_for_the_simulator():
+    trajectory = time_parametrize(_cornered_path(), NAMES, LIMITS)
+    np.testing.assert_allclose(trajectory.q_at(-1.0), trajectory.start)
+    np.testing.assert_allclose(trajectory.q_at(trajectory.duration_s + 1.0), trajectory.q_end)
+    t = 0.5 * (trajectory.times_s[3] + trajectory.times_s[4])
+    np.testing.assert_allclose(trajectory.q_at(t), 0.5 * (trajectory.positions_rad[3] + trajectory.positions_rad[4]))
 
 
 def test_a_standing_path_is_a_single_sample():
@@ -250,3 +258,48 @@ def test_chest_joint_can_take_part():
     grasp = TcpPose(0.525, 0.02, 0.03, 0.5)
     planned = planner.plan_action(grasp, action_by_name("hs"), HELIX, planner.solve_pose(grasp))
     assert all(t.positions_rad.shape[1] == 7 for _, t in planned)
+
+
+def _missing_actions(planner: NextagePlanner, grasps) -> list[tuple[list[float], int]]:
+    """(grasp, actions that plan) for every grasp from which fewer than all seven actions plan."""
+    missing = []
+    for grasp in grasps:
+        try:
+            possible = planner.actions_possible_from(planner.solve_pose(grasp))
+        except Unreachable:
+            possible = 0
+        if possible < len(ACTIONS):
+            missing.append((grasp.as_list(), possible))
+    return missing
+
+
+def test_every_action_is_reachable_from_grasps_over_the_bin_with_the_chest_joint():
+    # 5 x 5 grasp centres 3 cm inside the walls, at 1 and 6 cm, 4 yaws in [0, pi): with the flip a
+    # top-down grasp at yaw + pi is the same one, so these are 8 directions over [-pi, pi)
+    planner = NextagePlanner(chest_assisted_config())
+    grasps = _grasps(margin_m=0.03, heights_m=(0.01, 0.06), yaws_deg=range(0, 180, 45))
+    assert len(grasps) == 200
+    assert _missing_actions(planner, grasps) == []
+
+
+def test_chest_assisted_actions_time_within_the_limits(planner):
+    chest = NextagePlanner(chest_assisted_config())
+    corner = TcpPose(0.695, 0.255, 0.01, math.radians(135))  # the far left corner of the tested grid
+    for action in (action_by_name("tfs"), action_by_name("hs")):
+        for motion, trajectory in chest.plan_action(corner, action, HELIX, chest.solve_pose(corner)):
+            assert check_trajectory(trajectory, chest.limits, chest.config.limit_tolerance) is None
+
+
+def test_default_arm_alone_covers_what_its_reach_allows(planner):
+    # Without the chest the arm reaches about half of the (grasp, action) pairs over the default bin
+    # (NextageConfig's placement note); this keeps that from silently getting worse.
+    grasps = _grasps(margin_m=0.03, heights_m=(0.03,), yaws_deg=(0, 90))
+    planned = 0
+    for grasp in grasps:
+        try:
+            planned += planner.actions_possible_from(planner.solve_pose(grasp))
+        except Unreachable:
+            pass
+    assert planned / (len(ACTIONS) * len(grasps)) >= 0.45
+    representative = TcpPose(0.525, 0.02, 0.03, 0.5)  # benchmarks/motion.py plans from here
+    assert planner.actions_possible_from(planner.solve_pose(representative)) == len(ACTIONS)

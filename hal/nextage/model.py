@@ -72,8 +72,8 @@ class NextageConfig:
     # plan for grasps on a 5 x 5 grid over the default bin (3 cm margin, z 0.03, 6 yaws): 51 %. The arm
     # alone cannot do better: it never reaches grasps more than ~0.25 m beyond the bin centre together
     # with the helix, and its wrist roll (+-163 deg) cannot hold the +-90 deg spin at every grasp yaw.
-    # With use_chest_joint = true, the placement (0.12, -0.10, 0.05, 0.0) plans ~99 % of them
-    # (see hal/nextage/planner.py and tests/test_nextage_trajectory.py).
+    # With use_chest_joint = true, the placement (0.12, -0.10, 0.05, 0.0) plans 99 % of them, and every
+    # action from every grasp 3 cm inside the walls at 8 yaws (chest_assisted_config(), tested).
     base_x_m: float = 0.06
     base_y_m: float = -0.15
     base_z_m: float = 0.15
@@ -91,9 +91,10 @@ class NextageConfig:
     # Half the hardware maxima (HARDWARE_MAX_VELOCITY_RAD_S): a conservative working speed for pulling
     # a harness out of a bin next to people; raise it towards the maxima once the cell is proven.
     velocity_limits_rad_s: tuple[float, ...] = tuple(round(0.5 * v, 4) for v in HARDWARE_MAX_VELOCITY_RAD_S)
-    # Assumption: no public figure exists for the NEXTAGE's joint accelerations. These let every joint
-    # reach its working speed within 0.3-0.6 s, gentle for the 1-2 kg hand and harness.
-    acceleration_limits_rad_s2: tuple[float, ...] = (1.5, 3.0, 2.0, 3.0, 4.0, 4.0, 5.0)
+    # Assumption: no public figure exists for the NEXTAGE's joint accelerations (hrpsys limits speeds
+    # only). These bring every joint to its working speed above in about a third of a second; with them
+    # the helix takes about as long as the paper's uniform-speed motions (tests/benchmark: motion.py).
+    acceleration_limits_rad_s2: tuple[float, ...] = (3.0, 4.5, 3.5, 6.0, 7.0, 6.0, 8.0)
     joint_limit_margin_rad: float = 0.02  # IK stays this far inside the URDF position limits
     # Lab start pose, LARM_JOINT0..5 (PAPER_INITIAL_POSE_DEG); where a cell starts and what IK falls back to.
     home_larm_rad: tuple[float, ...] = tuple(round(math.radians(PAPER_INITIAL_POSE_DEG[n]), 6)
@@ -183,6 +184,14 @@ class NextageConfig:
 
     def T_cell_base(self) -> pin.SE3:
         return pin.SE3(rot_z(self.base_yaw_rad), np.array([self.base_x_m, self.base_y_m, self.base_z_m]))
+
+
+def chest_assisted_config(**changes) -> NextageConfig:
+    """The configuration that plans all seven actions over the default bin: the chest joint on and the
+    robot 12 cm forward, 10 cm to the right, WAIST 5 cm above the bin floor (tests/test_nextage_trajectory.py).
+    It needs a bridge that plays the torso and larm groups in step."""
+    placement = dict(use_chest_joint=True, base_x_m=0.12, base_y_m=-0.10, base_z_m=0.05, base_yaw_rad=0.0)
+    return NextageConfig(**{**placement, **changes})
 
 
 def load_arm_model(tcp_offset_m: float) -> tuple[pin.Model, int]:

@@ -36,7 +36,9 @@ from policy.actions import ACTIONS, Action
 FLIP_FREE_KINDS = ("approach", "place", "recover", "home")
 WRIST_ROLL_JOINT = "LARM_JOINT5"
 DEVICE = "arm"
-_CHEST_WEIGHT = 1.0  # moving the chest costs this many times an arm joint
+# With the chest active: it moves as freely as an arm joint (a dearer chest left spins stuck at the
+# wrist-roll limit), and is pulled back towards chest_rad in the null space so it does not drift.
+_CHEST_WEIGHT = 1.0
 _CHEST_POSTURE_GAIN = 0.05  # per IK step, share of the way back to chest_rad in the null space
 
 
@@ -147,9 +149,11 @@ class NextagePlanner:
 
     def solve_motion(self, motion: Motion, q_start: np.ndarray) -> JointPath:
         """IK along the densified motion; with a flip-free motion, the better of the two grasp yaws."""
-        q_start = np.clip(np.asarray(q_start, dtype=float), self.limits.lower_rad, self.limits.upper_rad)
+        q_start = np.asarray(q_start, dtype=float)
         if q_start.shape != (len(self.joint_names),):
             raise ValueError(f"q_start must have {len(self.joint_names)} joints ({', '.join(self.joint_names)})")
+        # a read-back a hair outside a limit (encoder noise) starts from the limit
+        q_start = np.clip(q_start, self.limits.lower_rad, self.limits.upper_rad)
         T_start = self.tool_pose(q_start)
         start_yaw = tcp_pose_of(T_start).yaw_rad
         candidates = _yaw_candidates(motion, start_yaw, self.config.allow_yaw_flip)
@@ -213,6 +217,8 @@ class NextagePlanner:
         """Joints at the end of the helix for each angle that plans; one IK pass along the longest helix
         serves the shorter ones whose waypoints are its first ones (theta_H picks a stop on one H)."""
         ends = {0.0: q_lifted}
+        if max(angles_rad) <= 0.0:
+            return ends
         longest = Motion("helix", primitives.helix_path(lifted, helix, max(angles_rad)))
         try:
             path, reached = self.solve_motion(longest, q_lifted), len(longest.waypoints)
