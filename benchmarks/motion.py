@@ -78,7 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     helix = primitives.HelixParams()
     grasp = REPRESENTATIVE_GRASP
     q_grasp = planner.solve_pose(grasp)
-    print(f"NEXTAGE left arm, {'chest_assisted_config()' if args.chest_assisted else 'default NextageConfig'} (base {config.base_x_m, config.base_y_m, config.base_z_m} m, "
+    name = "chest_assisted_config()" if args.chest_assisted else "default NextageConfig"
+    print(f"NEXTAGE left arm, {name} (base {config.base_x_m, config.base_y_m, config.base_z_m} m, "
           f"yaw {config.base_yaw_rad} rad, chest {'on' if config.use_chest_joint else 'off'}); grasp "
           f"{grasp.as_list()}; {args.repeats} runs per action")
     print(f"{'action':6s} {'waypoints':>9s} {'IK ms/wp':>9s} {'plan ms':>8s} {'traj s':>7s} {'paper s':>8s}")

@@ -4,9 +4,9 @@ The joint path (one row per dense waypoint) becomes a cubic spline in a chord-le
 toppra finds the fastest rest-to-rest timing along it. Its default output spline overshoots the limits
 between gridpoints, so the constant-acceleration parametrisation (toppra's ParametrizeConstAccel) is used
 instead, and every controller tick and every returned sample is re-checked against the position,
-velocity and acceleration limits before the trajectory leaves this module. A sample may exceed a velocity or acceleration limit
-by `tolerance` (a share of the limit: the discretisation error of toppra's grid); a position may not
-leave the joint range at all.
+velocity and acceleration limits before the trajectory leaves this module. A sample may exceed a
+velocity or acceleration limit by `tolerance` (a share of the limit, default 1 %: what is left of the
+discretisation error of toppra's grid); a position may not leave the joint range at all.
 """
 
 from __future__ import annotations
