@@ -18,7 +18,7 @@ from behaviors.force_check import ForceCheckParams
 from cell.safety import SafetyConfig
 from hal.fake.config import FakeConfig
 from hal.geometry import BinGeometry, GripperGeometry
-from hal.nextage.model import NextageConfig
+from hal.nextage.model import NextageConfig, chest_assisted_config
 from hal.primitives import HelixParams, PickGeometry
 from policy.fge import FgeParams
 
@@ -108,8 +108,7 @@ class BackendConfig:
     fake: FakeConfig = field(default_factory=FakeConfig)
     # With the chest as a seventh joint the arm plans ~99 % of (grasp, action) pairs over the bin,
     # against ~51 % for the arm alone (hal/nextage/model.py explains the placement search).
-    nextage: NextageConfig = field(default_factory=lambda: NextageConfig(
-        use_chest_joint=True, base_x_m=0.12, base_y_m=-0.10, base_z_m=0.05, base_yaw_rad=0.0))
+    nextage: NextageConfig = field(default_factory=chest_assisted_config)
 
 
 @dataclass(frozen=True)
