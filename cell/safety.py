@@ -35,7 +35,7 @@ class FenceViolation(Unreachable):
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    min_height_over_floor_m: float = 0.003  # fingertips never lower than this over the bin floor
+    min_height_over_floor_m: float = 0.0  # fingertips never below the bin floor (FGE grasps a lone cable near it)
     fence_margin_m: float = 0.06  # the bin and output-bin boxes extend this far past them in x and y
     fence_top_m: float = 0.70  # no TCP above this height
     max_force_n: float = 30.0  # wrist force magnitude that triggers a protective stop

@@ -72,7 +72,7 @@ def test_every_action_of_a_pick_over_the_bin_stays_inside_the_fence():
 
 
 @pytest.mark.parametrize("target, why", [
-    (TcpPose(0.525, 0.065, 0.0, 0.0), "into the bin floor"),
+    (TcpPose(0.525, 0.065, -0.01, 0.0), "into the bin floor"),
     (TcpPose(1.2, 0.065, 0.3, 0.0), "far in front of the bin"),
     (TcpPose(0.30, 0.45, 0.05, 0.0), "down to the table beside the output bin"),
 ])
