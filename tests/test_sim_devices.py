@@ -279,3 +279,31 @@ def test_a_planner_can_drive_the_gripper_through_the_trajectory_hook():
     backend.clock.sleep(1.1)
     assert backend.arm.poll_motion().state is MotionState.DONE
     assert backend.arm.tcp_pose().z_m == pytest.approx(0.25)
+
+
+def test_the_nextage_planner_drives_the_gripper_through_its_own_ik_and_timing():
+    pytest.importorskip("pinocchio")
+    pytest.importorskip("toppra")
+    from hal import primitives
+    from policy.actions import action_by_name
+
+    backend = build_sim_backend(SimConfig(trajectory_source="nextage"), CAMERA, BIN, HAND, 0, 0)
+    backend.load_scene(as_placements(straight((0.45, 0.0, R), (0.70, 0.0, R))))
+    planner = backend.arm.source.planner
+    assert backend.arm.tcp_pose() == planner.tcp_pose(planner.q_home)  # starts at the robot's home
+    grasp = TcpPose(0.58, 0.0, R, math.pi / 2)
+    run(backend, primitives.approach(backend.arm.tcp_pose(), grasp, primitives.PickGeometry()))
+    run(backend, primitives.descend(grasp))
+    assert np.linalg.norm(backend.arm.tcp_pose().position - grasp.position) < 0.002
+    backend.gripper.close()
+    backend.clock.sleep(0.6)
+    assert backend.gripper.is_holding()
+    helix = primitives.HelixParams()
+    run(backend, primitives.lift(grasp, helix))
+    started = backend.clock.now()
+    motion = primitives.helix_motion(backend.arm.tcp_pose(), helix, action_by_name("h"))
+    run(backend, motion)
+    assert backend.clock.now() - started > 1.0  # timed by the planner under the arm's limits
+    end = motion.waypoints[-1]
+    assert np.linalg.norm(backend.arm.tcp_pose().position - end.position) < 0.002
+    assert highest_z(backend, 0) > 0.3  # the harness came along

@@ -35,11 +35,12 @@ class SimBackend(Backend):
     world: SimWorld | None = field(default=None, repr=False)
     faults: FaultInjector | None = field(default=None, repr=False)
 
-    def snapshot(self) -> tuple[Snapshot, float]:
+    def snapshot(self) -> tuple:
         """The whole cell now; only while the arm and gripper are still (a motion is not part of it)."""
         if not self.arm.is_idle or self.gripper.is_moving():
             raise DeviceFault("sim", "snapshot only while the arm and the gripper are still")
-        return self.world.snapshot(), self.clock.now()
+        source = self.arm.source.save() if hasattr(self.arm.source, "save") else None
+        return self.world.snapshot(), self.clock.now(), source
 
     def load_scene(self, placements: list[Placement], settle: bool = True) -> None:
         """Replace the bin by exactly these harnesses (hand-built scenes); the gripper lets go."""
@@ -48,8 +49,10 @@ class SimBackend(Backend):
         self.arm.resync()
         self.gripper.resync()
 
-    def restore(self, saved: tuple[Snapshot, float]) -> None:
-        snapshot, now_s = saved
+    def restore(self, saved: tuple) -> None:
+        snapshot, now_s, source = saved
+        if source is not None:
+            self.arm.source.load(source)
         self.world.restore(snapshot)
         self.clock.reset_to(now_s)
         self.arm.resync()
@@ -59,11 +62,17 @@ class SimBackend(Backend):
 def build_sim_backend(config: SimConfig, camera: CameraModel, bin_geometry: BinGeometry,
                       gripper: GripperGeometry, n_objects: int, seed: int,
                       trajectory_source: TrajectorySource | None = None) -> SimBackend:
-    """A settled bin of `n_objects` harnesses and its devices. `trajectory_source` overrides the config's."""
+    """A settled bin of `n_objects` harnesses and its devices.
+
+    `trajectory_source` overrides the config's (`cartesian`: uniform speed along the waypoints, as the
+    fake arm; `nextage`: the NEXTAGE planner's IK and timing, the gripper driven by forward kinematics).
+    """
     faults = FaultInjector()
     world = SimWorld(config, bin_geometry, gripper, n_objects, seed)
     clock = PhysicsClock(world)
     source = trajectory_source or _source_from_config(config)
+    if hasattr(source, "start_pose"):
+        world.set_gripper_pose(source.start_pose())  # the robot's own home, not the config's
     arm = SimArm(world, clock, faults, config, source)
     grip = SimGripper(world, clock, arm, gripper, faults, config)
 

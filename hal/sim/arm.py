@@ -75,6 +75,7 @@ class SimArm(Arm):
     def stop(self) -> None:
         if self._state is MotionState.RUNNING:
             self._state = MotionState.STOPPED
+            self._interrupted(self._clock.now() - self._start_s)
 
     def tcp_pose(self) -> TcpPose:
         return self._world.tcp
@@ -104,6 +105,7 @@ class SimArm(Arm):
         self._world.set_gripper_pose(trajectory.pose_at(elapsed))
         if faulted:
             self._state = MotionState.STOPPED
+            self._interrupted(elapsed)
             if self._fault_kind == "estop":
                 self._faults.latch_estop()
                 self._error = SafetyStop(self.name, f"emergency stop during {trajectory.kind} (injected fault estop)")
@@ -120,7 +122,13 @@ class SimArm(Arm):
         self._state = MotionState.DONE
         self._world.motion_finished(self._trajectory.kind)
 
+    def _interrupted(self, elapsed_s: float) -> None:
+        """Tell a source with joints of its own where the arm stopped."""
+        if hasattr(self.source, "interrupted"):
+            self.source.interrupted(self._trajectory, min(max(elapsed_s, 0.0), self._trajectory.duration_s))
+
     def _emergency_stop(self) -> None:
         if self._state is MotionState.RUNNING:
             self._state = MotionState.STOPPED
+            self._interrupted(self._clock.now() - self._start_s)
             self._error = SafetyStop(self.name, f"emergency stop during {self._trajectory.kind} (injected fault estop)")

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
+import numpy as np
+
 from hal.errors import Unreachable
 from hal.fake.motion_path import MotionPath
 from hal.sim.config import SimConfig
@@ -27,6 +29,9 @@ class TcpTrajectory(Protocol):
 
 
 class TrajectorySource(Protocol):
+    """Optional, for sources with state of their own (joints): `start_pose()` where the gripper starts,
+    `interrupted(trajectory, t_s)` when a motion stops early, `save()` / `load(state)` for snapshots."""
+
     def plan(self, motion: Motion, start: TcpPose) -> TcpTrajectory:
         """The path the TCP takes from `start` through the motion; raises `Unreachable` (nothing moved)."""
 
@@ -55,41 +60,56 @@ class _JointPath:
     def __init__(self, kind: str, trajectory, tcp_of):
         self.kind = kind
         self.duration_s = float(trajectory.duration_s)
-        self._trajectory = trajectory
+        self.joints = trajectory
         self._tcp_of = tcp_of
 
     def pose_at(self, t_s: float) -> TcpPose:
-        return self._tcp_of(self._trajectory.q_at(min(max(t_s, 0.0), self.duration_s)))
+        return self._tcp_of(self.joints.q_at(min(max(t_s, 0.0), self.duration_s)))
 
 
 class NextageSource:
     """Motions planned by the NEXTAGE planner; the gripper follows `planner.tcp_pose(q(t))`.
 
     The planner is duck-typed: `plan(motion, q_start) -> trajectory` with `duration_s`, `q_at(t)` and the
-    final joint vector `q_end`, and `tcp_pose(q) -> TcpPose`. The source keeps the arm's joint state
-    between motions (it starts at `q_home`).
+    final joints `q_end`, and `tcp_pose(q) -> TcpPose`. The source keeps the arm's joints between motions
+    (from `q_home`); a motion stopped early leaves them where it stopped, and snapshots carry them.
     """
 
     def __init__(self, planner, q_home):
-        self._planner = planner
-        self._q = q_home
+        self.planner = planner
+        self.q = np.asarray(q_home, dtype=float)
 
     def plan(self, motion: Motion, start: TcpPose) -> TcpTrajectory:
         try:
-            trajectory = self._planner.plan(motion, self._q)
+            trajectory = self.planner.plan(motion, self.q)
         except Unreachable:
             raise
         except Exception as error:  # noqa: BLE001 - a planner failure is the arm's typed error
             raise Unreachable("arm", f"{motion.kind}: the NEXTAGE planner found no path ({error})") from None
-        self._q = trajectory.q_end
-        return _JointPath(motion.kind, trajectory, self._planner.tcp_pose)
+        self.q = np.asarray(trajectory.q_end, dtype=float)
+        return _JointPath(motion.kind, trajectory, self.planner.tcp_pose)
+
+    def start_pose(self) -> TcpPose:
+        """Where the gripper is before the first motion: forward kinematics of the joints."""
+        return self.planner.tcp_pose(self.q)
+
+    def interrupted(self, trajectory: TcpTrajectory, t_s: float) -> None:
+        self.q = np.asarray(trajectory.joints.q_at(t_s), dtype=float)
+
+    def save(self):
+        return self.q.copy()
+
+    def load(self, state) -> None:
+        self.q = np.asarray(state, dtype=float).copy()
 
 
 def nextage_source(config: SimConfig) -> NextageSource:
-    """The NEXTAGE planner as the arm's motion source; a clear error where it is not available."""
+    """The NEXTAGE planner as the arm's motion source, in the placement that reaches all seven actions over
+    the bin (`chest_assisted_config`); a clear error where the planner cannot be loaded."""
     try:
+        from hal.nextage.model import chest_assisted_config
         from hal.nextage.planner import NextagePlanner
     except ImportError as missing:
         raise ValueError(f"backend.sim.trajectory_source = 'nextage' needs hal.nextage.planner ({missing})") from None
-    planner = NextagePlanner()
+    planner = NextagePlanner(chest_assisted_config())
     return NextageSource(planner, planner.q_home)

@@ -351,9 +351,11 @@ class SimWorld:
         if held & set(delivered):
             self.release()
         for index in delivered:
-            self.park(index)
+            self.park(index)  # out of the bin either way
         ids = tuple(self.harness(i).harness_id for i in delivered)
-        self.last_placed_count = len(ids)
+        # a harness that slipped out of the fingers and lies outside was dropped, not placed; several out
+        # of the bin are a failed pick however they got there
+        self.last_placed_count = len(ids) if held or len(ids) > 1 else 0
         if self.attempt is not None and self.attempt.disposition in ("pending", "slipped"):
             self.attempt.placed_ids = ids
             if self.attempt.disposition == "pending":
