@@ -43,7 +43,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--pair-repeats", type=int, default=3, help="repeats of the slow pair-by-pair scoring")
     parser.add_argument("--threads", type=int, default=os.cpu_count())
-    parser.add_argument("--channels-last", action="store_true")
+    parser.add_argument("--channels-last", choices=("auto", "on", "off"), default="auto",
+                        help="NHWC memory layout (auto: the scorer's default, on for resnet50)")
     parser.add_argument("--objects", type=int, default=10)
     args = parser.parse_args()
 
@@ -56,7 +57,8 @@ def main() -> None:
     else:
         torch.manual_seed(0)
         model = AspNet(args.backbone).eval()
-    scorer = AspScorer(model, torch.device("cpu"), channels_last=args.channels_last)
+    scorer = AspScorer(model, torch.device("cpu"),
+                       channels_last={"auto": None, "on": True, "off": False}[args.channels_last])
     policy = AspPolicy(scorer, fge, workspace)
 
     stages = {k: [] for k in ("fge", "normalise", "encode", "score_pairs", "decide", "plan")}
@@ -90,7 +92,7 @@ def main() -> None:
 
     median = {k: statistics.median(v) for k, v in stages.items()}
     batch_ms = median["encode"] + median["score_pairs"]
-    print(f"backbone {model.backbone}, {args.threads} threads, channels_last {args.channels_last}, "
+    print(f"backbone {model.backbone}, {args.threads} threads, channels_last {scorer.channels_last}, "
           f"{len(grasps)} grasps x 7 actions, frame {frame.depth_m.shape[1]}x{frame.depth_m.shape[0]}, "
           f"{args.repeats} repeats (median ms)")
     for key in ("fge", "normalise", "encode", "score_pairs", "decide"):

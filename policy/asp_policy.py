@@ -83,7 +83,8 @@ class AspScorer:
         self.model = model
         self.device = device
         self.info = info or {}
-        # NHWC convolutions: faster for ResNet-50 on a CPU (benchmarks/plan.py), not for the compact net
+        # NHWC convolutions: a little faster for ResNet-50 on this CPU (benchmarks/plan.py --channels-last),
+        # no gain for the compact net
         self.channels_last = model.backbone == "resnet50" if channels_last is None else channels_last
         if self.channels_last:
             self.model.to(memory_format=torch.channels_last)

@@ -443,7 +443,8 @@ def draw_learning_curve(path: Path, history: list[dict], size=(900, 420)) -> Non
     panel_h = (h - 3 * pad) // 2
     n = len(history)
     xs = [left + (w - left - right) * (i / max(n - 1, 1)) for i in range(n)]
-    for panel, (key, name) in enumerate((("val_accuracy", "val accuracy"), ("val_loss", "val loss"))):
+    for panel, (key, name) in enumerate((("val_accuracy", "validation accuracy"),
+                                         ("val_loss", "BCE loss: validation (dark), training (light)"))):
         top = pad + panel * (panel_h + pad)
         values = np.array([e[key] for e in history], float)
         if key == "val_loss":
@@ -469,6 +470,6 @@ def draw_learning_curve(path: Path, history: list[dict], size=(900, 420)) -> Non
         for i in range(1, n):  # round boundaries
             if history[i]["round"] != history[i - 1]["round"]:
                 cv2.line(image, (int(xs[i]), top), (int(xs[i]), top + panel_h), (220, 180, 180), 1)
-    cv2.putText(image, "epochs (gray: initial model, green: fine-tuning rounds; light: training loss)",
+    cv2.putText(image, "epochs; gray: initial model (IM), green: fine-tuning rounds; thin lines: round starts",
                 (left, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.imwrite(str(path), image)
