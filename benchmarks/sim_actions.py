@@ -23,6 +23,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hal import primitives  # noqa: E402
+from hal.errors import HalError  # noqa: E402
 from hal.geometry import BinGeometry, GripperGeometry  # noqa: E402
 from hal.sim import SimBackend, SimConfig, build_sim_backend  # noqa: E402
 from hal.types import Motion, MotionState, TcpPose  # noqa: E402
@@ -103,10 +104,15 @@ def run_action(backend: SimBackend, grasp: TcpPose, name: str) -> dict:
 def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool) -> dict:
     results = {n: {a: [] for a in actions} for n in counts}
     skipped: list[str] = []
+    diverged: list[str] = []
     for n in counts:
         for trial in range(trials):
             pile_seed = seed * 100_003 + n * 1009 + trial
-            backend = build_sim_backend(config, CAMERA, BIN, HAND, n, pile_seed)
+            try:
+                backend = build_sim_backend(config, CAMERA, BIN, HAND, n, pile_seed)
+            except HalError as error:
+                print(f"  {n} objects, trial {trial}: the pile did not settle ({error}), skipped", flush=True)
+                continue
             backend.connect()
             backend.wrist.set_bias()
             grasp = grasp_pile(backend, skipped)
@@ -117,14 +123,21 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
             line = []
             for name in actions:
                 backend.restore(saved)
-                outcome = run_action(backend, grasp, name)
+                try:
+                    outcome = run_action(backend, grasp, name)
+                except HalError as error:  # the physics diverged: a failed trial, said so
+                    outcome = {"action": name, "success": False, "placed": 0, "outcome": "diverged",
+                               "peak_n": float("nan"), "error": str(error)}
+                    diverged.append(f"{n} objects, trial {trial}, {name}: {error}")
                 results[n][name].append(outcome)
                 line.append(f"{name}:{'ok' if outcome['success'] else outcome['outcome'] + str(outcome['placed'])}"
                             f"({outcome['peak_n']:.1f}N)")
             if verbose:
                 print(f"  {n} objects, trial {trial}: " + " ".join(line), flush=True)
     print(f"grasps passed over: {skipped.count('empty')} closed on nothing, {skipped.count('double')} on two "
-          "harnesses at once")
+          f"harnesses at once; physics diverged in {len(diverged)} action(s)")
+    for line in diverged:
+        print("  diverged:", line)
     return results
 
 

@@ -8,6 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
+from hal.errors import DeviceFault
+
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import HARNESS_KINDS, SimConfig, build_sim_backend
 from hal.sim.harness import make_layout, segment_tree
@@ -124,6 +126,13 @@ def test_physics_clock_is_physics_time_and_splits_like_one_sleep():
     assert a.clock.now() == pytest.approx(b.clock.now())
     assert abs(a.world.data.time - a.clock.now()) <= a.world.model.opt.timestep / 2 + 1e-12
     np.testing.assert_array_equal(a.world.data.mocap_pos, b.world.data.mocap_pos)
+
+
+def test_a_diverged_physics_state_is_a_device_fault_not_a_silent_reset():
+    backend = make(2, seed=4)
+    backend.world.data.qvel[0] = np.nan
+    with pytest.raises(DeviceFault, match="diverged"):
+        backend.clock.sleep(0.1)
 
 
 # ---------------------------------------------------------------- config

@@ -51,7 +51,7 @@ class SimConfig:
     clip_size_m: tuple[float, float, float] = (0.012, 0.012, 0.008)  # along, sticking out, high
     clip_mass_kg: float = 0.0005
     connector_mass_kg: float = 0.002  # a harness then weighs 0.74-0.87 N, as the force check expects
-    friction: float = 0.7  # sliding friction of cables and connectors on each other and on the bin
+    friction: float = 0.6  # sliding friction of cables and connectors on each other and on the bin
     loop_ellipticity_max: float = 0.15  # rest shape: rings are not circles
     loop_spiral_max: float = 0.15  # rest shape: radius drift per turn, the overlapping ends do not coincide
     loop_pitch_max_m: float = 0.03  # rest shape: a coil rises up to this much per turn (rings are not flat)

@@ -111,6 +111,7 @@ def _options(spec: mujoco.MjSpec, config: SimConfig) -> None:
     if config.speculative:
         flags |= mujoco.mjtEnableBit.mjENBL_SPECULATIVE
     o.enableflags = int(flags)
+    o.disableflags = int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # a blow-up must surface, not restart the bin
 
 
 def _contact(geom, config: SimConfig, contype: int, conaffinity: int) -> None:

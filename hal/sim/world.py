@@ -25,6 +25,8 @@ from hal.types import TcpPose
 
 _EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
 _SPECULATIVE = int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
+_DIVERGED = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
+             int(mujoco.mjtWarning.mjWARN_BADQVEL))
 
 
 @dataclass
@@ -240,8 +242,11 @@ class SimWorld:
         self._check_finite()
 
     def _check_finite(self) -> None:
-        if not np.isfinite(self.data.qpos).all():
-            raise DeviceFault("sim", f"physics diverged at t = {self.data.time:.3f} s (NaN in the state)")
+        """A diverged state is a device fault, never silently reset (MuJoCo's auto-reset is off)."""
+        diverged = sum(self.data.warning[w].number for w in _DIVERGED)
+        if diverged or not np.isfinite(self.data.qpos).all():
+            raise DeviceFault("sim", f"physics diverged at t = {self.data.time:.3f} s (unstable accelerations "
+                                     "or NaN in the state)")
 
     # ------------------------------------------------------------------ gripper and welds
 
