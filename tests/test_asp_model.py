@@ -14,6 +14,15 @@ from policy.asp_policy import AspPolicy, AspScorer
 from policy.observation import CameraModel, DepthFrame
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Small networks: one thread is as fast, and immune to a busy machine (two spinning threads are not)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
 def fake():
     config = configure(objects=8)

@@ -12,6 +12,15 @@ from policy.asp_model import load_model
 from policy.dataset import Dataset
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Tiny models: one thread is as fast, and immune to a busy machine (two spinning threads are not)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
 def collected(tmp_path_factory):
     data = tmp_path_factory.mktemp("learning") / "data"
