@@ -10,6 +10,7 @@ import pytest
 from hal import primitives
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import SimConfig, build_sim_backend
+from hal.sim.delivery import share_outside_bin
 from hal.sim.handmade import as_placements, ring, straight
 from hal.types import Motion, MotionState, TcpPose
 from policy.observation import CameraModel
@@ -92,7 +93,7 @@ def test_recover_puts_the_harness_back_into_the_bin():
     backend.gripper.open()
     backend.clock.sleep(1.5)
     assert backend.referee.objects_in_bin() == 1
-    assert backend.world.share_outside_bin(0) == 0.0
+    assert share_outside_bin(backend.world, 0) == 0.0
     starts, _ = backend.world.segment_ends(0)
     assert starts[:, 2].max() < 0.03  # lying in the bin again
     assert backend.referee.last_attempt().disposition == "released"

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from hal.errors import DeviceFault
-
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import HARNESS_KINDS, SimConfig, build_sim_backend
+from hal.sim.delivery import share_outside_bin
 from hal.sim.harness import make_layout, segment_tree
 from hal.types import Motion, MotionState, TcpPose
 from policy.observation import CameraModel
@@ -91,7 +91,7 @@ def test_a_settled_bin_is_inside_the_walls_at_rest_and_deterministic_for_a_seed(
     for i in range(len(world.harnesses)):
         starts, ends = world.segment_ends(i)
         points = np.vstack([starts, ends])
-        assert world.share_outside_bin(i) == 0.0
+        assert share_outside_bin(world, i) == 0.0
         assert points[:, 2].min() > -0.002  # nothing sank through the floor
 
 

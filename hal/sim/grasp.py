@@ -34,7 +34,8 @@ def caught_segments(world: SimWorld, pose: TcpPose, gripper: GripperGeometry,
             n = max(2, int(math.ceil(np.linalg.norm(b - a) / _SAMPLE_M)) + 1)
             p = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
             rel = p[:, :2] - centre
-            between = (np.abs(rel @ closing) <= gripper.opening_m / 2) & (np.abs(rel @ across) <= gripper.finger_width_m / 2)
+            between = ((np.abs(rel @ closing) <= gripper.opening_m / 2)
+                       & (np.abs(rel @ across) <= gripper.finger_width_m / 2))
             held = between & (p[:, 2] + r > tip_z) & (tip_z <= p[:, 2] + tolerance_m) & (p[:, 2] - r < reach_z)
             if held.any():
                 caught.append((index, k, 2 * r))
@@ -48,7 +49,9 @@ def caught_segments(world: SimWorld, pose: TcpPose, gripper: GripperGeometry,
     return caught
 
 
-def _connector_width(world: SimWorld, geom: int, centre, closing, across, tip_z, reach_z, gripper, tolerance_m) -> float:
+def _connector_width(world: SimWorld, geom: int, centre, closing, across, tip_z, reach_z, gripper,
+                     tolerance_m) -> float:
+    """How far a block (connector or clip) holds the fingers apart, 0 where they do not close on it."""
     d = world.data
     R = d.geom_xmat[geom].reshape(3, 3)
     half = world.model.geom_size[geom]

@@ -98,7 +98,8 @@ def make_layout(rng: np.random.Generator, config: SimConfig) -> HarnessLayout:
     pitch = rng.uniform(-config.loop_pitch_max_m, config.loop_pitch_max_m)
     # not flat: the coil rises per turn and waves up and down, arching over whatever lies under it
     waves = rng.uniform(1.5, 3.0) * s[-1] / max(turn_m, 1e-6)
-    wave = rng.uniform(0.0, config.loop_wave_max_m) * np.sin(2 * math.pi * waves * s / s[-1] + rng.uniform(0, 2 * math.pi))
+    phase = rng.uniform(0, 2 * math.pi)
+    wave = rng.uniform(0.0, config.loop_wave_max_m) * np.sin(2 * math.pi * waves * s / s[-1] + phase)
     z = pitch * s / max(turn_m, 1e-6) + wave
     # the plan shrinks a little so that the main line keeps its length with the rises and waves
     plan_scale = 1.0

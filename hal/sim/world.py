@@ -1,4 +1,4 @@
-"""The simulated bin: the MuJoCo model and data, stepping, grasp welds, delivery, parking, snapshots.
+"""The simulated bin: the MuJoCo model and data, stepping, grasp welds, parking, attempts, snapshots.
 
 Devices act through here: the arm moves the gripper's mocap body before every step, the gripper switches
 welds on and off, the wrist reads the welds' constraint force, the referee reads where harnesses are.
@@ -18,6 +18,7 @@ import numpy as np
 from hal.errors import DeviceFault
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim.config import SimConfig
+from hal.sim.delivery import deliver
 from hal.sim.drop import pack
 from hal.sim.harness import make_layout
 from hal.sim.scene import HarnessIndex, Placement, Scene, build_scene
@@ -144,7 +145,7 @@ class SimWorld:
                     calm_since = None
         finally:
             m.opt.enableflags = flags
-        self._check_finite()
+        self.check_finite()
         elapsed = d.time - start
         d.time = start
         return elapsed
@@ -166,9 +167,6 @@ class SimWorld:
     def harness(self, index: int) -> HarnessIndex:
         return self.scene.harnesses[index]
 
-    def index_of(self, harness_id: int) -> int:
-        return harness_id - self.scene.harnesses[0].harness_id if self.scene.harnesses else -1
-
     def in_bin_indices(self) -> list[int]:
         return [i for i in range(len(self.scene.harnesses)) if i not in self.parked]
 
@@ -182,27 +180,6 @@ class SimWorld:
         x_axes = d.xmat[h.bodies].reshape(-1, 3, 3)[:, :, 0]
         lengths = np.array([s.length_m for s in h.segments])
         return starts, starts + x_axes * lengths[:, None]
-
-    def share_outside_bin(self, index: int) -> float:
-        """Share of a harness's cable length lying outside the bin volume (the box grown by `inside_margin_m`)."""
-        b, margin = self.bin_geometry, self.config.inside_margin_m
-        starts, ends = self.segment_ends(index)
-        mid = (starts + ends) / 2
-        lengths = np.linalg.norm(ends - starts, axis=1)
-        inside = ((np.abs(mid[:, 0] - b.center_x_m) <= b.size_x_m / 2 + margin)
-                  & (np.abs(mid[:, 1] - b.center_y_m) <= b.size_y_m / 2 + margin)
-                  & (mid[:, 2] <= b.floor_z_m + b.wall_height_m + margin))
-        return float(lengths[~inside].sum() / lengths.sum())
-
-    def outside_bin(self) -> list[int]:
-        """Indices of harnesses out of the bin: a held one mostly out, any other one partly out (dragged)."""
-        held = set(self.held_indices())
-        out = []
-        for i in self.in_bin_indices():
-            share = self.share_outside_bin(i)
-            if share > (self.config.out_of_bin_share if i in held else self.config.dragged_share):
-                out.append(i)
-        return out
 
     def park(self, index: int) -> None:
         """Take a harness out to the output bin: its rest shape laid on the table far from the cell."""
@@ -230,7 +207,7 @@ class SimWorld:
         for listener in self.pre_step:
             listener(t_next)
         mujoco.mj_step(self.model, self.data)
-        self._update_load()
+        self.update_load()
         for listener in self.post_step:
             listener()
 
@@ -239,9 +216,9 @@ class SimWorld:
         half = 0.5 * self.model.opt.timestep
         while self.data.time + half <= time_s:
             self.step()
-        self._check_finite()
+        self.check_finite()
 
-    def _check_finite(self) -> None:
+    def check_finite(self) -> None:
         """A diverged state is a device fault, never silently reset (MuJoCo's auto-reset is off)."""
         diverged = sum(self.data.warning[w].number for w in _DIVERGED)
         if diverged or not np.isfinite(self.data.qpos).all():
@@ -309,7 +286,8 @@ class SimWorld:
             force += d.efc_force[start:start + 3]
         return force
 
-    def _update_load(self) -> None:
+    def update_load(self) -> None:
+        """Filter the welds' force into `load_n`; a pull over the grip limit for long enough slips."""
         if not self.held_welds:
             return
         c = self.config
@@ -325,7 +303,7 @@ class SimWorld:
                 self.attempt.disposition = "slipped"
                 self.attempt.slipped_s = float(self.data.time)
 
-    # ------------------------------------------------------------------ attempts and delivery
+    # ------------------------------------------------------------------ attempts
 
     def start_attempt(self, pose: TcpPose, held_ids: tuple[int, ...]) -> AttemptRecord:
         record = AttemptRecord(len(self.attempts), pose, float(self.data.time), held_ids)
@@ -337,49 +315,9 @@ class SimWorld:
 
     def motion_finished(self, kind: str) -> None:
         if kind == "place":
-            self.deliver()
+            deliver(self)
         for listener in self.finished_listeners:
             listener(kind)
-
-    def deliver(self) -> None:
-        """The place motion is over: carry on into the output bin, then whatever is out of the bin went there
-        (the held harness, and any it drags along) and is parked.
-
-        The cell's place pose is only just outside the bin, where a harness still hooked on another can
-        hang back over the rim; the carry (`output_carry_m` further out at place speed, outside the cell's
-        clock, as far as the robot's real output bin) settles which it is.
-        """
-        if self.held_welds:
-            self._carry_out()
-        delivered = self.outside_bin()
-        held = set(self.held_indices())
-        if held & set(delivered):
-            self.release()
-        for index in delivered:
-            self.park(index)  # out of the bin either way
-        ids = tuple(self.harness(i).harness_id for i in delivered)
-        # a harness that slipped out of the fingers and lies outside was dropped, not placed; several out
-        # of the bin are a failed pick however they got there
-        self.last_placed_count = len(ids) if held or len(ids) > 1 else 0
-        if self.attempt is not None and self.attempt.disposition in ("pending", "slipped"):
-            self.attempt.placed_ids = ids
-            if self.attempt.disposition == "pending":
-                self.attempt.disposition = "placed"
-
-    def _carry_out(self) -> None:
-        c, d, b = self.config, self.data, self.bin_geometry
-        start = self.tcp
-        away = np.array([start.x_m - b.center_x_m, start.y_m - b.center_y_m])
-        away = away / max(np.linalg.norm(away), 1e-9)
-        t0, steps = d.time, max(1, int(round(c.output_carry_s / c.timestep_s)))
-        for i in range(1, steps + 1):
-            s = c.output_carry_m * 0.5 * (1 - math.cos(math.pi * i / steps))  # smooth start and stop
-            self.set_gripper_pose(TcpPose(start.x_m + s * away[0], start.y_m + s * away[1], start.z_m, start.yaw_rad))
-            mujoco.mj_step(self.model, d)
-            self._update_load()
-        d.time = t0
-        self.set_gripper_pose(start)
-        self._check_finite()
 
     # ------------------------------------------------------------------ snapshots
 
