@@ -175,14 +175,14 @@ def run_cell_with_fault(fault: str, phase: str, seed: int = 3, objects: int = 6)
     config = configure(policy="rand", objects=objects, recovery=True)
     state = FaultState()
     backend = make_backend(config, seed)
-    _mark_when_fake_faults_strike(backend.faults, state)
+    mark_when_fake_faults_strike(backend.faults, state)
     install_fault_wrappers(backend, state)
     arm = backend.arm
     result = CellResult(fault, phase)
     with tempfile.TemporaryDirectory() as tmp:
         log = RunLog(Path(tmp) / "run")
         runner = CellRunner(config, backend, make_policy(config, seed), log=log, view=SilentView(), seed=seed)
-        armed = _arm_on_first_start(runner.tree, phase, lambda: _arm(fault, backend.faults, state))
+        armed = _arm_on_first_start(runner.tree, phase, lambda: arm_fault(fault, backend.faults, state))
         try:
             run = runner.run()
         except Exception as error:  # noqa: BLE001 - a crash is exactly what this looks for
@@ -201,7 +201,7 @@ def install_fault_wrappers(backend, state: FaultState) -> None:
     backend.arm = CommandRecorder(backend.arm, state)
 
 
-def _arm(fault: str, faults, state: FaultState) -> None:
+def arm_fault(fault: str, faults, state: FaultState) -> None:
     if fault not in _FAKE_FAULTS:
         state.pending = fault
     elif fault == "motion_fault":
@@ -210,14 +210,14 @@ def _arm(fault: str, faults, state: FaultState) -> None:
         faults.inject(fault, times=None if fault == "ft_silence" else 1)
 
 
-def _arm_on_first_start(tree, phase: str, arm_fault) -> list:
+def _arm_on_first_start(tree, phase: str, arm) -> list:
     """The first time the behaviour named `phase` starts, arm the fault. Returns a list, non-empty once armed."""
     armed: list[bool] = []
 
     def on_start(name):
         if name == phase and not armed:
             armed.append(True)
-            arm_fault()
+            arm()
     on_phase_start(tree, on_start)
     return armed
 
@@ -234,7 +234,7 @@ def on_phase_start(tree, callback) -> None:
             node.initialise = initialise
 
 
-def _mark_when_fake_faults_strike(faults, state: FaultState) -> None:
+def mark_when_fake_faults_strike(faults, state: FaultState) -> None:
     take, latch = faults.take, faults.latch_estop
 
     def take_and_mark(kind, motion_kind=None):

@@ -19,7 +19,7 @@ import numpy as np
 from cell.display import SilentView
 from cell.experiment import configure
 from cell.factory import make_backend, make_policy
-from cell.fault_matrix import (FAULTS, PHASES, FaultState, _arm, _mark_when_fake_faults_strike,
+from cell.fault_matrix import (FAULTS, PHASES, FaultState, arm_fault, mark_when_fake_faults_strike,
                                install_fault_wrappers, on_phase_start)
 from cell.run_log import RunLog, read_attempts, read_log
 from cell.runner import CellRunner
@@ -35,7 +35,7 @@ def run_soak(picks: int = 1000, fault_rate: float = 0.05, seed: int = 0, objects
     config = configure(policy="rand", objects=objects, kind="randomized", recovery=True)
     backend = make_backend(config, seed)
     state = FaultState()
-    _mark_when_fake_faults_strike(backend.faults, state)
+    mark_when_fake_faults_strike(backend.faults, state)
     install_fault_wrappers(backend, state)
     arm = backend.arm
     policy = make_policy(config, seed)
@@ -57,7 +57,7 @@ def run_soak(picks: int = 1000, fault_rate: float = 0.05, seed: int = 0, objects
                     planned["fault"] = fault_names[int(rng.integers(len(fault_names)))]
                     planned["phase"] = PHASES[int(rng.integers(len(PHASES)))]
                 if planned and planned["phase"] == phase:
-                    _arm(planned["fault"], backend.faults, state)
+                    arm_fault(planned["fault"], backend.faults, state)
                     armed_this_run.append(planned["fault"])
                     planned.clear()
             on_phase_start(runner.tree, on_start)
