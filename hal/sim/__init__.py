@@ -3,7 +3,17 @@
 `build_sim_backend(...)` builds one settled bin and wires the devices to it and to one physics clock
 (`sleep(dt)` steps the physics). Same seed, same calls -> the same frames, forces and outcomes.
 `SimBackend.snapshot()` / `restore()` replay from a saved physics state (every action on the same pile
-and grasp).
+and grasp); `load_scene(placements)` puts hand-built harnesses in the bin (`hal.sim.handmade`).
+
+Modules: config (SimConfig), harness (rest shapes, segment trees), drop (initial packing), scene (MjSpec
+model), world (data, stepping, welds, parking, snapshots), delivery (what a place took out), clock,
+camera (mj_multiRay), trajectory (arm motion sources: Cartesian, NEXTAGE planner), arm, grasp (what the
+fingers close on), devices (gripper, wrist F/T), referee.
+
+Physics (MuJoCo 4.0, no plugins): each harness a tree of 4 cm capsules, free root at the first junction,
+ball joints with stiffness EI/l towards the coiled rest shape, box connectors and clip tabs; 4 ms steps,
+`discrete` integrator, CG (tolerance 1e-4), elliptic cones, geom solref 8 ms, sleeping islands on,
+speculative contacts while a bin settles; a diverged state raises `DeviceFault` (auto-reset off).
 """
 
 from __future__ import annotations

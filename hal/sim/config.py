@@ -42,16 +42,20 @@ class SimConfig:
     branch_length_min_m: float = 0.10
     branch_length_max_m: float = 0.20
     segment_length_m: float = 0.04  # capsule length; shorter is smoother and slower
-    bending_stiffness_nm2: float = 4e-3  # EI of the bundle; joint stiffness is EI / segment length
+    # EI of the bundle; joint stiffness is EI / segment length. Stiffer rings keep their loops when lifted and
+    # hook more (0.01: few picks succeed by any action), softer ones drape and slide off (0.002: most do)
+    bending_stiffness_nm2: float = 4e-3
     joint_damping_nms: float = 2e-4  # per ball joint, N m s / rad
     joint_armature_kgm2: float = 2e-6  # per ball joint: keeps 3 g segments stable at 4 ms
     cable_mass_per_m_kg: float = 0.08
     connector_size_m: tuple[float, float, float] = (0.020, 0.015, 0.012)  # along the cable, across, high
-    clips_per_harness: int = 2  # clip tabs along the main line (the real harness has them; they hook)
+    clips_per_harness: int = 2  # clip tabs along the main line (the real harness has them); without, fewer tangles
     clip_size_m: tuple[float, float, float] = (0.012, 0.012, 0.008)  # along, sticking out, high
     clip_mass_kg: float = 0.0005
     connector_mass_kg: float = 0.002  # a harness then weighs 0.74-0.87 N, as the force check expects
-    friction: float = 0.6  # sliding friction of cables and connectors on each other and on the bin
+    # sliding friction of cables and connectors on each other and on the bin; tuned on the Table I benchmark:
+    # at 0.5 most direct lifts succeed, at 0.7 tangles lock until the grip slips, whatever the action
+    friction: float = 0.6
     loop_ellipticity_max: float = 0.15  # rest shape: rings are not circles
     loop_spiral_max: float = 0.15  # rest shape: radius drift per turn, the overlapping ends do not coincide
     loop_pitch_max_m: float = 0.03  # rest shape: a coil rises up to this much per turn (rings are not flat)
@@ -68,7 +72,7 @@ class SimConfig:
 
     # --- physics ---
     timestep_s: float = 0.004
-    solver_iterations: int = 100
+    solver_iterations: int = 100  # a cap: CG converges in about 25 on a pile being pulled
     solver_tolerance: float = 1e-4
     contact_timeconst_s: float = 0.008  # geom solref; at least two timesteps
     speculative: bool = False  # speculative contacts during motions (settling has its own switch)

@@ -9,7 +9,7 @@ from hal.sim.world import AttemptRecord, SimWorld
 
 
 class SimReferee(BinReferee):
-    """A place delivers every harness that lies mostly out of the bin when it ends (`SimWorld.deliver`):
+    """A place delivers every harness out of the bin once it is carried off (`hal.sim.delivery.deliver`):
     one is a success, more means others were dragged out with the target."""
 
     def __init__(self, world: SimWorld, on_reload: Callable[[], None] = lambda: None):
