@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = commands.add_parser("run", help="run a picking task (default: fake cell, 10 objects, consecutive)")
     run.add_argument("--config", help="TOML config file (defaults for every key not in it)")
-    run.add_argument("--backend", choices=BACKENDS, help="fake, or nextage (with --dry-run)")
+    run.add_argument("--backend", choices=BACKENDS, help="fake, sim (MuJoCo), or nextage (with --dry-run)")
     run.add_argument("--dry-run", action="store_true", default=None,
                      help="nextage: plan and play every motion on a simulated controller over the bridge")
     run.add_argument("--resume", metavar="RUN_DIR",

@@ -17,6 +17,7 @@ from pathlib import Path
 from behaviors.force_check import ForceCheckParams
 from cell.safety import SafetyConfig
 from hal.fake.config import FakeConfig
+from hal.sim.config import SimConfig
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.nextage.model import NextageConfig, chest_assisted_config
 from hal.primitives import HelixParams, PickGeometry
@@ -31,7 +32,7 @@ TASK_KINDS = ("consecutive", "randomized")
 POLICIES = ("dl", "rand", "tfs", "asp")
 DEVICES = ("auto", "cpu", "cuda")
 ASP_BACKBONES = ("auto", "compact", "resnet50")  # auto: whatever the checkpoint holds
-BACKENDS = ("fake", "nextage")
+BACKENDS = ("fake", "sim", "nextage")
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,7 @@ class BackendConfig:
     dry_run: bool = False
     dry_run_time_scale: float = 20.0  # the simulated controller plays trajectories this much faster
     fake: FakeConfig = field(default_factory=FakeConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
     # With the chest as a seventh joint the arm plans ~99 % of (grasp, action) pairs over the bin,
     # against ~51 % for the arm alone (hal/nextage/model.py explains the placement search).
     nextage: NextageConfig = field(default_factory=chest_assisted_config)

@@ -18,6 +18,10 @@ def make_backend(config: CellConfig, seed: int) -> Backend:
     name = config.backend.name
     if name == "fake":
         return _fake_backend(config, seed)
+    if name == "sim":
+        from hal.sim import build_sim_backend
+        return build_sim_backend(config.backend.sim, camera_model(config), config.bin, config.hand.geometry(),
+                                 config.task.objects, seed)
     if name == "nextage":
         if not config.backend.dry_run:
             raise ConfigError("backend nextage: only --dry-run (backend.dry_run = true) runs here; the real cell "
@@ -29,7 +33,7 @@ def make_backend(config: CellConfig, seed: int) -> Backend:
         except ValueError as bad:
             raise ConfigError(f"[backend.nextage]: {bad}") from None
         return with_dry_run_arm(_fake_backend(config, seed), planner, config.backend.dry_run_time_scale)
-    raise ConfigError(f"backend.name = {name!r}: no such backend (available: fake, nextage)")
+    raise ConfigError(f"backend.name = {name!r}: no such backend (available: fake, sim, nextage)")
 
 
 def _fake_backend(config: CellConfig, seed: int) -> Backend:
