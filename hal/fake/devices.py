@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from hal.errors import DeviceTimeout
@@ -12,9 +10,9 @@ from hal.fake.clock import SimClock
 from hal.fake.config import FakeConfig
 from hal.fake.faults import FaultInjector
 from hal.fake.render import DepthRenderer
+from hal.fake.wrist import SimulatedWrist
 from hal.geometry import GripperGeometry
-from hal.interfaces import Arm, DepthCamera, ForceTorqueSensor, Gripper
-from hal.types import Wrench
+from hal.interfaces import Arm, DepthCamera, Gripper
 from policy.observation import CameraModel, DepthFrame
 
 
@@ -113,50 +111,15 @@ class FakeGripper(Gripper):
         self._end_s = self._start_s + self._config.gripper_close_time_s
 
 
-class FakeForceTorque(ForceTorqueSensor):
-    """Wrist F/T in the sensor frame (z up, x along the gripper's closing direction), bias removed.
-
-    The reading is the newest 100 Hz sample; its noise depends only on the seed and the sample number,
-    so the same moment always reads the same.
-    """
-
-    name = "wrist_ft"
+class FakeForceTorque(SimulatedWrist):
+    """Wrist F/T: the weight of what hangs from the gripper and the pull of what it still drags."""
 
     def __init__(self, clock: SimClock, world: BinWorld, arm: Arm, faults: FaultInjector, config: FakeConfig,
                  seed: int):
-        self._clock = clock
+        super().__init__(clock, faults, config, seed)
         self._world = world
         self._arm = arm
-        self._faults = faults
-        self._config = config
-        self._seed = seed
-        offset_rng = np.random.default_rng([seed, 3])
-        self._raw_offset = np.concatenate([offset_rng.uniform(-1, 1, 3) * config.ft_raw_offset_max_n,
-                                           offset_rng.uniform(-1, 1, 3) * config.ft_raw_offset_max_n * 0.05])
-        self._bias = np.zeros(6)
 
-    def read(self, timeout_s: float) -> Wrench:
-        if self._faults.take("ft_silence"):
-            self._clock.sleep(timeout_s)
-            raise DeviceTimeout(self.name, f"no sample within {timeout_s:.3f} s (injected fault ft_silence)")
-        raw, stamp = self._raw()
-        wrench = raw - self._bias
-        return Wrench(wrench[:3], wrench[3:], stamp)
-
-    def set_bias(self) -> None:
-        self._bias = self._raw()[0]
-
-    def _raw(self) -> tuple[np.ndarray, float]:
-        c = self._config
-        sample = int(math.floor(self._clock.now() * c.ft_sample_rate_hz + 1e-9))
-        stamp = sample / c.ft_sample_rate_hz
+    def hanging_load(self) -> tuple[np.ndarray, float]:
         pose = self._arm.tcp_pose()
-        force_cell = self._world.hanging_force_n(pose)
-        cy, sy = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-        force = np.array([cy * force_cell[0] + sy * force_cell[1], -sy * force_cell[0] + cy * force_cell[1],
-                          force_cell[2]])
-        lever = np.array([0.0, 0.0, -c.tcp_offset_m])  # the load hangs at the TCP, below the sensor
-        torque = np.cross(lever, force)
-        rng = np.random.default_rng([self._seed, 4, sample])
-        noise = np.concatenate([rng.normal(0, c.ft_noise_std_n, 3), rng.normal(0, c.ft_torque_noise_std_nm, 3)])
-        return np.concatenate([force, torque]) + self._raw_offset + noise, stamp
+        return self._world.hanging_force_n(pose), pose.yaw_rad

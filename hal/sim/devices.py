@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from hal.errors import DeviceTimeout
 from hal.fake.faults import FaultInjector
+from hal.fake.wrist import SimulatedWrist
 from hal.geometry import GripperGeometry
-from hal.interfaces import Arm, ForceTorqueSensor, Gripper
+from hal.interfaces import Arm, Gripper
 from hal.sim.config import SimConfig
 from hal.sim.grasp import caught_segments
 from hal.sim.world import SimWorld
-from hal.types import Wrench
 
 GRAVITY_M_S2 = 9.81
 
@@ -100,48 +97,13 @@ class SimGripper(Gripper):
         world.start_attempt(pose, world.held_ids())
 
 
-class SimForceTorque(ForceTorqueSensor):
-    """Wrist F/T in the sensor frame (z up, x along the gripper's closing direction), bias removed.
-
-    Raw reading: the gripper's own weight, what the welds pull (filtered over `ft_filter_time_s`), a raw
-    offset per seed and noise per 100 Hz sample; torques as if the load hung at the TCP below the sensor.
-    """
-
-    name = "wrist_ft"
+class SimForceTorque(SimulatedWrist):
+    """Wrist F/T: the gripper's own weight plus what the welds pull (filtered over `ft_filter_time_s`)."""
 
     def __init__(self, world: SimWorld, clock, faults: FaultInjector, config: SimConfig, seed: int):
+        super().__init__(clock, faults, config, seed)
         self._world = world
-        self._clock = clock
-        self._faults = faults
-        self._config = config
-        self._seed = seed
-        offset_rng = np.random.default_rng([seed, 3])
-        self._raw_offset = np.concatenate([offset_rng.uniform(-1, 1, 3) * config.ft_raw_offset_max_n,
-                                           offset_rng.uniform(-1, 1, 3) * config.ft_raw_offset_max_n * 0.05])
-        self._bias = np.zeros(6)
 
-    def read(self, timeout_s: float) -> Wrench:
-        if self._faults.take("ft_silence"):
-            self._clock.sleep(timeout_s)
-            raise DeviceTimeout(self.name, f"no sample within {timeout_s:.3f} s (injected fault ft_silence)")
-        raw, stamp = self._raw()
-        wrench = raw - self._bias
-        return Wrench(wrench[:3], wrench[3:], stamp)
-
-    def set_bias(self) -> None:
-        self._bias = self._raw()[0]
-
-    def _raw(self) -> tuple[np.ndarray, float]:
-        c = self._config
-        sample = int(math.floor(self._clock.now() * c.ft_sample_rate_hz + 1e-9))
-        stamp = min(sample / c.ft_sample_rate_hz, self._clock.now())  # never stamped in the future
-        yaw = self._world.tcp.yaw_rad
-        force_cell = self._world.load_n + np.array([0.0, 0.0, -c.gripper_mass_kg * GRAVITY_M_S2])
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        force = np.array([cy * force_cell[0] + sy * force_cell[1], -sy * force_cell[0] + cy * force_cell[1],
-                          force_cell[2]])
-        lever = np.array([0.0, 0.0, -c.tcp_offset_m])
-        torque = np.cross(lever, force)
-        rng = np.random.default_rng([self._seed, 4, sample])
-        noise = np.concatenate([rng.normal(0, c.ft_noise_std_n, 3), rng.normal(0, c.ft_torque_noise_std_nm, 3)])
-        return np.concatenate([force, torque]) + self._raw_offset + noise, stamp
+    def hanging_load(self) -> tuple[np.ndarray, float]:
+        gripper_weight = np.array([0.0, 0.0, -self._config.gripper_mass_kg * GRAVITY_M_S2])
+        return self._world.load_n + gripper_weight, self._world.tcp.yaw_rad
