@@ -11,9 +11,9 @@ from hal.interfaces import Gripper
 from hal.types import TcpPose
 
 
-def grasp_pose_of(plan) -> TcpPose:
-    g = plan.grasp
-    return TcpPose(g.x_m, g.y_m, g.z_m, g.yaw_rad)
+def pose_of(grasp) -> TcpPose:
+    """A policy's GraspCandidate as the TCP pose the arm goes to."""
+    return TcpPose(grasp.x_m, grasp.y_m, grasp.z_m, grasp.yaw_rad)
 
 
 class Approach(MoveArm):
@@ -25,7 +25,7 @@ class Approach(MoveArm):
         self.geometry = geometry
 
     def make_motion(self):
-        grasp = grasp_pose_of(self.bb.get(keys.PLAN))
+        grasp = pose_of(self.bb.get(keys.PLAN).grasp)
         self.bb.set(keys.GRASP_POSE, grasp, overwrite=True)
         return primitives.approach(self.arm.tcp_pose(), grasp, self.geometry)
 

@@ -9,7 +9,7 @@ from py_trees.common import Status
 from behaviors import blackboard as keys
 from behaviors.base import CellBehaviour
 from hal.interfaces import Clock, DepthCamera
-from policy.plan import NoGraspFound, Policy
+from policy.plan import NoGraspFound, NoReachablePick, Policy, ReachCheck
 
 
 class Capture(CellBehaviour):
@@ -36,18 +36,23 @@ class Capture(CellBehaviour):
 
 
 class PlanPick(CellBehaviour):
-    """Ask the policy for a ranked plan. An empty bin is a FAILURE with `bin_empty` set, not a fault."""
+    """Ask the policy for a ranked plan. An empty bin is a FAILURE with `bin_empty` set, not a fault.
+
+    With `reach`, the policy takes its best pair that the arm can plan from where it is; when there is
+    none the cell stops (Unreachable): capturing again would show the same bin.
+    """
 
     READS = (keys.FRAME,)
     WRITES = (keys.PLAN, keys.BIN_EMPTY)
 
     def __init__(self, policy: Policy, clock: Clock, max_frame_age_s: float, name: str = "plan",
-                 last_motion_end_s=None):
+                 last_motion_end_s=None, reach: ReachCheck | None = None):
         super().__init__(name)
         self.policy = policy
         self.clock = clock
         self.max_frame_age_s = max_frame_age_s
         self.last_motion_end_s = last_motion_end_s  # () -> s: when the arm last stopped moving, if known
+        self.reach = reach
 
     def step(self) -> Status:
         frame = self.bb.get(keys.FRAME)
@@ -60,11 +65,13 @@ class PlanPick(CellBehaviour):
                                            "the bin has changed since; capture again")
         started = time.monotonic()
         try:
-            plan = self.policy.plan(frame)
+            plan = self.policy.plan(frame, self.reach)
         except NoGraspFound as nothing:
             self.bb.set(keys.BIN_EMPTY, True, overwrite=True)
             self.feedback_message = f"nothing to grasp: {nothing}"
             return Status.FAILURE
+        except NoReachablePick as out_of_reach:
+            self.raise_fault("Unreachable", str(out_of_reach))
         finally:
             self.clock.add_compute_time(time.monotonic() - started)
         self.bb.set(keys.PLAN, plan, overwrite=True)

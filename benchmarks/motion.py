@@ -41,12 +41,7 @@ def time_action(planner: NextagePlanner, action, grasp: TcpPose, q_grasp, helix,
         waypoints = 0
         duration_s = 0.0
         q = q_grasp
-        steps = [lambda pose: primitives.lift(grasp, helix)]
-        if action.has_helix:
-            steps.append(lambda pose: primitives.helix_motion(pose, helix, action))
-        if action.has_spin:
-            steps.append(lambda pose: primitives.spin_motion(pose, action))
-        for make in steps:
+        for make in primitives.PickSteps(grasp, action, helix, primitives.PickGeometry(), (0, 0)).action_steps():
             motion = make(planner.tcp_pose(q))
             start = time.perf_counter()
             path = planner.solve_motion(motion, q)
@@ -62,6 +57,20 @@ def time_action(planner: NextagePlanner, action, grasp: TcpPose, q_grasp, helix,
         plan_ms.append(1e3 * (ik_s + toppra_s))
         n_waypoints = waypoints
     return (statistics.median(ik_per_waypoint_ms[1:]), statistics.median(plan_ms[1:]), duration_s, n_waypoints)
+
+
+def time_pick_check(planner: NextagePlanner, grasp: TcpPose, helix, repeats: int) -> tuple[float, int]:
+    """(median ms, motions) of the reach check a policy runs on a tfs pair before committing to it: every
+    motion of the attempt (approach from the output bin, descend, lift, helix, spin, place, recover)."""
+    geometry = primitives.PickGeometry()
+    at_output_bin = planner.solve_pose(TcpPose(geometry.place_x_m, geometry.place_y_m, geometry.place_z_m, 0.0))
+    pick = primitives.PickSteps(grasp, ACTIONS[-1], helix, geometry, (grasp.x_m, grasp.y_m))
+    times_ms, motions = [], 0
+    for _ in range(repeats + 1):
+        start = time.perf_counter()
+        motions = len(planner.plan_pick(pick, at_output_bin))
+        times_ms.append(1e3 * (time.perf_counter() - start))
+    return statistics.median(times_ms[1:]), motions
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,6 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         ik_ms, plan_ms, duration_s, n = time_action(planner, action, grasp, q_grasp, helix, args.repeats)
         plan_ms_by_action[action.name] = plan_ms
         print(f"{action.name:6s} {n:9d} {ik_ms:9.3f} {plan_ms:8.1f} {duration_s:7.2f} {action.paper_duration_s:8.1f}")
+    check_ms, motions = time_pick_check(planner, grasp, helix, args.repeats)
+    print(f"whole-attempt reach check of tfs from the output bin ({motions} motions, IK + toppra): "
+          f"pick_check_tfs_ms={check_ms:.1f}")
     print(f"plan_tfs_ms={plan_ms_by_action['tfs']:.1f}")
     return 0
 

@@ -25,7 +25,7 @@ import numpy as np
 from hal.errors import SafetyStop, Unreachable
 from hal.geometry import BinGeometry
 from hal.interfaces import Arm, ForceTorqueSensor
-from hal.primitives import PickGeometry
+from hal.primitives import PickGeometry, PickSteps
 from hal.types import Motion, MotionProgress, MotionState, TcpPose
 
 
@@ -134,14 +134,7 @@ class SafetySupervisor(Arm):
         if self.latched_reason:
             raise SafetyStop(self.name, f"{self.latched_reason}; an operator must reset it before anything moves")
         self._check_force()  # a load over the limit while still (a collision, a stuck pull): nothing moves
-        start = self.arm.tcp_pose()
-        path = np.array([p.position for p in (start, *motion.waypoints)])
-        outside = first_point_outside(path, self.fence, self.config.path_check_step_m)
-        if outside is not None:
-            segment, point = outside
-            raise FenceViolation(self.name, f"{motion.kind} path leaves the workspace fence at "
-                                            f"{np.round(point, 3).tolist()} (towards waypoint {segment}); "
-                                            "nothing was moved", waypoint_index=segment)
+        self._check_fence(self.arm.tcp_pose(), motion)
         self.arm.start_motion(motion)
         self._moving = True
 
@@ -164,6 +157,15 @@ class SafetySupervisor(Arm):
     def tcp_pose(self) -> TcpPose:
         return self.arm.tcp_pose()
 
+    def pick_problem(self, pick: PickSteps) -> str | None:
+        """The fence on every motion of the attempt as drawn, then the arm's own planning."""
+        try:
+            for start, motion in pick.nominal_motions(self.arm.tcp_pose()):
+                self._check_fence(start, motion)
+        except FenceViolation as outside:
+            return str(outside)
+        return self.arm.pick_problem(pick)
+
     # ---- the checks
 
     def heartbeat(self) -> None:
@@ -182,6 +184,15 @@ class SafetySupervisor(Arm):
     def reset(self) -> None:
         """Operator reset of a latched stop (after checking the cell)."""
         self.latched_reason = None
+
+    def _check_fence(self, start: TcpPose, motion: Motion) -> None:
+        path = np.array([p.position for p in (start, *motion.waypoints)])
+        outside = first_point_outside(path, self.fence, self.config.path_check_step_m)
+        if outside is not None:
+            segment, point = outside
+            raise FenceViolation(self.name, f"{motion.kind} path leaves the workspace fence at "
+                                            f"{np.round(point, 3).tolist()} (towards waypoint {segment}); "
+                                            "nothing was moved", waypoint_index=segment)
 
     def _check_force(self) -> None:
         # A silent sensor raises DeviceTimeout here: no force limit can be kept without it, so the arm stops.

@@ -7,11 +7,12 @@ import py_trees
 from behaviors.disentangle import Helix, Lift, Spin
 from behaviors.finish import place_or_recover
 from behaviors.force_check import ForceCheck
-from behaviors.grasp import Approach, CloseGripper, Descend, OpenGripper
+from behaviors.grasp import Approach, CloseGripper, Descend, OpenGripper, pose_of
 from behaviors.perception import Capture, PlanPick
 from cell.config import CellConfig
 from cell.safety import SafetySupervisor
 from hal.interfaces import Arm, Backend
+from hal.primitives import PickSteps
 from policy.plan import Policy
 
 
@@ -26,6 +27,10 @@ def build_pick_tree(config: CellConfig, backend: Backend, policy: Policy, arm: A
     gripper, wrist, clock = backend.gripper, backend.wrist, backend.clock
     ft_timeout_s = config.force_check.read_timeout_s
     bin_center_xy_m = (config.bin.center_x_m, config.bin.center_y_m)
+
+    def reach(grasp, action):  # the whole attempt planned (and fenced) before the policy commits to it
+        return arm.pick_problem(PickSteps(pose_of(grasp), action, config.helix, config.pick, bin_center_xy_m))
+
     grasp = py_trees.composites.Sequence("grasp", memory=True, children=[
         OpenGripper(gripper, name="open"),
         Approach(arm, config.pick),
@@ -35,7 +40,8 @@ def build_pick_tree(config: CellConfig, backend: Backend, policy: Policy, arm: A
     return py_trees.composites.Sequence("pick", memory=True, children=[
         Capture(backend.camera, clock, config.camera.capture_timeout_s),
         PlanPick(policy, clock, config.camera.max_frame_age_s,
-                 last_motion_end_s=(lambda: arm.last_motion_end_s) if isinstance(arm, SafetySupervisor) else None),
+                 last_motion_end_s=(lambda: arm.last_motion_end_s) if isinstance(arm, SafetySupervisor) else None,
+                 reach=reach),
         grasp,
         Lift(arm, wrist, config.helix, ft_timeout_s),
         Helix(arm, wrist, config.helix, ft_timeout_s),

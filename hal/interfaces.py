@@ -12,9 +12,13 @@ from __future__ import annotations
 import abc
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from hal.types import Motion, MotionProgress, TcpPose, Wrench
 from policy.observation import DepthFrame
+
+if TYPE_CHECKING:
+    from hal.primitives import PickSteps
 
 
 class Device(abc.ABC):
@@ -82,6 +86,15 @@ class Arm(Device):
 
     @abc.abstractmethod
     def tcp_pose(self) -> TcpPose: ...
+
+    def pick_problem(self, pick: PickSteps) -> str | None:
+        """Why the whole pick cannot be planned from where the arm is now, or None if it can.
+
+        Lets the policy pass over a grasp the arm cannot carry out before anything moves. This
+        default plans nothing ahead (the fake and simulated grippers reach their whole box);
+        `start_motion` checks every motion in any case.
+        """
+        return None
 
 
 class Gripper(Device):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 from hal.types import Motion, TcpPose
 from policy.actions import Action
@@ -113,3 +114,43 @@ def recover(start: TcpPose, bin_center_xy_m: tuple[float, float], geometry: Pick
         TcpPose(x, y, above, start.yaw_rad),
         TcpPose(x, y, geometry.recover_height_m, start.yaw_rad),
     ))
+
+
+MotionStep = Callable[[TcpPose], Motion]  # builds a motion from where the gripper is when it starts
+
+
+@dataclass(frozen=True)
+class PickSteps:
+    """The motions of one pick attempt, built as the behaviours build them, so that an arm can plan the
+    whole attempt before the first one moves: approach and descend; lift, helix and spin of the action
+    (those it has); then place or recover, either from where the action ends."""
+
+    grasp: TcpPose
+    action: Action
+    helix: HelixParams
+    geometry: PickGeometry
+    bin_center_xy_m: tuple[float, float]
+
+    def to_grasp(self) -> list[MotionStep]:
+        return [lambda pose: approach(pose, self.grasp, self.geometry), lambda pose: descend(self.grasp)]
+
+    def action_steps(self) -> list[MotionStep]:
+        steps = [lambda pose: lift(self.grasp, self.helix)]
+        if self.action.has_helix:
+            steps.append(lambda pose: helix_motion(pose, self.helix, self.action))
+        if self.action.has_spin:
+            steps.append(lambda pose: spin_motion(pose, self.action))
+        return steps
+
+    def endings(self) -> list[MotionStep]:
+        return [lambda pose: place(pose, self.geometry),
+                lambda pose: recover(pose, self.bin_center_xy_m, self.geometry)]
+
+    def nominal_motions(self, start: TcpPose) -> list[tuple[TcpPose, Motion]]:
+        """(start pose, motion) of every step, each starting where the one before ends on paper."""
+        out, pose = [], start
+        for make in self.to_grasp() + self.action_steps():
+            motion = make(pose)
+            out.append((pose, motion))
+            pose = motion.waypoints[-1]
+        return out + [(pose, make(pose)) for make in self.endings()]

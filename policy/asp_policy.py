@@ -17,7 +17,7 @@ from policy.actions import ACTIONS, MOST_COMPLEX
 from policy.baselines import detect_grasps_in
 from policy.fge import FgeParams
 from policy.observation import DepthFrame
-from policy.plan import GraspCandidate, Plan, Policy
+from policy.plan import GraspCandidate, Plan, Policy, ReachCheck, first_reachable
 
 DEFAULT_P_THLD = 0.5
 COMPLEXITIES = np.array([a.complexity for a in ACTIONS])
@@ -65,6 +65,22 @@ def choose_pair(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD) -> Pair
                       f"ASP: lowest complexity with p >= {p_thld:.2f}: {ACTIONS[action].name} (A={lowest}) "
                       f"p={scores[grasp, action]:.2f} at grasp #{grasp + 1} (FGE {fge[grasp]:.2f}); "
                       f"{int(passing.sum())} of {scores.size} pairs pass")
+
+
+def ranked_pairs(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD) -> list[tuple[int, int]]:
+    """Every (grasp index, action index) in Module III's order of preference; `choose_pair` is the first.
+
+    The pairs that reach p_thld, lowest complexity first (then highest FGE, then the grasp listed
+    first); after them the fallback, the most complex action at each grasp from the best FGE down.
+    A cell whose arm cannot plan the first pair takes the next one.
+    """
+    scores = np.asarray(pair_scores, dtype=float)
+    fge = np.asarray(fge_scores, dtype=float)
+    choose_pair(scores, fge, p_thld)  # the same checks of the inputs
+    passing = sorted(zip(*np.nonzero(scores >= p_thld)), key=lambda ga: (COMPLEXITIES[ga[1]], -fge[ga[0]], ga[0]))
+    fallback = [(g, FALLBACK_INDEX) for g in sorted(range(len(fge)), key=lambda g: (-fge[g], g))]
+    seen = set()
+    return [(int(g), int(a)) for g, a in passing + fallback if (g, a) not in seen and not seen.add((g, a))]
 
 
 def predicted_action_index(action_scores, p_thld: float = DEFAULT_P_THLD) -> int:
@@ -133,9 +149,17 @@ class AspPolicy(Policy):
         self.workspace_xy_m = workspace_xy_m
         self.p_thld = p_thld
 
-    def plan(self, frame: DepthFrame) -> Plan:
+    def plan(self, frame: DepthFrame, reach: ReachCheck | None = None) -> Plan:
         grasps: tuple[GraspCandidate, ...] = tuple(detect_grasps_in(frame, self.fge, self.workspace_xy_m))
         scores = self.scorer.score_pairs(frame, self.workspace_xy_m, [(g.u_px, g.v_px) for g in grasps])
-        choice = choose_pair(scores, [g.score for g in grasps], self.p_thld)
-        return Plan(self.name, grasps, grasps[choice.grasp_index], ACTIONS[choice.action_index],
-                    pair_scores=scores, reason=choice.reason)
+        fge = [g.score for g in grasps]
+        choice = choose_pair(scores, fge, self.p_thld)
+        preference = ranked_pairs(scores, fge, self.p_thld)  # its first pair is `choice`
+        index, action, unreachable = first_reachable(((g, ACTIONS[a]) for g, a in preference), grasps, reach)
+        reason = choice.reason
+        if unreachable:
+            reason = (f"ASP: {len(unreachable)} preferred pair(s) out of the arm's reach; next in Module III's "
+                      f"order: {action.name} at grasp #{index + 1} "
+                      f"(p={scores[index, ACTIONS.index(action)]:.2f}, FGE {fge[index]:.2f})")
+        return Plan(self.name, grasps, grasps[index], action, pair_scores=scores, reason=reason,
+                    unreachable=unreachable)

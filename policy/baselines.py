@@ -10,7 +10,7 @@ import numpy as np
 from policy.actions import ACTIONS, DIRECT_LIFT, MOST_COMPLEX, Action
 from policy.fge import FgeParams, detect_grasps
 from policy.observation import DepthFrame
-from policy.plan import Plan, Policy
+from policy.plan import Plan, Policy, ReachCheck, first_reachable
 
 
 def workspace_mask(frame: DepthFrame, workspace_xy_m: tuple[float, float, float, float]) -> np.ndarray:
@@ -35,10 +35,13 @@ class _BestGraspPolicy(Policy):
     def choose_action(self) -> tuple[Action, str]:
         raise NotImplementedError
 
-    def plan(self, frame: DepthFrame) -> Plan:
+    def plan(self, frame: DepthFrame, reach: ReachCheck | None = None) -> Plan:
         grasps = tuple(detect_grasps_in(frame, self.fge, self.workspace_xy_m))
         action, reason = self.choose_action()
-        return Plan(self.name, grasps, grasps[0], action, reason=reason)
+        index, _, unreachable = first_reachable(((i, action) for i in range(len(grasps))), grasps, reach)
+        if index:
+            reason += f" (grasp #{index + 1}: the {index} better ones are out of the arm's reach)"
+        return Plan(self.name, grasps, grasps[index], action, reason=reason, unreachable=unreachable)
 
 
 class DirectLiftPolicy(_BestGraspPolicy):

@@ -19,7 +19,7 @@ from policy.actions import ACTIONS
 from policy.baselines import detect_grasps_in
 from policy.fge import FgeParams
 from policy.observation import DepthFrame
-from policy.plan import Plan, Policy
+from policy.plan import Plan, Policy, ReachCheck, first_reachable
 
 ACTION_MODES = ("cycle", "random")
 GRASP_MODES = ("random", "best")
@@ -41,14 +41,17 @@ class CollectionPolicy(Policy):
         self._rng = np.random.default_rng(seed)
         self._planned = 0
 
-    def plan(self, frame: DepthFrame) -> Plan:
+    def plan(self, frame: DepthFrame, reach: ReachCheck | None = None) -> Plan:
         candidates = tuple(detect_grasps_in(frame, self.fge, self.workspace_xy_m))
-        rank = 0 if self.grasps == "best" else int(self._rng.integers(len(candidates)))
+        drawn = 0 if self.grasps == "best" else int(self._rng.integers(len(candidates)))
         if self.actions == "cycle":
             action = ACTIONS[self._planned % len(ACTIONS)]
         else:
             action = ACTIONS[int(self._rng.integers(len(ACTIONS)))]
         self._planned += 1
-        return Plan(self.name, candidates, candidates[rank], action,
+        # the drawn grasp, or the next one the arm can reach with this action
+        order = [(drawn + k) % len(candidates) for k in range(len(candidates))]
+        rank, _, unreachable = first_reachable(((i, action) for i in order), candidates, reach)
+        return Plan(self.name, candidates, candidates[rank], action, unreachable=unreachable,
                     reason=f"collection: FGE grasp #{rank + 1} of {len(candidates)} ({self.grasps}), "
                            f"action {action.name} ({self.actions})")

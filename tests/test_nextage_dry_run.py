@@ -33,6 +33,20 @@ def test_a_whole_task_plans_and_plays_every_motion():
     assert all(d > 0 for v in report.planned_s.values() for d in v)
 
 
+def test_grasps_the_arm_cannot_plan_are_passed_over_and_the_task_still_completes():
+    # seed 5, 4 harnesses: the best FGE grasp of the first two attempts lies where the arm cannot descend
+    # (or spin) from the output bin; the policy takes the next one instead of stopping the cell
+    config = dry_run_config(objects=4)
+    skipped = []
+    runner = CellRunner(config, make_backend(config, 5), make_policy(config, 5), view=SilentView(), seed=5,
+                        attempt_listeners=[lambda record, frame, plan: skipped.extend(plan.unreachable)])
+    result = runner.run()
+    assert result.fault is None, result.summary["stop_reason"]
+    assert result.summary["stop_reason"].startswith("bin empty")
+    assert skipped, "this scene was chosen because its best grasps are out of reach"
+    assert all(reason.startswith("grasp #") and "arm: " in reason for reason in skipped)  # the planner's words
+
+
 def test_without_dry_run_the_nextage_backend_says_what_is_missing():
     config = dry_run_config()
     config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, dry_run=False))

@@ -31,6 +31,13 @@ def _cornered_path() -> np.ndarray:
     return np.vstack((leg1, leg2))
 
 
+def _bent_path() -> np.ndarray:
+    """A sharp bend that does not double back: timed as one spline, which bulges at the bend."""
+    leg1 = np.linspace([0.0, 0.0, 0.0], [1.0, 0.0, 0.5], 30)
+    leg2 = np.linspace([1.0, 0.0, 0.5], [1.1, 1.2, 0.6], 40)[1:]
+    return np.vstack((leg1, leg2))
+
+
 def _assert_within(trajectory, limits, tolerance=0.01):
     assert check_trajectory(trajectory, limits, tolerance) is None
     assert np.all(np.abs(trajectory.velocities_rad_s) <= limits.velocity_rad_s * (1 + tolerance) + 1e-9)
@@ -38,8 +45,9 @@ def _assert_within(trajectory, limits, tolerance=0.01):
     assert np.all(trajectory.positions_rad >= limits.lower_rad) and np.all(trajectory.positions_rad <= limits.upper_rad)
 
 
-def test_timed_trajectory_keeps_every_limit_at_every_sample():
-    path = _cornered_path()
+@pytest.mark.parametrize("make_path", [_cornered_path, _bent_path])
+def test_timed_trajectory_keeps_every_limit_at_every_sample(make_path):
+    path = make_path()
     params = TimingParams(sample_period_s=0.02, check_period_s=0.005)
     trajectory = time_parametrize(path, NAMES, LIMITS, params)
     _assert_within(trajectory, LIMITS)
@@ -53,22 +61,34 @@ def test_timed_trajectory_keeps_every_limit_at_every_sample():
     finite_difference = np.diff(trajectory.positions_rad, axis=0) / steps[:, None]
     mean_velocity = 0.5 * (trajectory.velocities_rad_s[1:] + trajectory.velocities_rad_s[:-1])
     assert np.max(np.abs(finite_difference - mean_velocity)) < 0.05
-    # some joint runs at its limit somewhere: the timing is time-optimal, not merely safe
-    assert np.max(np.abs(trajectory.velocities_rad_s) / LIMITS.velocity_rad_s) > 0.95
+    # some joint runs at its limit somewhere (toppra is given 95 % of it): time-optimal, not merely safe
+    assert np.max(np.abs(trajectory.velocities_rad_s) / LIMITS.velocity_rad_s) > 0.94
+
+
+def test_a_path_that_turns_back_at_a_joint_limit_stays_inside_it():
+    # the end of a spin: the wrist roll runs up to its limit and back; a spline through the turn swung
+    # 0.1 mrad past it, so the path is cut there and each stretch timed from rest to rest
+    out = np.linspace([0.0, 0.0, 0.0], [2.0, 0.1, 0.0], 25)
+    back = np.linspace([2.0, 0.1, 0.0], [0.0, 0.15, 0.0], 31)[1:]
+    trajectory = time_parametrize(np.vstack((out, back)), NAMES, LIMITS, TimingParams())
+    _assert_within(trajectory, LIMITS)
+    turn = int(np.argmax(trajectory.positions_rad[:, 0]))
+    assert trajectory.positions_rad[turn, 0] == pytest.approx(2.0, abs=1e-3)
+    assert np.abs(trajectory.velocities_rad_s[turn]).max() < 0.05  # it stops at the turn
 
 
 def test_limits_hold_between_the_returned_samples_too():
     timed_params = TimingParams(sample_period_s=0.02, check_period_s=0.005)
-    trajectory = time_parametrize(_cornered_path(), NAMES, LIMITS, timed_params)
+    trajectory = time_parametrize(_bent_path(), NAMES, LIMITS, timed_params)
     fine = TimingParams(sample_period_s=0.001, check_period_s=0.001)
-    finely = time_parametrize(_cornered_path(), NAMES, LIMITS, fine)  # re-timed, checked every millisecond
+    finely = time_parametrize(_bent_path(), NAMES, LIMITS, fine)  # re-timed, checked every millisecond
     _assert_within(finely, LIMITS)
     assert finely.duration_s == pytest.approx(trajectory.duration_s, rel=0.05)
 
 
 def test_default_toppra_spline_would_overshoot_and_is_not_used():
     # why the constant-acceleration parametrizer: toppra's default output breaks the acceleration limit here
-    path = _cornered_path()
+    path = _bent_path()
     ss = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
     spline = toppra.SplineInterpolator(ss, path)
     constraints = [toppra.constraint.JointVelocityConstraint(LIMITS.velocity_rad_s),
@@ -117,7 +137,7 @@ def test_limits_that_cannot_be_met_become_a_device_fault(monkeypatch):
     monkeypatch.setattr(trajectory_module, "_MAX_REFINEMENTS", 0)
     params = TimingParams(tolerance=0.0, min_grid_points=4, max_grid_points=4)
     with pytest.raises(DeviceFault, match="breaks the joint limits"):
-        time_parametrize(_cornered_path(), NAMES, LIMITS, params)
+        time_parametrize(_bent_path(), NAMES, LIMITS, params)
 
 
 def test_non_finite_path_is_a_device_fault():

@@ -148,7 +148,8 @@ def test_round_trip_through_the_driver(rig):
 
 def test_streamed_samples_keep_their_order_and_values(rig):
     fake, sensor = rig(linked, rate_hz=2000.0)
-    time.sleep(0.3)
+    # a count, not a rate (benchmarks/rft.py measures the rate): a busy machine just takes longer
+    assert wait_until(lambda: sensor.stats().samples >= 400, timeout_s=5.0)
     samples = sensor.drain()
     assert len(samples) >= 400
     assert [s.sequence for s in samples] == list(range(samples[0].sequence, samples[0].sequence + len(samples)))

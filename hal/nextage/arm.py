@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hal.errors import DeviceFault
+from hal.errors import DeviceFault, HalError
 from hal.interfaces import Arm, Clock
 from hal.nextage.bridge_client import BridgeClient
 from hal.nextage.planner import NextagePlanner
@@ -61,6 +61,14 @@ class NextageArm(Arm):
         self.bridge.play(ARM_GROUP, points, durations)
         self.last_trajectory = trajectory
         self._kind, self._started_s, self._state = motion.kind, self.clock.now(), MotionState.RUNNING
+
+    def pick_problem(self, pick) -> str | None:
+        """Plans the whole attempt (IK and timing of every motion) from the joints the controller reports."""
+        try:
+            self.planner.plan_pick(pick, self.joint_angles())
+        except (HalError, ValueError) as problem:
+            return str(problem)
+        return None
 
     def planned_duration_s(self) -> float:
         return self.last_trajectory.duration_s / self.time_scale if self.last_trajectory else 0.0

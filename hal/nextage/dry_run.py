@@ -68,6 +68,9 @@ class DryRunArm(Arm):
         self.report.max_arrival_error_rad = max(self.report.max_arrival_error_rad, error)
         self.fake_arm.start_motion(Motion(motion.kind, motion.waypoints, trajectory.duration_s))
 
+    def pick_problem(self, pick):
+        return self.nextage_arm.pick_problem(pick)
+
     def poll_motion(self):
         return self.fake_arm.poll_motion()
 

@@ -131,12 +131,22 @@ class NextagePlanner:
                     ) -> list[tuple[Motion, JointTrajectory]]:
         """Lift, helix and spin of `action` from joints `q_grasp` at `grasp`, built as the behaviours build
         them (the lift from the grasp pose, helix and spin from the arm's pose after the motion before)."""
-        planned, q = [], np.asarray(q_grasp, dtype=float)
-        steps = [lambda pose: primitives.lift(grasp, helix)]
-        if action.has_helix:
-            steps.append(lambda pose: primitives.helix_motion(pose, helix, action))
-        if action.has_spin:
-            steps.append(lambda pose: primitives.spin_motion(pose, action))
+        steps = primitives.PickSteps(grasp, action, helix, primitives.PickGeometry(), (0.0, 0.0)).action_steps()
+        return self.plan_chain(steps, q_grasp)
+
+    def plan_pick(self, pick: primitives.PickSteps, q_start: np.ndarray) -> list[tuple[Motion, JointTrajectory]]:
+        """Every motion of a pick attempt from joints `q_start`: to the grasp, the action, and both place
+        and recover from the action's end. Raises `Unreachable` / `DeviceFault` on the first that fails."""
+        planned = self.plan_chain(pick.to_grasp() + pick.action_steps(), q_start)
+        q_end = planned[-1][1].end
+        for make in pick.endings():
+            planned += self.plan_chain([make], q_end)
+        return planned
+
+    def plan_chain(self, steps: list[primitives.MotionStep], q_start: np.ndarray
+                   ) -> list[tuple[Motion, JointTrajectory]]:
+        """Each step's motion built from the pose where the one before ends (forward kinematics), planned."""
+        planned, q = [], np.asarray(q_start, dtype=float)
         for make in steps:
             motion = make(self.tcp_pose(q))
             trajectory = self.plan(motion, q)

@@ -104,6 +104,7 @@ def time_parametrize(path_rad: np.ndarray, joint_names: tuple[str, ...], limits:
     toppra enforces the limits at its gridpoints only; between them a constant-acceleration segment can
     still overshoot where the path bends sharply (the corners of a primitive). Every controller tick is
     therefore checked, and the grid intervals holding a violation are split and the timing redone.
+    Where the path doubles back it is cut, and the stretches are timed one after the other.
     Raises `Unreachable` when toppra finds no timing (nothing can move along this path within the
     limits) and `DeviceFault` when refinement cannot bring the trajectory within the limits.
     """
@@ -119,22 +120,42 @@ def time_parametrize(path_rad: np.ndarray, joint_names: tuple[str, ...], limits:
         zeros = np.zeros((1, path_rad.shape[1]))
         return JointTrajectory(tuple(joint_names), np.zeros(1), path_rad.copy(), zeros, zeros.copy())
 
+    timed = PiecewiseTrajectory([_time_piece(path_rad[a:b + 1], joint_names, limits, params, device)
+                                 for a, b in _pieces_between_turns(path_rad)])
+    times = _sample_times(timed.duration_s, params.sample_period_s)
+    trajectory = JointTrajectory(tuple(joint_names), times, *timed.evaluate(times))
+    violation = check_trajectory(trajectory, limits, params.tolerance)  # what leaves, checked as it is
+    if violation is not None:
+        raise DeviceFault(device, f"timed trajectory breaks the joint limits at a returned sample: {violation}")
+    return trajectory
+
+
+def _pieces_between_turns(path_rad: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) row of each stretch of the path between turning points.
+
+    Where the path doubles back (successive steps more than 90 deg apart in joint space: the ends of a
+    spin) the arm has to stop anyway; a spline drawn through such a point swings past it instead, and
+    past a joint limit when the turn is at one. Each stretch is timed rest to rest on its own.
+    """
+    steps = np.diff(path_rad, axis=0)
+    turns = [i + 1 for i in range(len(steps) - 1) if float(steps[i] @ steps[i + 1]) < 0.0]
+    bounds = [0, *turns, len(path_rad) - 1]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
+def _time_piece(path_rad: np.ndarray, joint_names: tuple[str, ...], limits: JointLimits, params: TimingParams,
+                device: str) -> ConstAccelTrajectory:
+    """toppra's timing of one stretch, its grid refined until every controller tick keeps the limits."""
     # chord-length parameter: the spline then moves about evenly between waypoints
     ss = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path_rad, axis=0), axis=1))))
     spline = toppra.SplineInterpolator(ss, path_rad)
     gridpoints = _initial_grid(ss, path_rad, params)
-
     for _ in range(_MAX_REFINEMENTS + 1):
         timed = ConstAccelTrajectory(spline, gridpoints, _toppra_path_velocities(spline, gridpoints, limits, device))
         check_times = _sample_times(timed.duration_s, params.check_period_s)
         broken = _broken_samples(timed, check_times, limits, params.tolerance)
         if not broken.any():
-            times = _sample_times(timed.duration_s, params.sample_period_s)
-            trajectory = JointTrajectory(tuple(joint_names), times, *timed.evaluate(times))
-            violation = check_trajectory(trajectory, limits, params.tolerance)  # what leaves, checked as it is
-            if violation is None:
-                return trajectory
-            break
+            return timed
         bad_intervals = np.unique(timed.interval_of(check_times[broken]))
         if len(gridpoints) + _SPLIT * len(bad_intervals) > 4 * params.max_grid_points:
             break
@@ -143,6 +164,32 @@ def time_parametrize(path_rad: np.ndarray, joint_names: tuple[str, ...], limits:
     violation = _first_violation(tuple(joint_names), check_times, q, qd, qdd, limits, params.tolerance)
     raise DeviceFault(device, f"timed trajectory breaks the joint limits after refining toppra's grid to "
                               f"{len(gridpoints)} points: {violation}")
+
+
+class PiecewiseTrajectory:
+    """Timed stretches played one after the other, each from rest to rest."""
+
+    def __init__(self, pieces: list["ConstAccelTrajectory"]):
+        self.pieces = pieces
+        self.starts_s = np.concatenate(([0.0], np.cumsum([piece.duration_s for piece in pieces])))
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.starts_s[-1])
+
+    def evaluate(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        which = np.clip(np.searchsorted(self.starts_s, times, side="right") - 1, 0, len(self.pieces) - 1)
+        out = None
+        for k, piece in enumerate(self.pieces):
+            mask = which == k
+            if not mask.any():
+                continue
+            values = piece.evaluate(np.minimum(times[mask] - self.starts_s[k], piece.duration_s))
+            if out is None:
+                out = tuple(np.empty((len(times), v.shape[1])) for v in values)
+            for target, value in zip(out, values):
+                target[mask] = value
+        return out
 
 
 class ConstAccelTrajectory:
