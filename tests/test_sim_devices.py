@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -292,6 +293,11 @@ def test_the_nextage_planner_drives_the_gripper_through_its_own_ik_and_timing():
     planner = backend.arm.source.planner
     assert backend.arm.tcp_pose() == planner.tcp_pose(planner.q_home)  # starts at the robot's home
     grasp = TcpPose(0.58, 0.0, R, math.pi / 2)
+    steps = primitives.PickSteps(grasp, action_by_name("h"), primitives.HelixParams(), primitives.PickGeometry(),
+                                 (0.525, 0.065))
+    assert backend.arm.pick_problem(steps) is None  # the whole attempt plans from home
+    far = dataclasses.replace(steps, grasp=TcpPose(1.5, 0.0, R, 0.0))
+    assert "approach" in backend.arm.pick_problem(far)  # 1.5 m out: the planner's own words
     run(backend, primitives.approach(backend.arm.tcp_pose(), grasp, primitives.PickGeometry()))
     run(backend, primitives.descend(grasp))
     assert np.linalg.norm(backend.arm.tcp_pose().position - grasp.position) < 0.002

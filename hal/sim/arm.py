@@ -80,6 +80,11 @@ class SimArm(Arm):
     def tcp_pose(self) -> TcpPose:
         return self._world.tcp
 
+    def pick_problem(self, pick) -> str | None:
+        """The motion source's own check when it has one (the NEXTAGE planner's); else reachable."""
+        check = getattr(self.source, "pick_problem", None)
+        return check(pick) if check else None
+
     @property
     def is_idle(self) -> bool:
         return self._state is not MotionState.RUNNING

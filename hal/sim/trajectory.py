@@ -89,6 +89,14 @@ class NextageSource:
         self.q = np.asarray(trajectory.q_end, dtype=float)
         return _JointPath(motion.kind, trajectory, self.planner.tcp_pose)
 
+    def pick_problem(self, pick) -> str | None:
+        """As the robot's arm: the whole attempt planned from the joints the arm holds now."""
+        try:
+            self.planner.plan_pick(pick, self.q)
+        except Exception as problem:  # noqa: BLE001 - any planner failure makes the pair unreachable
+            return str(problem)
+        return None
+
     def start_pose(self) -> TcpPose:
         """Where the gripper is before the first motion: forward kinematics of the joints."""
         return self.planner.tcp_pose(self.q)
