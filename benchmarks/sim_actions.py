@@ -22,83 +22,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hal import primitives  # noqa: E402
 from hal.errors import HalError  # noqa: E402
-from hal.geometry import BinGeometry, GripperGeometry  # noqa: E402
-from hal.sim import SimBackend, SimConfig, build_sim_backend  # noqa: E402
-from hal.types import Motion, MotionState, TcpPose  # noqa: E402
-from policy.actions import ACTIONS, action_by_name, nominal_phase_durations_s  # noqa: E402
-from policy.baselines import detect_grasps_in  # noqa: E402
-from policy.fge import FgeParams  # noqa: E402
-from policy.observation import CameraModel  # noqa: E402
-from policy.plan import NoGraspFound  # noqa: E402
-
-CAMERA = CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0))
-BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
-HAND = GripperGeometry()
-PICK = primitives.PickGeometry()
-HELIX = primitives.HelixParams()
-HOLD_S = 0.5  # the force check's still window
-MAX_GRASP_TRIES = 4
-
-
-def workspace() -> tuple[float, float, float, float]:
-    m = PICK.wall_margin_m
-    return (BIN.center_x_m - BIN.size_x_m / 2 + m, BIN.center_x_m + BIN.size_x_m / 2 - m,
-            BIN.center_y_m - BIN.size_y_m / 2 + m, BIN.center_y_m + BIN.size_y_m / 2 - m)
-
-
-def run_motion(backend: SimBackend, motion: Motion, step_s: float = 0.05) -> None:
-    backend.arm.start_motion(motion)
-    while backend.arm.poll_motion().state is MotionState.RUNNING:
-        backend.clock.sleep(step_s)
-
-
-def grasp_pile(backend: SimBackend, skipped: list | None = None) -> TcpPose | None:
-    """Capture, then approach, descend and close on FGE grasps best first until the fingers hold exactly one
-    harness. Grasps that close on nothing or on two harnesses at once are tried no further (no action can
-    make those a single pick) and noted in `skipped`."""
-    frame = backend.camera.capture(3.0)
-    try:
-        grasps = detect_grasps_in(frame, FgeParams(), workspace())
-    except NoGraspFound:
-        return None
-    start = backend.snapshot()
-    for g in grasps[:MAX_GRASP_TRIES]:
-        backend.restore(start)
-        pose = TcpPose(g.x_m, g.y_m, g.z_m, g.yaw_rad)
-        run_motion(backend, primitives.approach(backend.arm.tcp_pose(), pose, PICK))
-        run_motion(backend, primitives.descend(pose))
-        backend.gripper.close()
-        while backend.gripper.is_moving():
-            backend.clock.sleep(0.05)
-        held = len(backend.world.held_ids())
-        if held == 1:
-            return pose
-        if skipped is not None:
-            skipped.append("empty" if held == 0 else "double")
-    return None
-
-
-def run_action(backend: SimBackend, grasp: TcpPose, name: str) -> dict:
-    action = action_by_name(name)
-    lift_s, helix_s, spin_s = nominal_phase_durations_s(action)
-    wall, sim = time.perf_counter(), backend.clock.now()
-    run_motion(backend, primitives.lift(grasp, HELIX, lift_s))
-    if action.has_helix:
-        run_motion(backend, primitives.helix_motion(backend.arm.tcp_pose(), HELIX, action, helix_s))
-    if action.has_spin:
-        run_motion(backend, primitives.spin_motion(backend.arm.tcp_pose(), action, spin_s))
-    action_wall, action_sim = time.perf_counter() - wall, backend.clock.now() - sim
-    backend.clock.sleep(HOLD_S)
-    hold_n = float(backend.wrist.read(0.2).force_magnitude_n)
-    run_motion(backend, primitives.place(backend.arm.tcp_pose(), PICK))
-    backend.gripper.open()
-    record = backend.referee.last_attempt()
-    placed = backend.referee.last_placed_count()
-    return {"action": name, "success": placed == 1 and record.outcome == "single", "placed": placed,
-            "outcome": record.outcome, "hold_n": hold_n, "peak_n": record.peak_pull_n,
-            "action_sim_s": action_sim, "action_wall_s": action_wall}
+from hal.sim import SimConfig, build_sim_backend  # noqa: E402
+from hal.sim.protocol import BIN, CAMERA, HAND, grasp_pile, run_action  # noqa: E402
+from policy.actions import ACTIONS  # noqa: E402
 
 
 def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool) -> dict:
