@@ -8,7 +8,9 @@ import json
 import sys
 from pathlib import Path
 
+from cell.bench import add_bench_command, run_bench_command
 from cell.config import BACKENDS, POLICIES, TASK_KINDS, CellConfig, ConfigError, load_config, to_toml
+from cell.datagen import add_datagen_command, run_datagen_command
 from cell.learning_cli import COMMANDS as LEARNING_COMMANDS
 from cell.learning_cli import add_learning_commands, run_learning_command
 
@@ -41,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     init = commands.add_parser("init-config", help="write every setting with its default to a TOML file")
     init.add_argument("path")
     add_learning_commands(commands)
+    add_bench_command(commands)
+    add_datagen_command(commands)
     return parser
 
 
@@ -100,6 +104,10 @@ def main(argv: list[str] | None = None) -> int:
                                        + to_toml(CellConfig()))
             print(f"wrote {args.path}")
             return EXIT_OK
+        if args.command == "datagen":
+            return run_datagen_command(args)
+        if args.command == "bench":
+            return run_bench_command(args)
         if args.command in LEARNING_COMMANDS:
             return run_learning_command(args)
         return run_command(args)

@@ -3,28 +3,31 @@
 
 One trial: a settled pile, one depth capture, an FGE grasp that holds exactly one harness (approach,
 descend, close), a saved physics state, then every action of Table I from that same state: lift, helix,
-spin, a 0.5 s hold (the force check's still window), then the outcome.
+spin, a 0.5 s hold (the force check's still window), then the place and its judgement.
 
 How the outcome is judged (`judge`):
 
 - ``"place"``: the whole place motion and the carry into the output bin; success = the referee counts
-  exactly one harness delivered (`hal.sim.delivery`). The reference label, about 8 s of physics per action.
-- ``"hold"``: judged from the physics right after the hold, without the place (`settled_outcome`): the grip
-  still holds, nothing else hangs from or is lifted with the held harness (no contact with another harness
-  clear above the pile, no other harness moving or raised), the held one clear of the pile, and its load
-  no more than its own weight. Its agreement with ``"place"`` is measured by `cell datagen --measure-agreement`.
+  exactly one harness delivered (`hal.sim.delivery`). The reference label: 8 s of physics per action.
+- ``"settled"``: the same place, watched every 0.05 s (`PlaceWatch`) and stopped as soon as its outcome is
+  settled; where it never is, the place runs to the end and the referee judges as above. Settled success:
+  for 0.15 s the held harness touches no other harness, no other one has any part out of the bin and all
+  are still (nothing hooked on it, nothing dragged along). Settled failure: the harness slipped out of the
+  fingers, or another one hangs more than 30 % of its length beyond the bin walls. With `measure`, a
+  "place" run also says what the settled judgement would have said (`settled_success`), from the same run:
+  the agreement figure. Judging right after the hold without any place was tried and rejected: it agreed
+  with the place on 42 of 77 actions (the held harness's tail still lies in the pile during the hold).
 
-`run_actions` runs several actions from one saved state; with `share_prefixes` the phases that two actions
-have in common are run once (every action starts with the same lift; `hs` is `h` and a spin, and so on)
-and later ones start from a snapshot of the earlier one. Snapshots replay bit-identically, so the labels do
-not change, only the wall time.
+`run_actions` runs several actions from one saved state; with `share_prefixes` the phases two actions have
+in common run once (every action starts with the same lift; `hs` is `h` and a spin, `fs` is `f` and a
+spin, `tfs` is `tf` and a spin) and later ones start from a snapshot of the earlier one. Snapshots replay
+bit-identically, so the records do not change, only the wall time.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -46,14 +49,14 @@ PICK = primitives.PickGeometry()
 HELIX = primitives.HelixParams()
 HOLD_S = 0.5  # the force check's still window
 MAX_GRASP_TRIES = 4
-JUDGES = ("place", "settled", "hold")
+JUDGES = ("place", "settled")
+POLL_S = 0.05  # motions are polled (and a place watched) this often
 GRAVITY_M_S2 = 9.81
 
-# The hold judgement's thresholds (see `settled_outcome`); chosen on measured agreement with the place.
-CLEAR_ABOVE_RIM_M = 0.02  # a contact between the held harness and another this far above the rim: hooked
-RAISED_M = 0.03  # another harness whose top rose this much since the grasp was lifted with the held one
-MOVING_M_S = 0.05  # ... or still moves this fast after the hold
-LOAD_OVER_WEIGHT = 1.3  # held load above this many times the harness's own weight: it pulls on something
+# The settled judgement (`PlaceWatch`); chosen on 82 traced places of 12 piles, all agreeing with the referee
+CLEAR_POLLS = 3  # the held harness touches no other one for this many polls in a row ...
+STILL_M_S = 0.05  # ... while no other one moves faster than this
+BEYOND_WALLS_SHARE = 0.3  # another harness with more than this share of its length beyond the walls: dragged out
 
 
 def workspace() -> tuple[float, float, float, float]:
@@ -62,7 +65,7 @@ def workspace() -> tuple[float, float, float, float]:
             BIN.center_y_m - BIN.size_y_m / 2 + m, BIN.center_y_m + BIN.size_y_m / 2 - m)
 
 
-def run_motion(backend, motion: Motion, step_s: float = 0.05) -> None:
+def run_motion(backend, motion: Motion, step_s: float = POLL_S) -> None:
     backend.arm.start_motion(motion)
     while backend.arm.poll_motion().state is MotionState.RUNNING:
         backend.clock.sleep(step_s)
@@ -118,68 +121,47 @@ def grasp_pile(backend, skipped: list | None = None) -> TcpPose | None:
 
 # ---------------------------------------------------------------------------- judging
 
-@dataclass
-class HoldState:
-    """What the physics shows at the end of the hold, for the hold judgement (and its measurement)."""
-
-    holding: bool  # the grip still holds the harness (it did not slip)
-    held_share_out: float  # share of the held harness's length outside the bin volume
-    held_bottom_z_m: float  # lowest point of the held harness
-    hooked_contacts: int  # contacts between the held harness and another one clear above the rim
-    raised_m: float  # largest rise of another harness's top since the grasp
-    others_speed_m_s: float  # fastest other harness
-    others_share_out: float  # largest share of another harness outside the bin volume
-    load_ratio: float  # held load / the harness's own weight
-
-    def as_dict(self) -> dict:
-        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
-
-
-def pile_tops(world) -> np.ndarray:
-    """Highest point of every harness (list index order); the reference for `raised_m`."""
-    return np.array([segment_points(world, i)[:, 2].max() for i in range(len(world.harnesses))])
-
-
-def segment_points(world, index: int) -> np.ndarray:
+def share_beyond_walls(world, index: int) -> float:
+    """Share of a harness's cable length whose segment centres lie outside the bin's walls (at any height)."""
+    b, margin = world.bin_geometry, world.config.inside_margin_m
     starts, ends = world.segment_ends(index)
-    return np.vstack([starts, ends])
+    mid = (starts + ends) / 2
+    lengths = np.linalg.norm(ends - starts, axis=1)
+    inside = ((np.abs(mid[:, 0] - b.center_x_m) <= b.size_x_m / 2 + margin)
+              & (np.abs(mid[:, 1] - b.center_y_m) <= b.size_y_m / 2 + margin))
+    return float(lengths[~inside].sum() / lengths.sum())
 
 
-def hold_state(world, tops_at_grasp: np.ndarray) -> HoldState:
-    b = world.bin_geometry
-    rim_z = b.floor_z_m + b.wall_height_m
-    held = world.held_indices()
-    others = [i for i in world.in_bin_indices() if i not in held]
-    if not held:
-        return HoldState(False, 0.0, math.nan, 0, 0.0, world.max_speed_m_s(others), 0.0, 0.0)
-    target = held[0]
-    points = segment_points(world, target)
+def touching(world, index: int) -> int:
+    """Contacts between harness `index` and any other harness now."""
     d, geom_harness = world.data, world.scene.geom_harness
-    hooked = 0
-    for k in range(d.ncon):
-        c = d.contact[k]
-        a, bb = geom_harness[c.geom1], geom_harness[c.geom2]
-        if c.dist <= 0 and a >= 0 and bb >= 0 and a != bb and target in (a, bb) and c.pos[2] > rim_z + CLEAR_ABOVE_RIM_M:
-            hooked += 1
-    tops = pile_tops(world)
-    raised = max((float(tops[i] - tops_at_grasp[i]) for i in others), default=0.0)
-    weight = world.harness(target).mass_kg * GRAVITY_M_S2
-    return HoldState(True, share_outside_bin(world, target), float(points[:, 2].min()), hooked, raised,
-                     world.max_speed_m_s(others), max((share_outside_bin(world, i) for i in others), default=0.0),
-                     float(np.linalg.norm(world.load_n)) / weight)
+    if d.ncon == 0:
+        return 0
+    a, b = geom_harness[d.contact.geom1[:d.ncon]], geom_harness[d.contact.geom2[:d.ncon]]
+    return int((((a == index) & (b >= 0) & (b != index)) | ((b == index) & (a >= 0) & (a != index))).sum())
 
 
-def settled_outcome(state: HoldState) -> tuple[bool, str]:
-    """(success, outcome) judged at the end of the hold; outcome in single | slipped | hooked | dragged | loaded."""
-    if not state.holding:
-        return False, "slipped"
-    if state.hooked_contacts > 0:
-        return False, "hooked"
-    if state.raised_m > RAISED_M or state.others_speed_m_s > MOVING_M_S or state.others_share_out > 0.0:
-        return False, "dragged"
-    if state.load_ratio > LOAD_OVER_WEIGHT:
-        return False, "loaded"
-    return True, "single"
+class PlaceWatch:
+    """Watches a place, poll by poll: `update(world)` gives (success, outcome) once the outcome is settled."""
+
+    def __init__(self):
+        self.clear_polls = 0
+
+    def update(self, world) -> tuple[bool, str] | None:
+        record = world.attempt
+        held = world.held_indices()
+        if not held or (record is not None and record.disposition == "slipped"):
+            return False, "slipped"
+        target = held[0]
+        others = [i for i in world.in_bin_indices() if i not in held]
+        if any(share_beyond_walls(world, i) > BEYOND_WALLS_SHARE for i in others):
+            return False, "dragged"
+        clear = (touching(world, target) == 0 and world.max_speed_m_s(others) < STILL_M_S
+                 and all(share_outside_bin(world, i) == 0.0 for i in others))
+        self.clear_polls = self.clear_polls + 1 if clear else 0
+        if self.clear_polls >= CLEAR_POLLS:
+            return True, "single"
+        return None
 
 
 # ---------------------------------------------------------------------------- actions
@@ -191,7 +173,6 @@ class _Run:
     name: str
     wall_s: float = 0.0
     sim_s: float = 0.0
-    extra: dict = field(default_factory=dict)
 
 
 def _timed(backend, run: _Run, motion_maker) -> None:
@@ -214,80 +195,48 @@ def _action_phases(backend, grasp: TcpPose, action: Action):
     return phases
 
 
-def place_verdict(world) -> tuple[bool, str] | None:
-    """The outcome, if it is already settled while the place motion carries the harness off, else None.
-
-    Settled failure: the harness slipped out of the fingers (never a single pick after that), or another
-    harness has more than `dragged_share` of its length out of the bin. Settled success: the whole held
-    harness is out of the bin volume and no part of any other one is (nothing can hook on it any more).
-    """
-    record = world.attempt
-    held = world.held_indices()
-    if not held or (record is not None and record.disposition == "slipped"):
-        return False, "slipped"
-    others = [share_outside_bin(world, i) for i in world.in_bin_indices() if i not in held]
-    worst = max(others, default=0.0)
-    if worst > world.config.dragged_share:
-        return False, "dragged"
-    if worst == 0.0 and share_outside_bin(world, held[0]) >= 1.0:
-        return True, "single"
-    return None
-
-
-def _place(backend, stop_when_settled: bool, step_s: float = 0.05):
-    """Run the place motion, watching `place_verdict`: (first verdict or None, share of the place run)."""
+def _place(backend, stop_when_settled: bool) -> tuple[tuple[bool, str] | None, float]:
+    """Run the place motion under a `PlaceWatch`: (its verdict or None, share of the place run by then).
+    Stopped at the verdict if asked; else it runs on, and its end delivers (the referee judges)."""
     backend.arm.start_motion(primitives.place(backend.arm.tcp_pose(), PICK))
+    watch = PlaceWatch()
+    verdict, fraction = None, 1.0
     while True:
+        # judged only after a step of the motion: a harness hanging still through the hold may have fallen
+        # asleep, and the contacts of sleeping bodies are not computed
+        backend.clock.sleep(POLL_S)
         progress = backend.arm.poll_motion()
         if progress.state is not MotionState.RUNNING:
-            return None, 1.0
-        verdict = place_verdict(backend.world)
-        if verdict is not None:
+            return verdict, fraction
+        if verdict is None and (verdict := watch.update(backend.world)) is not None:
+            fraction = progress.fraction
             if stop_when_settled:
                 backend.arm.stop()
-                return verdict, progress.fraction
-            run_motion_to_end(backend, step_s)
-            return verdict, progress.fraction
-        backend.clock.sleep(step_s)
+                return verdict, fraction
 
 
-def run_motion_to_end(backend, step_s: float = 0.05) -> None:
-    while backend.arm.poll_motion().state is MotionState.RUNNING:
-        backend.clock.sleep(step_s)
-
-
-def _finish(backend, run: _Run, judge: str, tops_at_grasp: np.ndarray | None, measure: bool) -> dict:
-    """Hold, then judge: from the physics at once ("hold"), by the place watched until its outcome is
-    settled ("settled"), or by the whole place and the referee ("place"). With `measure` (judge "place")
-    the record also holds what the two early judgements said, from the same run."""
+def _finish(backend, run: _Run, judge: str, measure: bool) -> dict:
+    """Hold, then place and judge (see the module docstring)."""
     wall = time.perf_counter()
     backend.clock.sleep(HOLD_S)
     hold_n = float(backend.wrist.read(0.2).force_magnitude_n)
     record = {"action": run.name, "hold_n": hold_n, "action_sim_s": run.sim_s, "action_wall_s": run.wall_s,
               "judge": judge}
-    if judge == "hold" or measure:
-        state = hold_state(backend.world, tops_at_grasp)
-        hold_success, hold_outcome = settled_outcome(state)
-        record.update({"hold_state": state.as_dict(), "hold_success": hold_success, "hold_outcome": hold_outcome})
-    if judge == "hold":
-        record.update({"success": hold_success, "outcome": hold_outcome, "placed": None,
+    verdict, fraction = _place(backend, stop_when_settled=judge == "settled")
+    if judge == "settled" and verdict is not None:
+        success, outcome = verdict
+        record.update({"success": success, "outcome": outcome, "placed": None, "settled_at": round(fraction, 3),
                        "peak_n": backend.world.attempt.peak_pull_n})
     else:
-        verdict, fraction = _place(backend, stop_when_settled=judge == "settled")
-        if judge == "settled" and verdict is not None:
-            success, outcome = verdict
-            record.update({"success": success, "outcome": outcome, "placed": None, "settled_at": round(fraction, 3),
-                           "peak_n": backend.world.attempt.peak_pull_n})
-        else:
-            backend.gripper.open()
-            attempt = backend.referee.last_attempt()
-            placed = backend.referee.last_placed_count()
-            record.update({"success": placed == 1 and attempt.outcome == "single", "placed": placed,
-                           "outcome": attempt.outcome, "peak_n": attempt.peak_pull_n})
-            if measure:
-                record["settled_success"] = record["success"] if verdict is None else verdict[0]
-                record["settled_outcome"] = record["outcome"] if verdict is None else verdict[1]
-                record["settled_at"] = None if verdict is None else round(fraction, 3)
+        backend.gripper.open()
+        attempt = backend.referee.last_attempt()
+        placed = backend.referee.last_placed_count()
+        record.update({"success": placed == 1 and attempt.outcome == "single", "placed": placed,
+                       "outcome": attempt.outcome, "peak_n": attempt.peak_pull_n, "settled_at": None})
+        if measure:
+            record["settled_success"] = record["success"] if verdict is None else verdict[0]
+            record["settled_outcome"] = record["outcome"] if verdict is None else verdict[1]
+            record["settled_at"] = None if verdict is None else round(fraction, 3)
     record["judge_wall_s"] = time.perf_counter() - wall
     return record
 
@@ -295,22 +244,21 @@ def _finish(backend, run: _Run, judge: str, tops_at_grasp: np.ndarray | None, me
 def run_action(backend, grasp: TcpPose, name: str, judge: str = "place", measure: bool = False) -> dict:
     """One action from the current state (the gripper closed on one harness), judged as `judge` says.
 
-    The record: action, success, outcome, placed (None when judged early), hold_n, peak_n, action_sim_s,
-    action_wall_s, judge_wall_s; with `measure` (judge "place") also hold_success / settled_success: what
-    the early judgements said in the same run."""
+    The record: action, success, outcome, placed (None when settled early), settled_at (share of the place
+    run when it settled, None if it never did), hold_n, peak_n, action_sim_s, action_wall_s, judge_wall_s;
+    with `measure` (judge "place") also settled_success / settled_outcome from the same run."""
     _check_judge(judge, measure)
-    tops = pile_tops(backend.world)
     run = _Run(name)
     for _, maker in _action_phases(backend, grasp, action_by_name(name)):
         _timed(backend, run, maker)
-    return _finish(backend, run, judge, tops, measure)
+    return _finish(backend, run, judge, measure)
 
 
 def _check_judge(judge: str, measure: bool) -> None:
     if judge not in JUDGES:
         raise ValueError(f"judge must be one of {', '.join(JUDGES)}, got {judge!r}")
     if measure and judge != "place":
-        raise ValueError("measuring the early judgements needs the full place (judge 'place')")
+        raise ValueError("measuring the settled judgement needs the full place (judge 'place')")
 
 
 def diverged_record(name: str, error: Exception) -> dict:
@@ -326,7 +274,6 @@ def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share
     _check_judge(judge, measure)
     names = list(names or [a.name for a in ACTIONS])
     saved = backend.snapshot()
-    tops = pile_tops(backend.world)
     records: dict[str, dict] = {}
     if not share_prefixes:
         for name in names:
@@ -349,7 +296,7 @@ def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share
             for k in range(depth, len(keys)):
                 _timed(backend, run, phases[k][1])
                 reached[keys[:k + 1]] = (backend.snapshot(), run.wall_s, run.sim_s)
-            records[name] = _finish(backend, run, judge, tops, measure)
+            records[name] = _finish(backend, run, judge, measure)
         except HalError as error:
             records[name] = diverged_record(name, error)
     return [records[n] for n in names]

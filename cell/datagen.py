@@ -1,0 +1,416 @@
+"""ASP training data from the simulated cell, fully labelled: every action tried on the same pile and grasp.
+
+One scene = one settled bin (object count drawn from a range, seed = base seed + scene number), one depth
+capture, one grasp (a random one of the top FGE candidates among those that hold exactly one harness), a
+saved physics state, then all seven actions of Table I from that state (`hal.sim.protocol.run_actions`).
+Each (scene, grasp, action) becomes one data set sample (source "sim", the frame captured before the
+grasp, success 0/1); its `extra` holds the scene's full label (the cheapest action that succeeded, or
+None), every action's success and the action's own outcome.
+
+Scenes run in parallel over local processes, or as Ray tasks (`ray_address`). Workers only compute; the
+one writer is this process, which appends a scene's samples to the data set and then one line to
+`datagen.jsonl` (what became of every scene, written last). Resumable: a rerun into the same folder skips
+scenes already in that log and writes only the samples a scene still lacks (a scene recomputes
+bit-identically from its seed), so nothing is duplicated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing
+import os
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+import numpy as np
+
+from hal.sim.config import HARNESS_KINDS, SimConfig
+from policy.dataset import INDEX_NAME, Dataset, DatasetWriter, GraspLabel, Sample
+from policy.fge import FgeParams
+
+LOG_NAME = "datagen.jsonl"
+DEFAULT_SEED = 200_000  # not the benchmark bins (seeds 0..) nor `cell collect`'s (100 000..)
+DEFAULT_OBJECTS = (6, 18)  # the paper's clusters: 6, 10, 12, 18 objects
+DEFAULT_JUDGE = "settled"
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """What to generate; everything a worker needs to compute a scene (picklable)."""
+
+    scenes: int
+    objects_min: int = DEFAULT_OBJECTS[0]
+    objects_max: int = DEFAULT_OBJECTS[1]
+    seed: int = DEFAULT_SEED
+    sim: SimConfig = field(default_factory=SimConfig)
+    fge: FgeParams = field(default_factory=FgeParams)
+    judge: str = DEFAULT_JUDGE
+    top_k: int = 10  # the grasp is drawn among this many best FGE candidates
+    max_grasp_tries: int = 4  # ... trying at most this many of them (each from the same state)
+
+    def __post_init__(self):
+        from hal.sim.protocol import JUDGES
+        if self.scenes < 0:
+            raise ValueError(f"scenes must be >= 0, got {self.scenes}")
+        if not 1 <= self.objects_min <= self.objects_max:
+            raise ValueError(f"objects range must be 1 <= min <= max, got {self.objects_min}..{self.objects_max}")
+        if self.judge not in JUDGES:
+            raise ValueError(f"judge must be one of {', '.join(JUDGES)}, got {self.judge!r}")
+        if self.top_k < 1 or self.max_grasp_tries < 1:
+            raise ValueError("top_k and max_grasp_tries must be >= 1")
+
+    def scene_seed(self, number: int) -> int:
+        return self.seed + number
+
+    def scene_id(self, number: int) -> str:
+        return f"sim-{self.sim.harness_kind}-s{self.scene_seed(number)}"
+
+    def objects(self, number: int) -> int:
+        rng = np.random.default_rng([self.scene_seed(number), 23])
+        return int(rng.integers(self.objects_min, self.objects_max + 1))
+
+
+# ---------------------------------------------------------------------------- one scene (in a worker)
+
+def generate_scene(job: JobSpec, number: int) -> dict:
+    """Compute scene `number` of the job: a result dict (status "ok" with frame and records, or why not)."""
+    from hal.errors import HalError
+    from hal.sim import build_sim_backend
+    from hal.sim.protocol import BIN, CAMERA, HAND, capture_grasps, full_label, grasp_in_order, run_actions
+    from policy.plan import NoGraspFound
+
+    started, cpu = time.perf_counter(), time.process_time()
+    seed, n_objects = job.scene_seed(number), job.objects(number)
+    result = {"scene": number, "scene_id": job.scene_id(number), "seed": seed, "objects": n_objects,
+              "kind": job.sim.harness_kind, "judge": job.judge, "pid": os.getpid()}
+
+    def done(status: str, **more) -> dict:
+        result.update(status=status, wall_s=time.perf_counter() - started, cpu_s=time.process_time() - cpu, **more)
+        return result
+
+    try:
+        backend = build_sim_backend(job.sim, CAMERA, BIN, HAND, n_objects, seed)
+    except HalError as error:
+        return done("settle_failed", error=str(error))
+    backend.connect()
+    backend.wrist.set_bias()
+    try:
+        frame, grasps = capture_grasps(backend, job.fge)
+    except NoGraspFound as error:
+        return done("no_grasp", error=str(error))
+    # a random one of the top candidates (not always the best: the learned policy chooses among them)
+    rng = np.random.default_rng([seed, 29])
+    order = rng.permutation(min(job.top_k, len(grasps)))[:job.max_grasp_tries]
+    skipped: list[str] = []
+    try:
+        found = grasp_in_order(backend, grasps, [int(i) for i in order], skipped)
+    except HalError as error:
+        return done("diverged", error=str(error))
+    if found is None:
+        return done("no_single_grasp", skipped=skipped)
+    rank, pose = found
+    records = run_actions(backend, pose, judge=job.judge, measure=job.judge == "place")
+    diverged = [r["action"] for r in records if r["outcome"] == "diverged"]
+    if diverged:  # not a failure of the action: a scene with a hole in its label is left out whole
+        return done("diverged", error=f"physics diverged in {', '.join(diverged)}")
+    g = grasps[rank]
+    return done("ok", frame=frame, label=full_label(records), records=records, skipped=skipped,
+                grasp={"u_px": g.u_px, "v_px": g.v_px, "angle_image_rad": g.angle_image_rad, "score": g.score,
+                       "rank": rank + 1, "candidates": len(grasps)})
+
+
+def _scene_task(args) -> dict:  # a module-level function for the process pool
+    job, number = args
+    return generate_scene(job, number)
+
+
+# ---------------------------------------------------------------------------- writing (this process only)
+
+def _json_clean(value):
+    """JSON-safe copy: NaN and numpy scalars to plain values."""
+    if isinstance(value, dict):
+        return {k: _json_clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_clean(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return None if not np.isfinite(value) else round(float(value), 4)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+class SceneLog:
+    """`datagen.jsonl`: one line per finished scene, appended and fsynced after its samples."""
+
+    def __init__(self, root: Path):
+        self.path = root / LOG_NAME
+        self.finished: dict[str, dict] = {}
+        if self.path.exists():
+            raw = self.path.read_bytes()
+            if raw and not raw.endswith(b"\n"):  # a killed writer's torn last line: no scene yet
+                with open(self.path, "r+b") as f:
+                    f.truncate(raw.rfind(b"\n") + 1)
+                    f.flush()
+                    os.fsync(f.fileno())
+                raw = raw[:raw.rfind(b"\n") + 1]
+            for line in raw.splitlines():
+                entry = json.loads(line)
+                self.finished[entry["scene_id"]] = entry
+        self._file = open(self.path, "ab")
+
+    def append(self, entry: dict) -> None:
+        self._file.write((json.dumps(_json_clean(entry), sort_keys=True) + "\n").encode())
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self.finished[entry["scene_id"]] = entry
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def existing_samples(root: Path) -> dict[str, set[str]]:
+    """Actions already in the data set, per scene id (what a resumed scene must not write again)."""
+    if not (root / INDEX_NAME).exists():
+        return {}
+    have: dict[str, set[str]] = {}
+    for record in Dataset(root):
+        have.setdefault(record.scene_id, set()).add(record.action)
+    return have
+
+
+def write_scene(writer: DatasetWriter, result: dict, workspace, already: set[str]) -> int:
+    """Append the scene's samples that are not in the data set yet; returns how many were written."""
+    successes = {r["action"]: int(bool(r["success"])) for r in result["records"]}
+    g = result["grasp"]
+    written = 0
+    for r in result["records"]:
+        if r["action"] in already:
+            continue
+        extra = {"label": result["label"], "outcome": r["outcome"], "successes": successes,
+                 "grasp_rank": g["rank"], "grasp_candidates": g["candidates"], "seed": result["seed"],
+                 "kind": result["kind"], "judge": r.get("judge"), "placed": r.get("placed"),
+                 "hold_n": r.get("hold_n"), "peak_n": r.get("peak_n"), "action_sim_s": r.get("action_sim_s")}
+        for key in ("settled_success", "settled_outcome", "settled_at"):
+            if key in r:
+                extra[key] = r[key]
+        writer.append(Sample(
+            frame=result["frame"], workspace_xy_m=result["workspace"],
+            grasp=GraspLabel(float(g["u_px"]), float(g["v_px"]), float(g["angle_image_rad"]), float(g["score"])),
+            action=r["action"], success=bool(r["success"]), objects=result["objects"], source="sim",
+            scene_id=result["scene_id"], extra=_json_clean(extra)))
+        written += 1
+    return written
+
+
+# ---------------------------------------------------------------------------- running a job
+
+@dataclass
+class DatagenSummary:
+    out_dir: Path
+    scenes_done: int = 0  # fully labelled scenes written by this run
+    scenes_skipped: int = 0  # no grasp held one harness, the pile did not settle, the physics diverged
+    scenes_resumed: int = 0  # already finished before this run
+    samples: int = 0
+    wall_s: float = 0.0
+    scene_wall_s: list[float] = field(default_factory=list)  # a worker's wall time per fully labelled scene
+    scene_cpu_s: list[float] = field(default_factory=list)  # ... and its CPU time (the wall time on an idle core)
+    scene_objects: list[int] = field(default_factory=list)
+    labels: Counter = field(default_factory=Counter)
+    statuses: Counter = field(default_factory=Counter)
+    agreement: dict = field(default_factory=dict)  # judge "place": {"settled": [agreeing, actions]}
+
+    @property
+    def samples_per_hour(self) -> float:
+        return self.samples * 3600 / max(self.wall_s, 1e-9)
+
+    @property
+    def scenes_per_hour(self) -> float:
+        return self.scenes_done * 3600 / max(self.wall_s, 1e-9)
+
+    def lines(self) -> list[str]:
+        out = [f"datagen: {self.scenes_done} fully labelled scenes ({self.samples} samples) in {self.wall_s:.0f} s "
+               f"wall; {self.scenes_skipped} scenes skipped ({_counts(self.statuses, exclude='ok')}); "
+               f"{self.scenes_resumed} were done before",
+               f"  {self.samples_per_hour:.0f} samples per hour, {self.scenes_per_hour:.1f} fully labelled scenes "
+               f"per hour ({self.wall_s / max(self.scenes_done, 1):.1f} s of job wall time per scene; load average "
+               f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"]
+        for name, values in (("wall", self.scene_wall_s), ("CPU", self.scene_cpu_s)):
+            if not values:
+                continue
+            w = np.array(values)
+            out.append(f"  {name} seconds per fully labelled scene (one worker): mean {w.mean():.1f}, median "
+                       f"{np.median(w):.1f}, max {w.max():.1f}; by objects: " + ", ".join(
+                           f"{n}: {np.mean([s for s, k in zip(w, self.scene_objects) if k == n]):.1f}"
+                           for n in sorted(set(self.scene_objects))))
+        if self.scene_wall_s:
+            out.append("  full labels: " + _counts(self.labels))
+        for name, (agree, total) in sorted(self.agreement.items()):
+            out.append(f"  judge agreement with the full place, {name}: {agree}/{total} = "
+                       f"{100 * agree / max(total, 1):.1f} %")
+        return out
+
+
+def _counts(counter: Counter, exclude: str | None = None) -> str:
+    items = [(k, v) for k, v in sorted(counter.items(), key=lambda kv: str(kv[0])) if k != exclude]
+    return ", ".join(f"{'none' if k is None else k}: {v}" for k, v in items) or "none"
+
+
+Progress = Callable[[str], None]
+
+
+def run_datagen(job: JobSpec, out_dir: str | Path, workers: int | None = None, ray_address: str | None = None,
+                progress: Progress | None = None) -> DatagenSummary:
+    """Generate the job's scenes not yet in `out_dir` (created, or continued)."""
+    from hal.sim.protocol import workspace
+    progress = progress or (lambda line: print(line, file=sys.stderr, flush=True))
+    root = Path(out_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    summary = DatagenSummary(root)
+    started = time.perf_counter()
+    have = existing_samples(root)
+    log = SceneLog(root)
+    todo = [k for k in range(job.scenes) if job.scene_id(k) not in log.finished]
+    summary.scenes_resumed = job.scenes - len(todo)
+    workers = max(1, workers or os.cpu_count() or 1)
+    where = f"Ray ({ray_address})" if ray_address else f"{min(workers, max(len(todo), 1))} local process(es)"
+    progress(f"datagen: {len(todo)} scenes to do of {job.scenes} ({summary.scenes_resumed} done before) on {where}; "
+             f"{job.objects_min}-{job.objects_max} {job.sim.harness_kind} harnesses, judge {job.judge}, "
+             f"data set {root}")
+    results = _ray_results(job, todo, ray_address) if ray_address else _local_results(job, todo, workers)
+    try:
+        with DatasetWriter(root) as writer:
+            for i, result in enumerate(results, start=1):
+                summary.statuses[result["status"]] += 1
+                if result["status"] == "ok":
+                    result["workspace"] = workspace()
+                    summary.samples += write_scene(writer, result, result["workspace"],
+                                                   have.get(result["scene_id"], set()))
+                    summary.scenes_done += 1
+                    summary.scene_wall_s.append(result["wall_s"])
+                    summary.scene_cpu_s.append(result["cpu_s"])
+                    summary.scene_objects.append(result["objects"])
+                    summary.labels[result["label"]] += 1
+                    _count_agreement(summary.agreement, result["records"])
+                else:
+                    summary.scenes_skipped += 1
+                log.append({k: v for k, v in result.items() if k not in ("frame", "records", "workspace")}
+                           | {"successes": {r["action"]: int(bool(r["success"])) for r in result.get("records", [])}})
+                summary.wall_s = time.perf_counter() - started
+                progress(_progress_line(i, len(todo), result, summary))
+    finally:
+        log.close()
+        close = getattr(results, "close", None)
+        if close:
+            close()
+    summary.wall_s = time.perf_counter() - started
+    return summary
+
+
+def _count_agreement(agreement: dict, records: list[dict]) -> None:
+    for r in records:
+        if r.get("judge") == "place" and "settled_success" in r:
+            tally = agreement.setdefault("settled", [0, 0])
+            tally[0] += int(bool(r["settled_success"]) == bool(r["success"]))
+            tally[1] += 1
+
+
+def _progress_line(i: int, total: int, result: dict, s: DatagenSummary) -> str:
+    what = (f"grasp #{result['grasp']['rank']}/{result['grasp']['candidates']}, label "
+            f"{result['label'] or 'none'}, " + "".join(str(int(bool(r['success']))) for r in result["records"])
+            if result["status"] == "ok" else result["status"])
+    rate = s.scenes_done / max(s.wall_s, 1e-9)
+    eta = (total - i) * s.wall_s / max(i, 1)
+    return (f"[{i}/{total}] {result['scene_id']}: {result['objects']} objects, {what}, {result['wall_s']:.1f} s | "
+            f"{s.samples} samples, {s.samples_per_hour:.0f}/h, {rate * 3600:.0f} scenes/h, ETA {eta:.0f} s")
+
+
+def _local_results(job: JobSpec, todo: list[int], workers: int) -> Iterator[dict]:
+    if workers == 1 or len(todo) <= 1:
+        return (generate_scene(job, k) for k in todo)
+    # spawn: workers start clean (no copied MuJoCo or OpenMP state); each computes whole scenes
+    pool = multiprocessing.get_context("spawn").Pool(min(workers, len(todo)))
+    return _PoolResults(pool, pool.imap_unordered(_scene_task, [(job, k) for k in todo], chunksize=1))
+
+
+class _PoolResults:
+    def __init__(self, pool, iterator):
+        self._pool, self._iterator = pool, iterator
+
+    def __iter__(self):
+        return self._iterator
+
+    def close(self) -> None:
+        self._pool.terminate()
+        self._pool.join()
+
+
+def _ray_results(job: JobSpec, todo: list[int], address: str) -> Iterable[dict]:
+    """The same scenes as Ray tasks (one CPU each), results as they finish; `address`: a cluster's address,
+    `auto` (the running cluster) or `local` (start a Ray instance on this machine). Every node needs this
+    package installed (as the workers import it)."""
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("--ray-address needs Ray: pip install 'harness-cell[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=None if address == "local" else address, include_dashboard=False,
+                 log_to_driver=False, configure_logging=False)
+    task = ray.remote(num_cpus=1)(generate_scene)
+    job_ref = ray.put(job)
+    in_flight_max = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
+    pending, queue = [], list(todo)
+    try:
+        while queue or pending:
+            while queue and len(pending) < in_flight_max:
+                pending.append(task.remote(job_ref, queue.pop(0)))
+            ready, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(ready[0])
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        if started_here:
+            ray.shutdown()
+
+
+# ---------------------------------------------------------------------------- command line
+
+def add_datagen_command(commands) -> None:
+    p = commands.add_parser("datagen", help="simulated ASP data, fully labelled: all seven actions per scene and grasp")
+    p.add_argument("--out", required=True, help="data set folder (created, or continued: finished scenes are skipped)")
+    p.add_argument("--scenes", type=int, required=True,
+                   help="scenes in the job (scene k has seed SEED + k); a rerun does only the missing ones")
+    p.add_argument("--objects", type=int, nargs=2, metavar=("MIN", "MAX"), default=list(DEFAULT_OBJECTS),
+                   help="object count per scene, drawn uniformly in [MIN, MAX] (default: 6 18, the paper's clusters)")
+    p.add_argument("--kind", choices=sorted(HARNESS_KINDS), help="harness kind (default: the config's, training)")
+    p.add_argument("--judge", choices=("settled", "place"), default=DEFAULT_JUDGE,
+                   help="settled (default): watch each place and stop it once its outcome is settled; place: every "
+                        "place to its end, the referee's label, and the summary gives the settled judgement's "
+                        "agreement with it (hal.sim.protocol)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    p.add_argument("--ray-address", metavar="ADDR",
+                   help="run the scenes as Ray tasks: a cluster address, auto (the running cluster) or local")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"seed of scene 0 (default {DEFAULT_SEED})")
+    p.add_argument("--config", help="cell TOML config: its [backend.sim] and [fge] settings")
+
+
+def run_datagen_command(args) -> int:
+    from cell.config import load_config
+    config = load_config(args.config)
+    sim = config.backend.sim if args.kind is None else dataclasses.replace(config.backend.sim, harness_kind=args.kind)
+    try:
+        job = JobSpec(scenes=args.scenes, objects_min=args.objects[0], objects_max=args.objects[1], seed=args.seed,
+                      sim=sim, fge=config.fge_params(), judge=args.judge)
+        summary = run_datagen(job, args.out, workers=args.workers, ray_address=args.ray_address)
+    except (ValueError, RuntimeError) as bad:
+        print(f"datagen: {bad}", file=sys.stderr)
+        return 2
+    print("\n".join(summary.lines()))
+    return 0

@@ -1,0 +1,170 @@
+"""Fully labelled simulated data: all seven actions per scene and grasp, labels consistent, deterministic,
+resumable without duplicates, loadable for training; the early judgement against the full place; Ray."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from cell.datagen import LOG_NAME, JobSpec, run_datagen
+from hal.sim import SimConfig, build_sim_backend
+from hal.sim.handmade import as_placements, ring
+from hal.sim.protocol import BIN, CAMERA, HAND, close_on, full_label, run_actions, run_action
+from policy.actions import ACTION_NAMES, action_by_name
+from policy.dataset import INDEX_NAME, Dataset
+from policy.plan import GraspCandidate
+
+SEED = 4242
+
+
+def small_job(scenes=2, **kw) -> JobSpec:
+    return JobSpec(scenes=scenes, objects_min=3, objects_max=3, seed=SEED, **kw)
+
+
+def quiet(line: str) -> None:
+    pass
+
+
+def rows(root) -> list[tuple]:
+    """What a data set says, without its random sample ids and timestamps."""
+    return sorted((r.scene_id, r.action, r.success, r.grasp.u_px, r.grasp.v_px, r.objects, r.extra["label"],
+                   r.extra["outcome"]) for r in Dataset(root))
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory):
+    root = tmp_path_factory.mktemp("datagen")
+    summary = run_datagen(small_job(), root, workers=1, progress=quiet)
+    return root, summary
+
+
+def test_every_scene_has_all_seven_actions_and_a_consistent_full_label(generated):
+    root, summary = generated
+    data = Dataset(root)
+    assert summary.scenes_done + summary.scenes_skipped == 2 and summary.scenes_done >= 1
+    assert len(data) == 7 * summary.scenes_done == summary.samples
+    for scene in data.scenes():
+        records = [r for r in data if r.scene_id == scene]
+        assert sorted(r.action for r in records) == sorted(ACTION_NAMES)
+        assert {r.source for r in records} == {"sim"} and {r.objects for r in records} == {3}
+        successes = {r.action: r.success for r in records}
+        for r in records:
+            assert r.extra["successes"] == {a: int(s) for a, s in successes.items()}
+            assert r.extra["label"] == full_label([{"action": a, "success": s} for a, s in successes.items()])
+            assert r.extra["outcome"] == "single" if r.success else r.extra["outcome"] != "single"
+        winners = [a for a in ACTION_NAMES if successes[a]]
+        label = records[0].extra["label"]
+        assert label == (min(winners, key=lambda a: action_by_name(a).complexity) if winners else None)
+        # one grasp and the frame captured before it, shared by the seven samples
+        assert len({(r.grasp.u_px, r.grasp.v_px, r.grasp.angle_image_rad) for r in records}) == 1
+        first = data.frame(records[0]).depth_m
+        assert np.array_equal(first, data.frame(records[-1]).depth_m, equal_nan=True)
+        assert np.isfinite(first).mean() > 0.9
+    log = [json.loads(line) for line in (root / LOG_NAME).read_text().splitlines()]
+    assert sorted(e["scene_id"] for e in log) == sorted({f"sim-training-s{SEED}", f"sim-training-s{SEED + 1}"})
+
+
+def test_a_rerun_continues_without_duplicates_and_a_torn_scene_is_completed_identically(generated, tmp_path):
+    root, summary = generated
+    before = rows(root)
+    again = run_datagen(small_job(), root, workers=1, progress=quiet)
+    assert (again.scenes_done, again.samples, again.scenes_resumed) == (0, 0, 2)
+    assert rows(root) == before
+    # a writer killed in the middle of a scene: three samples and the scene's log line lost, a torn line left
+    copy = tmp_path / "copy"
+    shutil.copytree(root / "images", copy / "images")
+    lines = (root / INDEX_NAME).read_bytes().splitlines(keepends=True)
+    scene = json.loads(lines[-1])["scene_id"]
+    (copy / INDEX_NAME).write_bytes(b"".join(lines[:-3]) + lines[-3][:20])
+    log = (root / LOG_NAME).read_text().splitlines()
+    (copy / LOG_NAME).write_text("\n".join(e for e in log if json.loads(e)["scene_id"] != scene) + "\n")
+    resumed = run_datagen(small_job(), copy, workers=1, progress=quiet)
+    assert (resumed.scenes_done, resumed.samples) == (1, 3)
+    assert rows(copy) == before  # the same samples again, recomputed from the seed: deterministic
+
+
+def test_a_seed_gives_the_same_data_in_other_processes_with_two_workers(generated, tmp_path):
+    root, _ = generated
+    again = run_datagen(small_job(), tmp_path, workers=2, progress=quiet)
+    assert again.samples == len(Dataset(root))
+    assert rows(tmp_path) == rows(root)
+    first = lambda d: Dataset(d).frame(sorted(Dataset(d), key=lambda r: (r.scene_id, r.action))[0]).depth_m  # noqa: E731
+    assert np.array_equal(first(tmp_path), first(root), equal_nan=True)
+    pids = {json.loads(line)["pid"] for line in (tmp_path / LOG_NAME).read_text().splitlines()}
+    assert os.getpid() not in pids
+
+
+def test_the_data_set_prepares_for_training(generated):
+    from policy.training import prepare_samples, usable
+    root, _ = generated
+    data = Dataset(root)
+    prepared = prepare_samples(data, usable(data.records))
+    assert len(prepared) == len(data)
+    assert tuple(prepared.images.shape) == (len(data), 224, 224)
+    assert prepared.labels.tolist() == [float(r.success) for r in data]
+    assert ((prepared.grasps >= 0) & (prepared.grasps <= 1)).all()
+
+
+def test_shared_action_prefixes_replay_the_independent_runs_exactly():
+    backend = build_sim_backend(SimConfig(), CAMERA, BIN, HAND, 3, SEED)
+    backend.connect()
+    backend.wrist.set_bias()
+    world = backend.world
+    top = max(range(3), key=lambda i: world.segment_ends(i)[0][:, 2].max())
+    assert close_on(backend, _candidate_on(world, top)) == 1
+    pose = world.tcp
+    saved = backend.snapshot()
+    names = ["hs", "dl", "h", "fs"]  # h continues from hs's helix, hs from dl's lift
+    shared = run_actions(backend, pose, names, judge="settled", share_prefixes=True)
+    backend.restore(saved)
+    alone = run_actions(backend, pose, names, judge="settled", share_prefixes=False)
+    keep = ("action", "success", "outcome", "hold_n", "peak_n", "settled_at", "action_sim_s")
+    assert [{k: r.get(k) for k in keep} for r in shared] == [{k: r.get(k) for k in keep} for r in alone]
+
+
+def _candidate_on(world, index) -> GraspCandidate:
+    """A grasp across harness `index` at its highest segment, tips on the centre line."""
+    starts, ends = world.segment_ends(index)
+    k = int(np.argmax(starts[:, 2]))
+    p, axis = (starts[k] + ends[k]) / 2, ends[k] - starts[k]
+    yaw = math.atan2(axis[1], axis[0]) + math.pi / 2
+    return GraspCandidate(0, 0, 0.0, 1.0, float(p[0]), float(p[1]), float(p[2]), yaw)
+
+
+R = 0.0045
+STIFF = SimConfig(bending_stiffness_nm2=0.02)  # rings that keep their shape when lifted, so a link holds
+
+
+@pytest.mark.parametrize("linked", [True, False])
+def test_the_settled_judgement_agrees_with_the_place_on_a_hooked_and_a_free_ring(linked):
+    a = ring((0.45, 0.065, R), 0.08, turns=1.06, start_rad=math.pi / 2, arch_m=2 * R + 0.005, arch_at_rad=0.0)
+    b = ring((0.53, 0.065, R + 0.071), 0.07, turns=1.06, plane="xz") if linked else ring((0.63, 0.16, R), 0.07)
+    backend = build_sim_backend(STIFF, CAMERA, BIN, HAND, 0, 0)
+    backend.load_scene(as_placements(a, b))
+    backend.connect()
+    backend.wrist.set_bias()
+    starts, ends = backend.world.segment_ends(0)
+    k = int(np.argmin(np.linalg.norm((starts + ends)[:, :2] / 2 - (0.37, 0.065), axis=1)))
+    p, axis = (starts[k] + ends[k]) / 2, ends[k] - starts[k]
+    candidate = GraspCandidate(0, 0, 0.0, 1.0, float(p[0]), float(p[1]), float(p[2]),
+                               math.atan2(axis[1], axis[0]) + math.pi / 2)
+    assert close_on(backend, candidate) == 1
+    record = run_action(backend, backend.world.tcp, "dl", judge="place", measure=True)
+    assert record["success"] is (not linked)
+    assert record["settled_success"] is record["success"]
+    assert record["settled_at"] is not None  # it was settled before the place ended: the early stop saves time
+
+
+def test_the_same_job_runs_as_ray_tasks_on_a_local_instance(generated, tmp_path):
+    pytest.importorskip("ray")
+    root, _ = generated
+    summary = run_datagen(small_job(scenes=1), tmp_path, ray_address="local", progress=quiet)
+    assert summary.scenes_done + summary.scenes_skipped == 1
+    assert rows(tmp_path) == [row for row in rows(root) if row[0] == f"sim-training-s{SEED}"]
+    pids = {json.loads(line)["pid"] for line in (tmp_path / LOG_NAME).read_text().splitlines()}
+    assert os.getpid() not in pids  # computed in a Ray worker, written here
