@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/baselines.py [--objects 5 10 15] [--seeds 5] [--policies dl rand tfs]
 
 Prints a markdown table in the layout of the paper's Table V (success rate %, PPH,
-average action complexity), pooled over the seeds, then the paper's own rows.
+average action complexity), pooled over the seeds, then the paper's own rows. The whole
+protocol (randomized picking, the learned policies, any backend, CSV and plot) is `cell bench`.
 """
 
 from __future__ import annotations
@@ -15,13 +16,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from cell.bench import PAPER as TABLE_V  # noqa: E402
 from cell.experiment import configure, pooled, run_task  # noqa: E402
 
-PAPER = {  # Table V, consecutive picking: (success %, PPH) at 5 / 10 / 15 objects
-    "dl": [(64.0, 128), (60.0, 92), (56.0, 108)],
-    "rand": [(88.0, 115), (92.0, 117), (76.0, 99)],
-    "tfs": [(96.0, 133), (92.0, 127), (90.0, 124)],
-}
+# Table V, consecutive picking: (success %, PPH) at 5 / 10 / 15 objects
+PAPER = {label.lower(): [TABLE_V[(label, f"consecutive-{n}")][:2] for n in (5, 10, 15)]
+         for label in ("DL", "RAND", "TFS")}
 
 
 def main() -> None:

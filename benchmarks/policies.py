@@ -9,7 +9,8 @@ and final active-learning models), FM-R (FM with recovery) and, given --sup, SUP
 plainly supervised model), once per --p-thld. Cells: success rate % (single picks / placing
 attempts, with the counts), PPH, average action complexity, pooled over seeds 0..N-1 (the
 data collection used other bins, seeds from 100000). Planning time is measured and added to
-the fake cell's clock, so it counts against PPH.
+the fake cell's clock, so it counts against PPH. The whole protocol at one threshold (randomized
+picking too, any backend, CSV and plot) is `cell bench`; this script adds the threshold sweeps.
 
 --tune: for each model, sweep these Module III thresholds on other bins (seeds 1000.., same
 bin sizes), print the sweep, and add rows at the threshold with the highest success rate x PPH
@@ -26,18 +27,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from cell.bench import METHODS  # noqa: E402
+from cell.bench import PAPER as TABLE_V  # noqa: E402
 from cell.config import CellConfig  # noqa: E402
 from cell.experiment import configure, pooled, run_task  # noqa: E402
 from cell.factory import make_asp_policy  # noqa: E402
 
-PAPER = {  # Table V, consecutive picking, 10 and 15 objects: (success %, PPH, avg A)
-    "DL": {10: (60.0, 92, None), 15: (56.0, 108, None)},
-    "RAND": {10: (92.0, 117, 2.5), 15: (76.0, 99, 2.8)},
-    "TFS": {10: (92.0, 127, None), 15: (90.0, 124, None)},
-    "IM": {10: (76.0, 117, 2.3), 15: (74.0, 111, 2.9)},
-    "FM": {10: (88.0, 140, 2.8), 15: (86.0, 143, 2.3)},
-    "FM-R": {10: (89.8, 142, 2.8), 15: (84.4, 123, 2.9)},
-}
+# Table V, consecutive picking, 10 and 15 objects: (success %, PPH, avg A)
+PAPER = {m.label: {n: TABLE_V[(m.label, f"consecutive-{n}")] for n in (10, 15)} for m in METHODS}
 TUNE_FIRST_SEED = 1000
 
 
