@@ -17,17 +17,16 @@ class Capture(CellBehaviour):
 
     WRITES = (keys.FRAME,)
 
-    def __init__(self, camera: DepthCamera, clock: Clock, timeout_s: float, name: str = "capture"):
+    def __init__(self, camera: DepthCamera, timeout_s: float, name: str = "capture"):
         super().__init__(name)
         self.camera = camera
-        self.clock = clock
         self.timeout_s = timeout_s
 
     def step(self) -> Status:
-        # A capture is one short blocking call bounded by its timeout (a scan, ~1 s on a PhoXi).
-        started = time.monotonic()
+        # A capture is one short blocking call bounded by its timeout (a scan, ~1 s on a PhoXi). The camera
+        # accounts for its own time: a real one spends it, a simulated one advances its clock by the scan
+        # time it models (the renderer's own cost is the simulator's, not the cell's).
         frame = self.camera.capture(self.timeout_s)
-        self.clock.add_compute_time(time.monotonic() - started)
         frame.validate()
         self.bb.set(keys.FRAME, frame, overwrite=True)
         valid = frame.depth_m.size - int((frame.depth_m != frame.depth_m).sum())

@@ -38,7 +38,7 @@ def build_pick_tree(config: CellConfig, backend: Backend, policy: Policy, arm: A
         CloseGripper(gripper),
     ])
     return py_trees.composites.Sequence("pick", memory=True, children=[
-        Capture(backend.camera, clock, config.camera.capture_timeout_s),
+        Capture(backend.camera, config.camera.capture_timeout_s),
         PlanPick(policy, clock, config.camera.max_frame_age_s,
                  last_motion_end_s=(lambda: arm.last_motion_end_s) if isinstance(arm, SafetySupervisor) else None,
                  reach=reach),

@@ -53,7 +53,7 @@ def tick_until_done(behaviour, backend, max_ticks=2000):
 
 
 def capture_and_plan(config, backend, board, action=None):
-    assert tick_until_done(Capture(backend.camera, backend.clock, 1.0), backend) is Status.SUCCESS
+    assert tick_until_done(Capture(backend.camera, 1.0), backend) is Status.SUCCESS
     assert tick_until_done(PlanPick(make_policy(config, 0), backend.clock, 5.0), backend) is Status.SUCCESS
     if action:
         board.plan = dataclasses.replace(board.plan, action=action_by_name(action))
@@ -68,7 +68,7 @@ def grasp(config, backend, board):
 
 def test_capture_writes_a_valid_frame(cell):
     config, backend, board = cell
-    assert tick_until_done(Capture(backend.camera, backend.clock, 1.0), backend) is Status.SUCCESS
+    assert tick_until_done(Capture(backend.camera, 1.0), backend) is Status.SUCCESS
     board.frame.validate()
     assert board.fault is None
 
@@ -77,13 +77,13 @@ def test_capture_of_a_nan_frame_fails_with_a_fault(cell):
     config, backend, board = cell
     backend.faults.inject("nan_frame")
     with pytest.raises(FaultRaised, match="NaN"):  # a fault aborts the tick: nothing after it runs
-        tick_until_done(Capture(backend.camera, backend.clock, 1.0), backend)
+        tick_until_done(Capture(backend.camera, 1.0), backend)
     assert board.fault.kind == "BadObservation" and "NaN" in board.fault.message
 
 
 def test_plan_refuses_a_stale_frame(cell):
     config, backend, board = cell
-    tick_until_done(Capture(backend.camera, backend.clock, 1.0), backend)
+    tick_until_done(Capture(backend.camera, 1.0), backend)
     backend.clock.sleep(10.0)
     with pytest.raises(FaultRaised):
         tick_until_done(PlanPick(make_policy(config, 0), backend.clock, max_frame_age_s=5.0), backend)
@@ -92,7 +92,7 @@ def test_plan_refuses_a_stale_frame(cell):
 
 def test_plan_refuses_a_frame_taken_before_the_last_motion_ended(cell):
     config, backend, board = cell
-    tick_until_done(Capture(backend.camera, backend.clock, 1.0), backend)
+    tick_until_done(Capture(backend.camera, 1.0), backend)
     backend.clock.sleep(0.5)
     moved_at = backend.clock.now()  # the arm finished a motion after the frame was taken
     plan = PlanPick(make_policy(config, 0), backend.clock, max_frame_age_s=5.0, last_motion_end_s=lambda: moved_at)
