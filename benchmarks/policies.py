@@ -29,8 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cell.bench import METHODS  # noqa: E402
 from cell.bench import PAPER as TABLE_V  # noqa: E402
-from cell.config import CellConfig  # noqa: E402
-from cell.experiment import configure, pooled, run_task  # noqa: E402
+
+from cell.experiment import configure, fake_cell_config, pooled, run_task  # noqa: E402
 from cell.factory import make_asp_policy  # noqa: E402
 
 # Table V, consecutive picking, 10 and 15 objects: (success %, PPH, avg A)
@@ -45,7 +45,7 @@ def run_row(policy: str, model: str | None, recovery: bool, p_thld: float | None
 
 def run_summaries(policy: str, model: str | None, recovery: bool, p_thld: float | None, objects: int,
                   seeds: range) -> list[dict]:
-    base = CellConfig()
+    base = fake_cell_config()
     if model:
         base = dataclasses.replace(base, policy=dataclasses.replace(base.policy, name=policy, model_path=model,
                                                                     p_thld=p_thld, device="cpu"))

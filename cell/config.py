@@ -52,8 +52,9 @@ class TaskConfig:
 
 @dataclass(frozen=True)
 class PolicyConfig:
-    name: str = "tfs"
-    # the learned policy ("asp"): its checkpoint (IM or FM, from `cell train`), Module III's
+    name: str = "asp"
+    # the learned policy ("asp"): its checkpoint (IM or FM, from `cell train`; empty: the model shipped
+    # with the project, policy/models/sim_fm.pt, trained on the simulated cell), Module III's
     # threshold, where it runs, and the backbone the checkpoint must hold
     model_path: str = ""
     p_thld: float = 0.5
@@ -100,7 +101,7 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class BackendConfig:
-    name: str = "fake"
+    name: str = "sim"  # the built-in default: the physics-simulated cell
     seed: int = 0
     # nextage: plan every motion (IK, toppra) and play it on a simulated controller over the
     # real bridge, on the fake cell; the only way to run the nextage backend here (no hardware)
@@ -150,9 +151,6 @@ class CellConfig:
         _choice("policy.backbone", self.policy.backbone, ASP_BACKBONES)
         if not 0.0 <= self.policy.p_thld <= 1.0:
             raise ConfigError(f"policy.p_thld must be in [0, 1], got {self.policy.p_thld}")
-        if self.policy.name == "asp" and not self.policy.model_path:
-            raise ConfigError("policy.name = 'asp' needs policy.model_path (a checkpoint from `cell train`; "
-                              "on the command line: --model PATH)")
         _choice("backend.name", self.backend.name, BACKENDS)
         _positive("task.objects", self.task.objects)
         _positive("backend.dry_run_time_scale", self.backend.dry_run_time_scale)

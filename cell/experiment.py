@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
-from cell.config import CellConfig
+from cell.config import BackendConfig, CellConfig, PolicyConfig
 from cell.display import LineView, SilentView
 from cell.factory import make_backend, make_policy
 from cell.run_log import RunLog
@@ -13,11 +13,17 @@ from cell.runner import CellRunner, RunResult
 from hal.interfaces import Backend
 
 
+def fake_cell_config() -> CellConfig:
+    """The fake cell with the TFS baseline: where tests and fake-backend benchmarks start from (the
+    built-in default of `cell run` is the simulated cell with the shipped learned policy)."""
+    return CellConfig(backend=BackendConfig(name="fake"), policy=PolicyConfig(name="tfs"))
+
+
 def configure(base: CellConfig | None = None, *, policy: str | None = None, objects: int | None = None,
               kind: str | None = None, recovery: bool | None = None, max_attempts: int | None = None,
               display: bool = False) -> CellConfig:
-    """A copy of `base` (default config) with the task and policy changed; validated."""
-    base = base or CellConfig()
+    """A copy of `base` (default: `fake_cell_config()`) with the task and policy changed; validated."""
+    base = base or fake_cell_config()
     task_changes = {k: v for k, v in {"kind": kind, "objects": objects, "recovery": recovery,
                                       "max_attempts": max_attempts}.items() if v is not None}
     return dataclasses.replace(

@@ -55,11 +55,11 @@ def make_asp_policy(config: CellConfig) -> Policy:
     """The learned policy (IM, FM; FM-R with task.recovery) from the checkpoint in policy.model_path."""
     from policy.asp_model import CheckpointError
     from policy.asp_policy import AspPolicy, AspScorer
+    from policy.asp_model import shipped_model_path
     p = config.policy
-    if not p.model_path:
-        raise ConfigError("policy.name = 'asp' needs policy.model_path (--model PATH)")
+    path = p.model_path or shipped_model_path()
     try:
-        scorer = AspScorer.from_checkpoint(p.model_path, device=p.device, expect_backbone=p.backbone)
+        scorer = AspScorer.from_checkpoint(path, device=p.device, expect_backbone=p.backbone)
     except (CheckpointError, RuntimeError) as bad:
         raise ConfigError(f"policy.model_path: {bad}") from None
     return AspPolicy(scorer, config.fge_params(), bin_workspace(config), p_thld=p.p_thld)

@@ -13,7 +13,8 @@ def write(tmp_path, text):
 def test_defaults_load_and_validate():
     config = load_config(None)
     assert config.task.kind == "consecutive" and config.task.objects == 10
-    assert config.backend.name == "fake" and config.policy.name == "tfs"
+    # the built-in default is the simulated cell with the learned policy shipped in the repository
+    assert config.backend.name == "sim" and config.policy.name == "asp" and config.policy.model_path == ""
 
 
 def test_written_defaults_load_back_equal(tmp_path):

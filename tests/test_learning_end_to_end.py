@@ -88,11 +88,23 @@ def test_active_learning_then_the_cell_runs_the_final_model_with_recovery(collec
     assert all((run_dir / a["plan_image"]).is_file() for a in attempts)
 
 
-def test_running_asp_without_or_with_a_bad_model_is_a_usage_error(tmp_path, capsys):
+def test_without_a_model_path_asp_runs_the_shipped_model_and_says_so_when_it_is_missing(tmp_path, capsys,
+                                                                                          monkeypatch):
+    import policy.asp_model
     base = ["run", "--backend", "fake", "--objects", "2", "--policy", "asp", "--no-display",
             "--runs-dir", str(tmp_path / "runs")]
+    assert main(base) == 0
+    (run_dir,) = list((tmp_path / "runs").iterdir())
+    assert all(a["plan"]["reason"].startswith("ASP") for a in read_attempts(run_dir))
+    monkeypatch.setattr(policy.asp_model, "SHIPPED_MODELS_DIR", tmp_path / "no-models")
     assert main(base) == 2
-    assert "model_path" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "policy.model_path" in err and "does not exist" in err
+
+
+def test_running_asp_with_a_bad_model_is_a_usage_error(tmp_path, capsys):
+    base = ["run", "--backend", "fake", "--objects", "2", "--policy", "asp", "--no-display",
+            "--runs-dir", str(tmp_path / "runs")]
     bad = tmp_path / "bad.pt"
     torch.save({"hello": 1}, bad)
     assert main(base + ["--model", str(bad)]) == 2
@@ -121,7 +133,6 @@ def test_active_learning_resumes_where_it_stopped(collected, tmp_path):
 
 
 @pytest.mark.parametrize("text, message", [
-    ("[policy]\nname = 'asp'\n", "model_path"),
     ("[policy]\np_thld = 1.5\n", "policy.p_thld"),
     ("[policy]\ndevice = 'tpu'\n", "policy.device"),
     ("[policy]\nbackbone = 'vgg'\n", "policy.backbone"),

@@ -43,7 +43,7 @@ def test_resume_refuses_what_is_not_a_run_folder(tmp_path):
 def test_cli_resume_appends_to_the_same_run(tmp_path):
     from cell.cli import main
     from cell.run_log import read_log
-    assert main(["run", "--objects", "6", "--policy", "dl", "--max-attempts", "2", "--no-display",
+    assert main(["run", "--backend", "fake", "--objects", "6", "--policy", "dl", "--max-attempts", "2", "--no-display",
                  "--runs-dir", str(tmp_path)]) == 0
     (run_dir,) = list(tmp_path.iterdir())
     assert len(read_attempts(run_dir)) == 2
