@@ -20,6 +20,7 @@ import dataclasses
 import json
 import multiprocessing
 import os
+import signal
 import sys
 import time
 from collections import Counter
@@ -224,7 +225,8 @@ class DatagenSummary:
     scene_objects: list[int] = field(default_factory=list)
     labels: Counter = field(default_factory=Counter)
     statuses: Counter = field(default_factory=Counter)
-    agreement: dict = field(default_factory=dict)  # judge "place": {"settled": [agreeing, actions]}
+    agreement: Counter = field(default_factory=Counter)  # judge "place": the settled judgement against it
+    interrupted: bool = False
 
     @property
     def samples_per_hour(self) -> float:
@@ -251,14 +253,16 @@ class DatagenSummary:
                            for n in sorted(set(self.scene_objects))))
         if self.scene_wall_s:
             out.append("  full labels: " + _counts(self.labels))
-        for name, (agree, total) in sorted(self.agreement.items()):
-            out.append(f"  judge agreement with the full place, {name}: {agree}/{total} = "
-                       f"{100 * agree / max(total, 1):.1f} %")
+        a = self.agreement
+        if a["actions"]:
+            out.append(f"  settled judgement against the full place: agrees on {a['agree']}/{a['actions']} actions = "
+                       f"{100 * a['agree'] / a['actions']:.1f} % ({a['success']} successes by the place); it would "
+                       f"have stopped {a['early_success']} places early as successes, {a['early_failure']} as failures")
         return out
 
 
-def _counts(counter: Counter, exclude: str | None = None) -> str:
-    items = [(k, v) for k, v in sorted(counter.items(), key=lambda kv: str(kv[0])) if k != exclude]
+def _counts(counter: Counter, exclude: str = "") -> str:
+    items = [(k, v) for k, v in sorted(counter.items(), key=lambda kv: str(kv[0])) if k != exclude or not exclude]
     return ", ".join(f"{'none' if k is None else k}: {v}" for k, v in items) or "none"
 
 
@@ -274,6 +278,7 @@ def run_datagen(job: JobSpec, out_dir: str | Path, workers: int | None = None, r
     root.mkdir(parents=True, exist_ok=True)
     summary = DatagenSummary(root)
     started = time.perf_counter()
+    lock = _lock(root)
     have = existing_samples(root)
     log = SceneLog(root)
     todo = [k for k in range(job.scenes) if job.scene_id(k) not in log.finished]
@@ -304,21 +309,40 @@ def run_datagen(job: JobSpec, out_dir: str | Path, workers: int | None = None, r
                            | {"successes": {r["action"]: int(bool(r["success"])) for r in result.get("records", [])}})
                 summary.wall_s = time.perf_counter() - started
                 progress(_progress_line(i, len(todo), result, summary))
+    except KeyboardInterrupt:
+        summary.interrupted = True
+        progress("datagen: stopped; rerun the same command to go on (a scene cut off while being written is "
+                 "completed then)")
     finally:
         log.close()
         close = getattr(results, "close", None)
         if close:
             close()
+        lock.close()
     summary.wall_s = time.perf_counter() - started
     return summary
 
 
-def _count_agreement(agreement: dict, records: list[dict]) -> None:
+def _lock(root: Path):
+    """One writer per data set folder: a second `cell datagen` on it stops at once (the lock goes with us)."""
+    import fcntl
+    handle = open(root / ".datagen.lock", "w")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.close()
+        raise RuntimeError(f"{root} is being written by another datagen run") from None
+    return handle
+
+
+def _count_agreement(agreement: Counter, records: list[dict]) -> None:
     for r in records:
         if r.get("judge") == "place" and "settled_success" in r:
-            tally = agreement.setdefault("settled", [0, 0])
-            tally[0] += int(bool(r["settled_success"]) == bool(r["success"]))
-            tally[1] += 1
+            agreement["actions"] += 1
+            agreement["agree"] += int(bool(r["settled_success"]) == bool(r["success"]))
+            agreement["success"] += int(bool(r["success"]))
+            if r.get("settled_at") is not None:  # settled before the place ended: the time it saves
+                agreement["early_" + ("success" if r["settled_success"] else "failure")] += 1
 
 
 def _progress_line(i: int, total: int, result: dict, s: DatagenSummary) -> str:
@@ -335,8 +359,13 @@ def _local_results(job: JobSpec, todo: list[int], workers: int) -> Iterator[dict
     if workers == 1 or len(todo) <= 1:
         return (generate_scene(job, k) for k in todo)
     # spawn: workers start clean (no copied MuJoCo or OpenMP state); each computes whole scenes
-    pool = multiprocessing.get_context("spawn").Pool(min(workers, len(todo)))
+    pool = multiprocessing.get_context("spawn").Pool(min(workers, len(todo)), initializer=_ignore_interrupts)
     return _PoolResults(pool, pool.imap_unordered(_scene_task, [(job, k) for k in todo], chunksize=1))
+
+
+def _ignore_interrupts() -> None:
+    """Ctrl-C is for the writer (it stops the pool), not a traceback from every worker."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class _PoolResults:

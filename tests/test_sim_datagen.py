@@ -99,6 +99,18 @@ def test_a_seed_gives_the_same_data_in_other_processes_with_two_workers(generate
     assert os.getpid() not in pids
 
 
+def test_a_second_writer_on_the_same_folder_is_refused(generated):
+    from cell.datagen import _lock
+    root, _ = generated
+    held = _lock(root)
+    try:
+        with pytest.raises(RuntimeError, match="another datagen run"):
+            run_datagen(small_job(), root, workers=1, progress=quiet)
+    finally:
+        held.close()
+    assert run_datagen(small_job(), root, workers=1, progress=quiet).scenes_resumed == 2  # free again
+
+
 def test_the_data_set_prepares_for_training(generated):
     from policy.training import prepare_samples, usable
     root, _ = generated

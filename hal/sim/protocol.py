@@ -51,9 +51,9 @@ HOLD_S = 0.5  # the force check's still window
 MAX_GRASP_TRIES = 4
 JUDGES = ("place", "settled")
 POLL_S = 0.05  # motions are polled (and a place watched) this often
-GRAVITY_M_S2 = 9.81
 
-# The settled judgement (`PlaceWatch`); chosen on 82 traced places of 12 piles, all agreeing with the referee
+# The settled judgement (`PlaceWatch`), chosen on 82 traced places (12 piles of 6-18 harnesses), then checked
+# on 126 others (18 piles, `cell datagen --judge place`): it agreed with the referee on all of them
 CLEAR_POLLS = 3  # the held harness touches no other one for this many polls in a row ...
 STILL_M_S = 0.05  # ... while no other one moves faster than this
 BEYOND_WALLS_SHARE = 0.3  # another harness with more than this share of its length beyond the walls: dragged out
@@ -86,7 +86,7 @@ def close_on(backend, candidate: GraspCandidate) -> int:
     run_motion(backend, primitives.descend(pose))
     backend.gripper.close()
     while backend.gripper.is_moving():
-        backend.clock.sleep(0.05)
+        backend.clock.sleep(POLL_S)
     return len(backend.world.held_ids())
 
 
