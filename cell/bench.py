@@ -45,12 +45,13 @@ import numpy as np
 from cell.config import CellConfig, ConfigError
 from cell.experiment import configure, pooled, run_task
 from hal.interfaces import Backend, BinReferee
+from policy.shipped_models import shipped_model_path
 
 BENCH_BACKENDS = ("fake", "sim")
 REPO_ROOT = Path(__file__).resolve().parents[1]
-# Trained by the sim data-generation work (issue 5); absent until it ships them.
-DEFAULT_MODEL_IM = REPO_ROOT / "policy" / "models" / "sim_im.pt"
-DEFAULT_MODEL_FM = REPO_ROOT / "policy" / "models" / "sim_fm.pt"
+# the models shipped with the project (trained on `cell datagen` data from the simulated cell)
+DEFAULT_MODEL_IM = shipped_model_path("sim_im")
+DEFAULT_MODEL_FM = shipped_model_path("sim_fm")
 
 
 @dataclass(frozen=True)

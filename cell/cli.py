@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cell", description="Wire-harness bin-picking cell controller")
     commands = parser.add_subparsers(dest="command", required=True)
 
-    run = commands.add_parser("run", help="run a picking task (default: fake cell, 10 objects, consecutive)")
+    run = commands.add_parser("run", help="run a picking task (default: simulated cell, shipped policy, 10 objects, consecutive)")
     run.add_argument("--config", help="TOML config file (defaults for every key not in it)")
     run.add_argument("--backend", choices=BACKENDS, help="fake, sim (MuJoCo), or nextage (with --dry-run)")
     run.add_argument("--dry-run", action="store_true", default=None,
@@ -31,7 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--task", choices=TASK_KINDS)
     run.add_argument("--objects", type=int, help="harnesses in the bin")
     run.add_argument("--policy", choices=POLICIES)
-    run.add_argument("--model", help="ASP checkpoint for --policy asp (IM or FM from `cell train`)")
+    run.add_argument("--model", help="ASP checkpoint for --policy asp (IM or FM from `cell train`; "
+                                     "default: the shipped policy/models/sim_fm.pt)")
     run.add_argument("--recovery", action="store_true", default=None,
                      help="put a harness that still drags others back into the bin (FM-R)")
     run.add_argument("--seed", type=int, help="seed of the bin and the policy")

@@ -283,7 +283,9 @@ def run_datagen(job: JobSpec, out_dir: str | Path, workers: int | None = None, r
     log = SceneLog(root)
     todo = [k for k in range(job.scenes) if job.scene_id(k) not in log.finished]
     summary.scenes_resumed = job.scenes - len(todo)
-    workers = max(1, workers or os.cpu_count() or 1)
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    workers = workers or os.cpu_count() or 1
     where = f"Ray ({ray_address})" if ray_address else f"{min(workers, max(len(todo), 1))} local process(es)"
     progress(f"datagen: {len(todo)} scenes to do of {job.scenes} ({summary.scenes_resumed} done before) on {where}; "
              f"{job.objects_min}-{job.objects_max} {job.sim.harness_kind} harnesses, judge {job.judge}, "

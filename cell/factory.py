@@ -52,16 +52,20 @@ def make_policy(config: CellConfig, seed: int) -> Policy:
 
 
 def make_asp_policy(config: CellConfig) -> Policy:
-    """The learned policy (IM, FM; FM-R with task.recovery) from the checkpoint in policy.model_path."""
+    """The learned policy (IM, FM; FM-R with task.recovery) from the checkpoint in policy.model_path,
+    or, when that is empty, the model shipped with the project (policy/models/sim_fm.pt)."""
     from policy.asp_model import CheckpointError
     from policy.asp_policy import AspPolicy, AspScorer
-    from policy.asp_model import shipped_model_path
+    from policy.shipped_models import shipped_model_path
     p = config.policy
     path = p.model_path or shipped_model_path()
     try:
         scorer = AspScorer.from_checkpoint(path, device=p.device, expect_backbone=p.backbone)
     except (CheckpointError, RuntimeError) as bad:
-        raise ConfigError(f"policy.model_path: {bad}") from None
+        if p.model_path:
+            raise ConfigError(f"policy.model_path: {bad}") from None
+        raise ConfigError(f"policy.model_path is empty, so the shipped model is used, and it cannot be loaded: "
+                          f"{bad}; restore policy/models/ from the repository or give --model PATH") from None
     return AspPolicy(scorer, config.fge_params(), bin_workspace(config), p_thld=p.p_thld)
 
 

@@ -14,7 +14,9 @@ COMMANDS = ("collect", "train")
 def add_learning_commands(commands) -> None:
     collect = commands.add_parser("collect", help="run the cell and record every attempt as an ASP training sample")
     collect.add_argument("--config", help="TOML config file (defaults for every key not in it)")
-    collect.add_argument("--backend", help="fake (sim and nextage come later)")
+    collect.add_argument("--backend", choices=("fake", "sim"),
+                         help="the cell to collect on (default: the config's, the simulated cell); "
+                              "for fully labelled sim data see `cell datagen`")
     collect.add_argument("--objects", type=int, nargs="+", default=[6, 10, 12, 18],
                          help="bin sizes, one consecutive task each in turn (default: the paper's 6 10 12 18)")
     collect.add_argument("--actions", choices=ACTION_MODES, default="cycle",

@@ -42,7 +42,7 @@ class Clock(abc.ABC):
         """Let `duration_s` pass: a real sleep, or advancing simulated time (and the world with it)."""
 
     def add_compute_time(self, duration_s: float) -> None:
-        """Account for computation measured on the wall clock (capture, planning).
+        """Account for computation measured on the wall clock (planning; a camera accounts for its own scan).
 
         A simulated clock advances by it so that PPH counts thinking time too; a wall
         clock has already spent it.

@@ -38,13 +38,6 @@ IMAGE_SIZE_PX = 224
 HEIGHT_RANGE_M = 0.10
 N_ACTIONS = len(ACTIONS)
 BACKBONES = ("compact", "resnet50")
-SHIPPED_MODELS_DIR = Path(__file__).resolve().parent / "models"  # trained on the simulated cell, in the repo
-
-
-def shipped_model_path(name: str = "sim_fm") -> Path:
-    """A model that ships with the project: sim_fm (actively learned, the default policy), sim_im (its
-    initial model), sim_plain (one plain fit on the same data)."""
-    return SHIPPED_MODELS_DIR / f"{name}.pt"
 
 
 # ---------------------------------------------------------------------------- normalisation

@@ -39,12 +39,12 @@ def tiny_result(checkpoints, tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     protocol = Protocol("tiny", TINY_SETTINGS, (0, 1))
     lines = []
-    result = bench.run_bench(protocol, CellConfig(), out, *checkpoints, workers=1, emit=lines.append)
+    result = bench.run_bench(protocol, fake_cell_config(), out, *checkpoints, workers=1, emit=lines.append)
     return result, lines
 
 
 def fake_config() -> CellConfig:
-    return CellConfig()
+    return fake_cell_config()
 
 
 def markdown_cells(text: str) -> dict[tuple[str, str], str]:
@@ -284,7 +284,7 @@ def test_the_protocols_are_the_papers():
 
 
 def test_a_tiny_bench_on_the_sim_backend(tmp_path):
-    config = CellConfig()
+    config = fake_cell_config()
     config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, name="sim"))
     protocol = Protocol("tiny", (Setting("consecutive", 2, 2, max_attempts=1),), (0,), methods=(Method("DL", "dl"),))
     result = bench.run_bench(protocol, config, tmp_path, workers=1, emit=lambda _: None)

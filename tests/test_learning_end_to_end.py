@@ -90,16 +90,16 @@ def test_active_learning_then_the_cell_runs_the_final_model_with_recovery(collec
 
 def test_without_a_model_path_asp_runs_the_shipped_model_and_says_so_when_it_is_missing(tmp_path, capsys,
                                                                                           monkeypatch):
-    import policy.asp_model
+    import policy.shipped_models
     base = ["run", "--backend", "fake", "--objects", "2", "--policy", "asp", "--no-display",
             "--runs-dir", str(tmp_path / "runs")]
     assert main(base) == 0
     (run_dir,) = list((tmp_path / "runs").iterdir())
     assert all(a["plan"]["reason"].startswith("ASP") for a in read_attempts(run_dir))
-    monkeypatch.setattr(policy.asp_model, "SHIPPED_MODELS_DIR", tmp_path / "no-models")
+    monkeypatch.setattr(policy.shipped_models, "SHIPPED_MODELS_DIR", tmp_path / "no-models")
     assert main(base) == 2
     err = capsys.readouterr().err
-    assert "policy.model_path" in err and "does not exist" in err
+    assert "shipped model" in err and "does not exist" in err and "--model PATH" in err
 
 
 def test_running_asp_with_a_bad_model_is_a_usage_error(tmp_path, capsys):

@@ -17,7 +17,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def start_long_run(runs_dir: Path) -> subprocess.Popen:
     # randomized picking with a high attempt limit: runs for many seconds unless stopped
-    return subprocess.Popen([sys.executable, "-m", "cell.cli", "run", "--task", "randomized", "--objects", "10",
+    return subprocess.Popen([sys.executable, "-m", "cell.cli", "run", "--backend", "fake", "--task", "randomized", "--objects", "10",
                              "--policy", "rand", "--max-attempts", "100000", "--no-display",
                              "--runs-dir", str(runs_dir)],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

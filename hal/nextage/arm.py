@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hal.errors import DeviceFault, HalError
+from hal.errors import DeviceFault
 from hal.interfaces import Arm, Clock
 from hal.nextage.bridge_client import BridgeClient
 from hal.nextage.planner import NextagePlanner
@@ -64,11 +64,7 @@ class NextageArm(Arm):
 
     def pick_problem(self, pick) -> str | None:
         """Plans the whole attempt (IK and timing of every motion) from the joints the controller reports."""
-        try:
-            self.planner.plan_pick(pick, self.joint_angles())
-        except (HalError, ValueError) as problem:
-            return str(problem)
-        return None
+        return self.planner.pick_problem(pick, self.joint_angles())  # a bridge fault is a fault, not a reason
 
     def planned_duration_s(self) -> float:
         return self.last_trajectory.duration_s / self.time_scale if self.last_trajectory else 0.0

@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from hal import primitives
-from hal.errors import Unreachable
+from hal.errors import DeviceFault, Unreachable
 from hal.nextage.ik import DlsIkSolver, IkParams
 from hal.nextage.model import (CHEST_JOINT_NAME, NextageConfig, R_DOWN, load_arm_model, reference_configuration,
                                rot_z, tcp_pose_of, tool_target)
@@ -142,6 +142,14 @@ class NextagePlanner:
         for make in pick.endings():
             planned += self.plan_chain([make], q_end)
         return planned
+
+    def pick_problem(self, pick: primitives.PickSteps, q_start: np.ndarray) -> str | None:
+        """Why `plan_pick` fails from joints `q_start` (the planner's own words), or None if it plans."""
+        try:
+            self.plan_pick(pick, q_start)
+        except (Unreachable, DeviceFault) as problem:
+            return str(problem)
+        return None
 
     def plan_chain(self, steps: list[primitives.MotionStep], q_start: np.ndarray
                    ) -> list[tuple[Motion, JointTrajectory]]:

@@ -91,11 +91,7 @@ class NextageSource:
 
     def pick_problem(self, pick) -> str | None:
         """As the robot's arm: the whole attempt planned from the joints the arm holds now."""
-        try:
-            self.planner.plan_pick(pick, self.q)
-        except Exception as problem:  # noqa: BLE001 - any planner failure makes the pair unreachable
-            return str(problem)
-        return None
+        return self.planner.pick_problem(pick, self.q)
 
     def start_pose(self) -> TcpPose:
         """Where the gripper is before the first motion: forward kinematics of the joints."""
