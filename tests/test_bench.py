@@ -13,6 +13,7 @@ from cell import bench
 from cell.bench import Method, Protocol, Setting
 from cell.cli import main
 from cell.config import CellConfig, ConfigError
+from cell.experiment import fake_cell_config
 
 TINY_SETTINGS = (Setting("consecutive", 2, 2, max_attempts=2), Setting("randomized", 3, 5, max_attempts=3))
 
