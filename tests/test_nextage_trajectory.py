@@ -293,13 +293,29 @@ def _missing_actions(planner: NextagePlanner, grasps) -> list[tuple[list[float],
     return missing
 
 
+def test_every_action_is_reachable_from_the_bin_corners_and_centre_with_the_chest_joint():
+    # the hardest grasps of the full grid below (corners, at both heights and all yaws) and its centre
+    planner = NextagePlanner(chest_assisted_config())
+    grasps = [g for g in _grasps(margin_m=0.03, heights_m=(0.01, 0.06), yaws_deg=range(0, 180, 45))
+              if _is_corner_or_centre(g)]
+    assert len(grasps) == 40
+    assert _missing_actions(planner, grasps) == []
+
+
+@pytest.mark.slow
 def test_every_action_is_reachable_from_grasps_over_the_bin_with_the_chest_joint():
     # 5 x 5 grasp centres 3 cm inside the walls, at 1 and 6 cm, 4 yaws in [0, pi): with the flip a
-    # top-down grasp at yaw + pi is the same one, so these are 8 directions over [-pi, pi)
+    # top-down grasp at yaw + pi is the same one, so these are 8 directions over [-pi, pi). 90 s here.
     planner = NextagePlanner(chest_assisted_config())
     grasps = _grasps(margin_m=0.03, heights_m=(0.01, 0.06), yaws_deg=range(0, 180, 45))
     assert len(grasps) == 200
     assert _missing_actions(planner, grasps) == []
+
+
+def _is_corner_or_centre(grasp: TcpPose) -> bool:
+    dx, dy = abs(grasp.x_m - BIN.center_x_m), abs(grasp.y_m - BIN.center_y_m)
+    corner = dx > BIN.size_x_m / 2 - 0.031 and dy > BIN.size_y_m / 2 - 0.031
+    return corner or (dx < 1e-9 and dy < 1e-9)
 
 
 def test_chest_assisted_actions_time_within_the_limits(planner):
