@@ -59,18 +59,26 @@ def time_action(planner: NextagePlanner, action, grasp: TcpPose, q_grasp, helix,
     return (statistics.median(ik_per_waypoint_ms[1:]), statistics.median(plan_ms[1:]), duration_s, n_waypoints)
 
 
-def time_pick_check(planner: NextagePlanner, grasp: TcpPose, helix, repeats: int) -> tuple[float, int]:
-    """(median ms, motions) of the reach check a policy runs on a tfs pair before committing to it: every
-    motion of the attempt (approach from the output bin, descend, lift, helix, spin, place, recover)."""
+def time_pick_check(planner: NextagePlanner, grasp: TcpPose, helix, repeats: int) -> tuple[float, float, int]:
+    """The reach check a policy runs before committing to a pair: every motion of the attempt (approach
+    from the output bin, descend, lift, helix, spin, place, recover). Returns (median ms of a tfs pair on a
+    new grasp, median ms of all seven actions of one grasp, motions of the tfs attempt); the way to the
+    grasp is planned once per grasp (the planner's cache), so the seven cost less than seven new grasps."""
     geometry = primitives.PickGeometry()
     at_output_bin = planner.solve_pose(TcpPose(geometry.place_x_m, geometry.place_y_m, geometry.place_z_m, 0.0))
-    pick = primitives.PickSteps(grasp, ACTIONS[-1], helix, geometry, (grasp.x_m, grasp.y_m))
-    times_ms, motions = [], 0
+    picks = [primitives.PickSteps(grasp, action, helix, geometry, (grasp.x_m, grasp.y_m)) for action in ACTIONS]
+    tfs_ms, seven_ms, motions = [], [], 0
     for _ in range(repeats + 1):
+        planner.clear_plan_cache()
         start = time.perf_counter()
-        motions = len(planner.plan_pick(pick, at_output_bin))
-        times_ms.append(1e3 * (time.perf_counter() - start))
-    return statistics.median(times_ms[1:]), motions
+        motions = len(planner.plan_pick(picks[-1], at_output_bin))
+        tfs_ms.append(1e3 * (time.perf_counter() - start))
+        planner.clear_plan_cache()
+        start = time.perf_counter()
+        for pick in picks:
+            planner.plan_pick(pick, at_output_bin)
+        seven_ms.append(1e3 * (time.perf_counter() - start))
+    return statistics.median(tfs_ms[1:]), statistics.median(seven_ms[1:]), motions
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,9 +105,9 @@ def main(argv: list[str] | None = None) -> int:
         ik_ms, plan_ms, duration_s, n = time_action(planner, action, grasp, q_grasp, helix, args.repeats)
         plan_ms_by_action[action.name] = plan_ms
         print(f"{action.name:6s} {n:9d} {ik_ms:9.3f} {plan_ms:8.1f} {duration_s:7.2f} {action.paper_duration_s:8.1f}")
-    check_ms, motions = time_pick_check(planner, grasp, helix, args.repeats)
-    print(f"whole-attempt reach check of tfs from the output bin ({motions} motions, IK + toppra): "
-          f"pick_check_tfs_ms={check_ms:.1f}")
+    check_ms, seven_ms, motions = time_pick_check(planner, grasp, helix, args.repeats)
+    print(f"whole-attempt reach check from the output bin (IK + toppra): tfs on a new grasp ({motions} motions) "
+          f"pick_check_tfs_ms={check_ms:.1f}; all seven actions of one grasp pick_check_seven_ms={seven_ms:.1f}")
     print(f"plan_tfs_ms={plan_ms_by_action['tfs']:.1f}")
     return 0
 

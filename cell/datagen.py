@@ -186,7 +186,7 @@ def existing_samples(root: Path) -> dict[str, set[str]]:
     return have
 
 
-def write_scene(writer: DatasetWriter, result: dict, workspace, already: set[str]) -> int:
+def write_scene(writer: DatasetWriter, result: dict, already: set[str]) -> int:
     """Append the scene's samples that are not in the data set yet; returns how many were written."""
     successes = {r["action"]: int(bool(r["success"])) for r in result["records"]}
     g = result["grasp"]
@@ -276,16 +276,20 @@ def run_datagen(job: JobSpec, out_dir: str | Path, workers: int | None = None, r
     progress = progress or (lambda line: print(line, file=sys.stderr, flush=True))
     root = Path(out_dir)
     root.mkdir(parents=True, exist_ok=True)
-    summary = DatagenSummary(root)
-    started = time.perf_counter()
-    lock = _lock(root)
-    have = existing_samples(root)
-    log = SceneLog(root)
-    todo = [k for k in range(job.scenes) if job.scene_id(k) not in log.finished]
-    summary.scenes_resumed = job.scenes - len(todo)
     if workers is not None and workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
     workers = workers or os.cpu_count() or 1
+    summary = DatagenSummary(root)
+    started = time.perf_counter()
+    lock = _lock(root)
+    try:
+        have = existing_samples(root)
+        log = SceneLog(root)
+    except BaseException:
+        lock.close()
+        raise
+    todo = [k for k in range(job.scenes) if job.scene_id(k) not in log.finished]
+    summary.scenes_resumed = job.scenes - len(todo)
     where = f"Ray ({ray_address})" if ray_address else f"{min(workers, max(len(todo), 1))} local process(es)"
     progress(f"datagen: {len(todo)} scenes to do of {job.scenes} ({summary.scenes_resumed} done before) on {where}; "
              f"{job.objects_min}-{job.objects_max} {job.sim.harness_kind} harnesses, judge {job.judge}, "
@@ -297,8 +301,7 @@ def run_datagen(job: JobSpec, out_dir: str | Path, workers: int | None = None, r
                 summary.statuses[result["status"]] += 1
                 if result["status"] == "ok":
                     result["workspace"] = workspace()
-                    summary.samples += write_scene(writer, result, result["workspace"],
-                                                   have.get(result["scene_id"], set()))
+                    summary.samples += write_scene(writer, result, have.get(result["scene_id"], set()))
                     summary.scenes_done += 1
                     summary.scene_wall_s.append(result["wall_s"])
                     summary.scene_cpu_s.append(result["cpu_s"])

@@ -339,3 +339,30 @@ def test_default_arm_alone_covers_what_its_reach_allows(planner):
     assert planned / (len(ACTIONS) * len(grasps)) >= 0.45
     representative = TcpPose(0.525, 0.02, 0.03, 0.5)  # benchmarks/motion.py plans from here
     assert planner.actions_possible_from(planner.solve_pose(representative)) == len(ACTIONS)
+
+
+def test_the_way_to_a_grasp_is_planned_once_for_all_its_actions_and_plans_as_without_the_cache(planner,
+                                                                                                  monkeypatch):
+    geometry = primitives.PickGeometry()
+    start = planner.solve_pose(TcpPose(geometry.place_x_m, geometry.place_y_m, geometry.place_z_m, 0.0))
+    grasp = TcpPose(0.525, 0.02, 0.03, 0.5)
+    picks = [primitives.PickSteps(grasp, a, HELIX, geometry, (0.525, 0.065)) for a in (ACTIONS[0], ACTIONS[-1])]
+    planner.clear_plan_cache()
+    uncached = []
+    for pick in picks:
+        uncached.append(planner.plan_pick(pick, start))
+        planner.clear_plan_cache()
+    chains = []
+    real_plan_chain = planner.plan_chain
+    monkeypatch.setattr(planner, "plan_chain", lambda steps, q: chains.append(len(steps)) or real_plan_chain(steps, q))
+    cached = [planner.plan_pick(pick, start) for pick in picks]
+    assert chains.count(len(picks[0].to_grasp())) == 1  # approach + descend once; then each action's own chain
+    for before, after in zip(uncached, cached):
+        assert [m for m, _ in before] == [m for m, _ in after]
+        for (_, t0), (_, t1) in zip(before, after):
+            np.testing.assert_array_equal(t0.positions_rad, t1.positions_rad)
+    far = TcpPose(1.5, 0.0, 0.03, 0.0)  # out of reach: the failure is remembered and raised again, unchanged
+    unreachable = primitives.PickSteps(far, ACTIONS[0], HELIX, geometry, (0.525, 0.065))
+    problems = [planner.pick_problem(unreachable, start) for _ in range(2)]
+    assert problems[0] is not None and problems[0] == problems[1]
+    assert chains.count(len(picks[0].to_grasp())) == 2

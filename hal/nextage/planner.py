@@ -19,6 +19,7 @@ the gripper's actual yaw, so a spin from a flipped grasp still turns by exactly 
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,7 @@ DEVICE = "arm"
 # wrist-roll limit), and is pulled back towards chest_rad in the null space so it does not drift.
 _CHEST_WEIGHT = 1.0
 _CHEST_POSTURE_GAIN = 0.05  # per IK step, share of the way back to chest_rad in the null space
+_TO_GRASP_CACHE_SIZE = 32  # grasps remembered by the reach check (a plan considers about ten)
 
 
 @dataclass(frozen=True)
@@ -88,6 +90,9 @@ class NextagePlanner:
                                    min_grid_points=config.toppra_min_grid_points,
                                    max_grid_points=config.toppra_max_grid_points)
         self._wrist_roll = self.joint_names.index(WRIST_ROLL_JOINT)
+        # the way to a grasp does not depend on the action that follows: a reach check over the seven actions
+        # of one grasp plans it once (planning is deterministic; failures are remembered too)
+        self._to_grasp_cache: OrderedDict[tuple, list | Exception] = OrderedDict()
 
     # --- kinematics in the cell frame
 
@@ -137,11 +142,30 @@ class NextagePlanner:
     def plan_pick(self, pick: primitives.PickSteps, q_start: np.ndarray) -> list[tuple[Motion, JointTrajectory]]:
         """Every motion of a pick attempt from joints `q_start`: to the grasp, the action, and both place
         and recover from the action's end. Raises `Unreachable` / `DeviceFault` on the first that fails."""
-        planned = self.plan_chain(pick.to_grasp() + pick.action_steps(), q_start)
+        planned = self._plan_to_grasp(pick, q_start)
+        planned += self.plan_chain(pick.action_steps(), planned[-1][1].end)
         q_end = planned[-1][1].end
         for make in pick.endings():
             planned += self.plan_chain([make], q_end)
         return planned
+
+    def _plan_to_grasp(self, pick: primitives.PickSteps, q_start: np.ndarray) -> list[tuple[Motion, JointTrajectory]]:
+        q_start = np.asarray(q_start, dtype=float)
+        key = (pick.grasp, pick.geometry, q_start.tobytes())
+        if key not in self._to_grasp_cache:
+            try:
+                self._to_grasp_cache[key] = self.plan_chain(pick.to_grasp(), q_start)
+            except (Unreachable, DeviceFault) as problem:
+                self._to_grasp_cache[key] = problem
+            if len(self._to_grasp_cache) > _TO_GRASP_CACHE_SIZE:
+                self._to_grasp_cache.popitem(last=False)
+        planned = self._to_grasp_cache[key]
+        if isinstance(planned, Exception):
+            raise planned
+        return list(planned)
+
+    def clear_plan_cache(self) -> None:
+        self._to_grasp_cache.clear()
 
     def pick_problem(self, pick: primitives.PickSteps, q_start: np.ndarray) -> str | None:
         """Why `plan_pick` fails from joints `q_start` (the planner's own words), or None if it plans."""

@@ -232,14 +232,25 @@ def check_trajectory(trajectory: JointTrajectory, limits: JointLimits, tolerance
                             trajectory.velocities_rad_s, trajectory.accelerations_rad_s2, limits, tolerance)
 
 
+_CONSTRAINTS: dict[tuple[bytes, bytes], list] = {}
+
+
+def _toppra_constraints(limits: JointLimits) -> list:
+    """toppra's velocity and acceleration constraints for `limits`, made once: building them costs more
+    than a short stretch's whole timing (toppra formats the limits into log messages it then drops)."""
+    key = (limits.velocity_rad_s.tobytes(), limits.acceleration_rad_s2.tobytes())
+    if key not in _CONSTRAINTS:
+        acceleration_limit = limits.acceleration_rad_s2 * _TOPPRA_HEADROOM
+        _CONSTRAINTS[key] = [
+            toppra.constraint.JointVelocityConstraint(limits.velocity_rad_s * _TOPPRA_HEADROOM),
+            toppra.constraint.JointAccelerationConstraint(np.column_stack((-acceleration_limit, acceleration_limit)))]
+    return _CONSTRAINTS[key]
+
+
 def _toppra_path_velocities(spline, gridpoints: np.ndarray, limits: JointLimits, device: str) -> np.ndarray:
     """toppra's time-optimal path velocities sd at the gridpoints, rest to rest."""
-    velocity = toppra.constraint.JointVelocityConstraint(limits.velocity_rad_s * _TOPPRA_HEADROOM)
-    acceleration_limit = limits.acceleration_rad_s2 * _TOPPRA_HEADROOM
-    acceleration = toppra.constraint.JointAccelerationConstraint(
-        np.column_stack((-acceleration_limit, acceleration_limit)))
     try:
-        instance = toppra.algorithm.TOPPRA([velocity, acceleration], spline, gridpoints=gridpoints,
+        instance = toppra.algorithm.TOPPRA(_toppra_constraints(limits), spline, gridpoints=gridpoints,
                                            solver_wrapper="seidel", parametrizer="ParametrizeConstAccel")
         instance.compute_parameterization(0.0, 0.0)
     except (ValueError, ArithmeticError, toppra.exceptions.ToppraError) as failure:
