@@ -161,7 +161,7 @@ class NextagePlanner:
                 self._to_grasp_cache.popitem(last=False)
         planned = self._to_grasp_cache[key]
         if isinstance(planned, Exception):
-            raise planned
+            raise planned.with_traceback(None)  # raised again for each action: do not pile up tracebacks
         return list(planned)
 
     def clear_plan_cache(self) -> None:

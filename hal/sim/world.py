@@ -206,7 +206,8 @@ class SimWorld:
         t_next = self.data.time + self.model.opt.timestep
         for listener in self.pre_step:
             listener(t_next)
-        self.check_finite()  # before the step: MuJoCo 4.1 crashes stepping a NaN state instead of warning
+        if not self._state_is_finite():  # MuJoCo 4.1 crashes stepping a NaN state instead of warning
+            self._diverged()
         mujoco.mj_step(self.model, self.data)
         self.update_load()
         for listener in self.post_step:
@@ -221,10 +222,16 @@ class SimWorld:
 
     def check_finite(self) -> None:
         """A diverged state is a device fault, never silently reset (MuJoCo's auto-reset is off)."""
-        diverged = sum(self.data.warning[w].number for w in _DIVERGED)
-        if diverged or not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all()):
-            raise DeviceFault("sim", f"physics diverged at t = {self.data.time:.3f} s (unstable accelerations "
-                                     "or NaN in the state)")
+        if sum(self.data.warning[w].number for w in _DIVERGED) or not self._state_is_finite():
+            self._diverged()
+
+    def _state_is_finite(self) -> bool:
+        # one sum is NaN or inf if any entry is: half the cost of isfinite over both arrays, on every step
+        return math.isfinite(self.data.qpos.sum() + self.data.qvel.sum())
+
+    def _diverged(self):
+        raise DeviceFault("sim", f"physics diverged at t = {self.data.time:.3f} s (unstable accelerations "
+                                 "or NaN in the state)")
 
     # ------------------------------------------------------------------ gripper and welds
 
