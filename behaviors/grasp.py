@@ -8,12 +8,6 @@ from behaviors import blackboard as keys
 from behaviors.base import CellBehaviour, MoveArm
 from hal import primitives
 from hal.interfaces import Gripper
-from hal.types import TcpPose
-
-
-def pose_of(grasp) -> TcpPose:
-    """A policy's GraspCandidate as the TCP pose the arm goes to."""
-    return TcpPose(grasp.x_m, grasp.y_m, grasp.z_m, grasp.yaw_rad)
 
 
 class Approach(MoveArm):
@@ -25,7 +19,7 @@ class Approach(MoveArm):
         self.geometry = geometry
 
     def make_motion(self):
-        grasp = pose_of(self.bb.get(keys.PLAN).grasp)
+        grasp = primitives.pose_of(self.bb.get(keys.PLAN).grasp)
         self.bb.set(keys.GRASP_POSE, grasp, overwrite=True)
         return primitives.approach(self.arm.tcp_pose(), grasp, self.geometry)
 

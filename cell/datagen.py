@@ -272,7 +272,7 @@ Progress = Callable[[str], None]
 def run_datagen(job: JobSpec, out_dir: str | Path, workers: int | None = None, ray_address: str | None = None,
                 progress: Progress | None = None) -> DatagenSummary:
     """Generate the job's scenes not yet in `out_dir` (created, or continued)."""
-    from hal.sim.protocol import workspace
+    from hal.sim.protocol import BIN, PICK
     progress = progress or (lambda line: print(line, file=sys.stderr, flush=True))
     root = Path(out_dir)
     root.mkdir(parents=True, exist_ok=True)
@@ -300,7 +300,7 @@ def run_datagen(job: JobSpec, out_dir: str | Path, workers: int | None = None, r
             for i, result in enumerate(results, start=1):
                 summary.statuses[result["status"]] += 1
                 if result["status"] == "ok":
-                    result["workspace"] = workspace()
+                    result["workspace"] = BIN.interior_xy(PICK.wall_margin_m)
                     summary.samples += write_scene(writer, result, have.get(result["scene_id"], set()))
                     summary.scenes_done += 1
                     summary.scene_wall_s.append(result["wall_s"])

@@ -71,6 +71,4 @@ def make_asp_policy(config: CellConfig) -> Policy:
 
 def bin_workspace(config: CellConfig) -> tuple[float, float, float, float]:
     """(x_min, x_max, y_min, y_max) of the bin interior: grasps outside it (the rim, the floor around) are dropped."""
-    b, margin = config.bin, config.pick.wall_margin_m
-    return (b.center_x_m - b.size_x_m / 2 + margin, b.center_x_m + b.size_x_m / 2 - margin,
-            b.center_y_m - b.size_y_m / 2 + margin, b.center_y_m + b.size_y_m / 2 - margin)
+    return config.bin.interior_xy(config.pick.wall_margin_m)

@@ -7,12 +7,12 @@ import py_trees
 from behaviors.disentangle import Helix, Lift, Spin
 from behaviors.finish import place_or_recover
 from behaviors.force_check import ForceCheck
-from behaviors.grasp import Approach, CloseGripper, Descend, OpenGripper, pose_of
+from behaviors.grasp import Approach, CloseGripper, Descend, OpenGripper
 from behaviors.perception import Capture, PlanPick
 from cell.config import CellConfig
 from cell.safety import SafetySupervisor
 from hal.interfaces import Arm, Backend
-from hal.primitives import PickSteps
+from hal.primitives import PickSteps, pose_of
 from policy.plan import Policy
 
 

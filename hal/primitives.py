@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from hal.types import Motion, TcpPose
-from policy.actions import Action
+from policy.actions import Action, nominal_phase_durations_s
 
 
 @dataclass(frozen=True)
@@ -117,6 +117,23 @@ def recover(start: TcpPose, bin_center_xy_m: tuple[float, float], geometry: Pick
 
 
 MotionStep = Callable[[TcpPose], Motion]  # builds a motion from where the gripper is when it starts
+ACTION_PHASES = ("lift", "helix", "spin")
+
+
+def pose_of(grasp) -> TcpPose:
+    """A policy's GraspCandidate as the TCP pose the arm goes to."""
+    return TcpPose(grasp.x_m, grasp.y_m, grasp.z_m, grasp.yaw_rad)
+
+
+def action_phases(grasp: TcpPose, action: Action, helix: HelixParams) -> list[tuple[str, MotionStep]]:
+    """The action's motions in order, those it has of ACTION_PHASES, each timed to its share of Table I."""
+    lift_s, helix_s, spin_s = nominal_phase_durations_s(action)
+    phases = [("lift", lambda pose: lift(grasp, helix, lift_s))]
+    if action.has_helix:
+        phases.append(("helix", lambda pose: helix_motion(pose, helix, action, helix_s)))
+    if action.has_spin:
+        phases.append(("spin", lambda pose: spin_motion(pose, action, spin_s)))
+    return phases
 
 
 @dataclass(frozen=True)
@@ -135,12 +152,7 @@ class PickSteps:
         return [lambda pose: approach(pose, self.grasp, self.geometry), lambda pose: descend(self.grasp)]
 
     def action_steps(self) -> list[MotionStep]:
-        steps = [lambda pose: lift(self.grasp, self.helix)]
-        if self.action.has_helix:
-            steps.append(lambda pose: helix_motion(pose, self.helix, self.action))
-        if self.action.has_spin:
-            steps.append(lambda pose: spin_motion(pose, self.action))
-        return steps
+        return [make for _, make in action_phases(self.grasp, self.action, self.helix)]
 
     def endings(self) -> list[MotionStep]:
         return [lambda pose: place(pose, self.geometry),

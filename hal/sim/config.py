@@ -56,6 +56,9 @@ class SimConfig:
     # sliding friction of cables and connectors on each other and on the bin; tuned on the Table I benchmark:
     # at 0.5 most direct lifts succeed, at 0.7 tangles lock until the grip slips, whatever the action
     friction: float = 0.6
+    # MuJoCo's impratio: frictional over normal impedance of the elliptic cones. At 1 a loaded contact creeps
+    # (hooked cables slowly slide off each other under any steady pull); larger values hold a static hook
+    friction_impratio: float = 1.0
     loop_ellipticity_max: float = 0.15  # rest shape: rings are not circles
     loop_spiral_max: float = 0.15  # rest shape: radius drift per turn, the overlapping ends do not coincide
     loop_pitch_max_m: float = 0.03  # rest shape: a coil rises up to this much per turn (rings are not flat)
@@ -154,7 +157,7 @@ class SimConfig:
         for name in ("cable_radius_min_m", "segment_length_m", "bending_stiffness_nm2", "cable_mass_per_m_kg",
                      "connector_mass_kg", "timestep_s", "solver_iterations", "contact_timeconst_s",
                      "capture_time_s", "gripper_close_time_s", "grip_force_limit_n", "ft_sample_rate_hz",
-                     "settle_time_max_s", "park_spacing_m"):
+                     "settle_time_max_s", "park_spacing_m", "friction_impratio"):
             if getattr(self, name) <= 0:
                 bad(name, "must be positive")
         if self.contact_timeconst_s < 2 * self.timestep_s:

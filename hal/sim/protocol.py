@@ -59,12 +59,6 @@ STILL_M_S = 0.05  # ... while no other one moves faster than this
 BEYOND_WALLS_SHARE = 0.3  # another harness with more than this share of its length beyond the walls: dragged out
 
 
-def workspace() -> tuple[float, float, float, float]:
-    m = PICK.wall_margin_m
-    return (BIN.center_x_m - BIN.size_x_m / 2 + m, BIN.center_x_m + BIN.size_x_m / 2 - m,
-            BIN.center_y_m - BIN.size_y_m / 2 + m, BIN.center_y_m + BIN.size_y_m / 2 - m)
-
-
 def run_motion(backend, motion: Motion, step_s: float = POLL_S) -> None:
     backend.arm.start_motion(motion)
     while backend.arm.poll_motion().state is MotionState.RUNNING:
@@ -76,22 +70,18 @@ def run_motion(backend, motion: Motion, step_s: float = POLL_S) -> None:
 def capture_grasps(backend, fge: FgeParams | None = None) -> tuple[DepthFrame, list[GraspCandidate]]:
     """One depth capture and its FGE candidates, best first (raises NoGraspFound)."""
     frame = backend.camera.capture(3.0)
-    return frame, detect_grasps_in(frame, fge or FgeParams(), workspace())
+    return frame, detect_grasps_in(frame, fge or FgeParams(), BIN.interior_xy(PICK.wall_margin_m))
 
 
 def close_on(backend, candidate: GraspCandidate) -> int:
     """Approach, descend and close on one candidate; returns how many harnesses the fingers hold."""
-    pose = grasp_pose(candidate)
+    pose = primitives.pose_of(candidate)
     run_motion(backend, primitives.approach(backend.arm.tcp_pose(), pose, PICK))
     run_motion(backend, primitives.descend(pose))
     backend.gripper.close()
     while backend.gripper.is_moving():
         backend.clock.sleep(POLL_S)
     return len(backend.world.held_ids())
-
-
-def grasp_pose(candidate: GraspCandidate) -> TcpPose:
-    return TcpPose(candidate.x_m, candidate.y_m, candidate.z_m, candidate.yaw_rad)
 
 
 def grasp_in_order(backend, grasps, order, skipped: list | None = None) -> tuple[int, TcpPose] | None:
@@ -103,7 +93,7 @@ def grasp_in_order(backend, grasps, order, skipped: list | None = None) -> tuple
         backend.restore(start)
         held = close_on(backend, grasps[i])
         if held == 1:
-            return i, grasp_pose(grasps[i])
+            return i, primitives.pose_of(grasps[i])
         if skipped is not None:
             skipped.append("empty" if held == 0 else "double")
     return None
@@ -184,15 +174,10 @@ def _timed(backend, run: _Run, motion_maker) -> None:
 
 def _action_phases(backend, grasp: TcpPose, action: Action):
     """The motions of an action in order: (phase key, maker); the key names what two actions share."""
-    lift_s, helix_s, spin_s = nominal_phase_durations_s(action)
-    phases = [(("lift", lift_s), lambda: primitives.lift(grasp, HELIX, lift_s))]
-    if action.has_helix:
-        phases.append((("helix", action.helix_angle_rad, helix_s),
-                       lambda: primitives.helix_motion(backend.arm.tcp_pose(), HELIX, action, helix_s)))
-    if action.has_spin:
-        phases.append((("spin", action.spin_angle_rad, spin_s),
-                       lambda: primitives.spin_motion(backend.arm.tcp_pose(), action, spin_s)))
-    return phases
+    durations = dict(zip(primitives.ACTION_PHASES, nominal_phase_durations_s(action)))
+    angles = {"lift": 0.0, "helix": action.helix_angle_rad, "spin": action.spin_angle_rad}
+    return [((phase, angles[phase], durations[phase]), lambda make=make: make(backend.arm.tcp_pose()))
+            for phase, make in primitives.action_phases(grasp, action, HELIX)]
 
 
 def _place(backend, stop_when_settled: bool) -> tuple[tuple[bool, str] | None, float]:

@@ -104,6 +104,7 @@ def _options(spec: mujoco.MjSpec, config: SimConfig) -> None:
     o.iterations = config.solver_iterations
     o.tolerance = config.solver_tolerance
     o.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    o.impratio = config.friction_impratio
     o.sleep_tolerance = config.sleep_tolerance_m_s
     flags = 0
     if config.sleep:
