@@ -67,3 +67,21 @@ def test_init_config_writes_every_section(tmp_path):
     for section in ("[task]", "[hand]", "[camera]", "[helix]", "[backend.fake]", "[force_check]"):
         assert section in text
     assert load_config(path) == CellConfig()
+
+
+def test_the_sim_protocol_uses_the_cell_defaults():
+    # hal may not import cell, so the data-collection protocol keeps its own copy of the cell geometry
+    import numpy as np
+
+    from cell.factory import camera_model
+    from hal.sim import protocol
+
+    config = CellConfig()
+    camera = camera_model(config)
+    assert (protocol.CAMERA.width_px, protocol.CAMERA.height_px) == (camera.width_px, camera.height_px)
+    assert (protocol.CAMERA.fx_px, protocol.CAMERA.cx_px, protocol.CAMERA.cy_px) == (camera.fx_px, camera.cx_px, camera.cy_px)
+    assert np.allclose(protocol.CAMERA.T_cell_camera, camera.T_cell_camera)
+    assert protocol.BIN == config.bin
+    assert protocol.HAND == config.hand.geometry()
+    assert protocol.PICK == config.pick
+    assert protocol.HELIX == config.helix

@@ -42,6 +42,7 @@ from policy.fge import FgeParams
 from policy.observation import CameraModel, DepthFrame
 from policy.plan import GraspCandidate, NoGraspFound
 
+# The cell's default geometry (hal may not import cell; tests/test_config.py checks they agree)
 CAMERA = CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0))
 BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
 HAND = GripperGeometry()
