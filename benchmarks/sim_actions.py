@@ -1,12 +1,14 @@
 """The paper's data collection (Table I) on the physics-simulated cell, at small scale.
 
     .venv/bin/python benchmarks/sim_actions.py [--objects 6 10 12 18] [--trials 2] [--seed 0]
-        [--actions dl h hs f fs tf tfs] [--kind training] [--set key=value ...] [--no-rtf]
+        [--actions dl h hs f fs tf tfs] [--kind training] [--set key=value ...] [--judge settled|place] [--no-rtf]
 
 For every object count and trial: a fresh settled pile, one depth capture, the best FGE grasp (the next
 one where the fingers close on nothing), approach, descend and close once, then a saved physics state;
 every action of Table I starts from that same state (same pile, same grasp): lift, helix, spin, a 0.5 s
-hold, place. A success is a place that delivered exactly one harness (the referee's count). Prints each
+hold, place (phases two actions share run once, from a bit-identical snapshot). A success is a place
+that delivered exactly one harness: by default judged as soon as it is settled (`hal.sim.protocol`, as the
+data generator does), with `--judge place` by the referee's count at the end of the place. Prints each
 action's success rate beside Table I (of 80 real attempts), then the real-time factor of a `tfs`
 action at 10 and 20 objects and the settle and capture times. `--set` overrides SimConfig fields.
 """
@@ -24,11 +26,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hal.errors import HalError  # noqa: E402
 from hal.sim import SimConfig, build_sim_backend  # noqa: E402
-from hal.sim.protocol import BIN, CAMERA, HAND, grasp_pile, run_action  # noqa: E402
+from hal.sim.protocol import BIN, CAMERA, HAND, JUDGES, grasp_pile, run_action, run_actions  # noqa: E402
 from policy.actions import ACTIONS  # noqa: E402
 
 
-def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool) -> dict:
+def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool, judge: str = "settled") -> dict:
     results = {n: {a: [] for a in actions} for n in counts}
     skipped: list[str] = []
     diverged: list[str] = []
@@ -46,19 +48,14 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
             if grasp is None:
                 print(f"  {n} objects, trial {trial}: no grasp held one harness, skipped", flush=True)
                 continue
-            saved = backend.snapshot()
             line = []
-            for name in actions:
-                backend.restore(saved)
-                try:
-                    outcome = run_action(backend, grasp, name)
-                except HalError as error:  # the physics diverged: a failed trial, said so
-                    outcome = {"action": name, "success": False, "placed": 0, "outcome": "diverged",
-                               "peak_n": float("nan"), "error": str(error)}
-                    diverged.append(f"{n} objects, trial {trial}, {name}: {error}")
+            # a diverged physics state fails that action only, said so
+            for outcome in run_actions(backend, grasp, actions, judge=judge):
+                name = outcome["action"]
+                if outcome["outcome"] == "diverged":
+                    diverged.append(f"{n} objects, trial {trial}, {name}: {outcome['error']}")
                 results[n][name].append(outcome)
-                line.append(f"{name}:{'ok' if outcome['success'] else outcome['outcome'] + str(outcome['placed'])}"
-                            f"({outcome['peak_n']:.1f}N)")
+                line.append(f"{name}:{'ok' if outcome['success'] else outcome['outcome']}({outcome['peak_n']:.1f}N)")
             if verbose:
                 print(f"  {n} objects, trial {trial}: " + " ".join(line), flush=True)
     print(f"grasps passed over: {skipped.count('empty')} closed on nothing, {skipped.count('double')} on two "
@@ -135,10 +132,13 @@ def main(argv=None) -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="SimConfig overrides")
     parser.add_argument("--no-rtf", action="store_true", help="skip the real-time factor runs")
     parser.add_argument("--quiet", action="store_true", help="no per-trial lines")
+    parser.add_argument("--judge", choices=JUDGES, default="settled",
+                        help="settled: stop each place once its outcome is settled (the data generator's); "
+                             "place: run every place to its end and count what was delivered")
     args = parser.parse_args(argv)
     config = dataclasses.replace(SimConfig(harness_kind=args.kind), **parse_overrides(args.set))
     started = time.perf_counter()
-    results = collect(config, args.objects, args.trials, args.seed, args.actions, not args.quiet)
+    results = collect(config, args.objects, args.trials, args.seed, args.actions, not args.quiet, args.judge)
     print(format_table(results, args.actions))
     if not args.no_rtf:
         for n in (10, 20):
