@@ -10,8 +10,9 @@ model), world (data, stepping, welds, parking, snapshots), delivery (what a plac
 camera (mj_multiRay), trajectory (arm motion sources: Cartesian, NEXTAGE planner), arm, grasp (what the
 fingers close on), devices (gripper, wrist F/T), referee.
 
-Physics (MuJoCo 4.0, no plugins): each harness a tree of 4 cm capsules, free root at the first junction,
-ball joints with stiffness EI/l towards the coiled rest shape, box connectors and clip tabs; 4 ms steps,
+Physics (MuJoCo 4.x, no plugins): each harness a tree of 4 cm capsules, free root at the first junction,
+ball joints with stiffness EI/l towards the coiled rest shape, box connectors the size of the real housings
+(what catches on a straight lift) and clip tabs; 4 ms steps,
 `discrete` integrator, CG (tolerance 1e-4), elliptic cones, geom solref 8 ms, sleeping islands on,
 speculative contacts while a bin settles; a diverged state raises `DeviceFault` (auto-reset off).
 """
