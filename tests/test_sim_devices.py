@@ -140,6 +140,34 @@ def test_the_grasp_holds_what_the_fingers_closed_on_and_nothing_else():
     assert not backend.gripper.is_holding()
 
 
+def test_a_connector_is_clamped_by_its_sides_once_the_fingertips_reach_far_enough_down():
+    # a housing standing 30 mm tall: the FGE's 9 mm insertion leaves the tips above its centre line, where a
+    # round cable would slip out, but flat sides are clamped
+    from hal.fake.harness import ConnectorSpec
+    from hal.sim.harness import HarnessLayout
+    line = np.array([[0.40 + 0.04 * k, 0.065, R] for k in range(7)])
+    housing = ConnectorSpec(0, False, (0.030, 0.020, 0.030))  # along the cable, across, height
+    backend = backend_with(HarnessLayout((line,), (), (housing,), R))
+    world, config = backend.world, backend.world.config
+    geom = int(world.harnesses[0].connector_geoms[0])
+    centre = world.data.geom_xpos[geom].copy()
+    top_z = float(centre[2] + (np.abs(world.data.geom_xmat[geom].reshape(3, 3)) @ world.model.geom_size[geom])[2])
+    assert top_z > 0.025  # it stands on the floor
+    start = backend.snapshot()
+    along_cable = 0.0  # the fingers close along x, on the 30 mm faces
+
+    tip_z = top_z - 0.009
+    assert tip_z > centre[2] + config.grasp_centre_tolerance_m
+    close_at(backend, TcpPose(float(centre[0]), float(centre[1]), tip_z, along_cable))
+    assert world.held_ids() == (world.harnesses[0].harness_id,)
+    assert 0.028 <= backend.gripper.width_m() <= math.hypot(0.030, 0.020)  # its extent along the closing
+
+    backend.restore(start)
+    close_at(backend, TcpPose(float(centre[0]), float(centre[1]), top_z - config.block_grip_depth_m + 0.002,
+                              along_cable))
+    assert not backend.gripper.is_holding()  # only its top 3 mm between the tips: they slide off
+
+
 def test_open_releases_and_the_harness_falls_back():
     backend = backend_with(*cables_along_x(0.065))
     close_at(backend, TcpPose(0.52, 0.065, R, math.pi / 2))

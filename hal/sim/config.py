@@ -103,6 +103,9 @@ class SimConfig:
     # --- gripper ---
     gripper_close_time_s: float = 0.5  # open and close alike
     grasp_centre_tolerance_m: float = 0.003  # fingertips may be this far above a cable's centre line and hold it
+    # a rigid block (connector, clip tab) is clamped by its flat sides: held once the fingertips reach this far
+    # below its top (the FGE inserts 9 mm; a round cable needs the tips under its centre line instead)
+    block_grip_depth_m: float = 0.005
     grip_force_limit_n: float = 8.0  # a pull above this (held for grip_slip_time_s) slips out of the fingers
     grip_slip_time_s: float = 0.1
     gripper_mass_kg: float = 0.35  # hangs below the wrist sensor; set_bias removes its weight
@@ -160,7 +163,7 @@ class SimConfig:
         for name in ("cable_radius_min_m", "segment_length_m", "bending_stiffness_nm2", "cable_mass_per_m_kg",
                      "connector_mass_kg", "timestep_s", "solver_iterations", "contact_timeconst_s",
                      "capture_time_s", "gripper_close_time_s", "grip_force_limit_n", "ft_sample_rate_hz",
-                     "settle_time_max_s", "park_spacing_m", "friction_impratio"):
+                     "settle_time_max_s", "park_spacing_m", "friction_impratio", "block_grip_depth_m"):
             if getattr(self, name) <= 0:
                 bad(name, "must be positive")
         if self.contact_timeconst_s < 2 * self.timestep_s:

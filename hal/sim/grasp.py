@@ -1,8 +1,10 @@
 """What the closing fingers catch: the segments (and connectors) lying between them, as the fake decides it.
 
-Caught: a point of the segment's axis (or a connector block) lies in the closing region between the
-fingers, the cable's top is above the fingertips, and the tips are at or below its centre line (plus a
-tolerance) so the fingers close under it, and its bottom is within the fingers' reach.
+Caught: a point of the segment's axis lies in the closing region between the fingers, the cable's top is
+above the fingertips, the tips are at or below its centre line (plus a tolerance) so the fingers close
+under it, and its bottom is within the fingers' reach. A rigid block (connector, clip tab) is clamped by
+its flat sides instead: caught when part of it lies between the fingers, the tips reach at least
+`block_grip_depth_m` below its top and its bottom is within reach.
 """
 
 from __future__ import annotations
@@ -16,10 +18,12 @@ from hal.sim.world import SimWorld
 from hal.types import TcpPose
 
 _SAMPLE_M = 0.002  # spacing of the points tested along each segment
+_GRID = np.linspace(-1.0, 1.0, 7)
+_BLOCK_GRID = np.stack(np.meshgrid(_GRID, _GRID, _GRID, indexing="ij"), -1).reshape(-1, 3)  # box, unit half-sizes
 
 
-def caught_segments(world: SimWorld, pose: TcpPose, gripper: GripperGeometry,
-                    tolerance_m: float) -> list[tuple[int, int, float]]:
+def caught_segments(world: SimWorld, pose: TcpPose, gripper: GripperGeometry, tolerance_m: float,
+                    block_grip_depth_m: float) -> list[tuple[int, int, float]]:
     """(harness index, segment, width it holds the fingers apart) of every segment the fingers close on."""
     closing = np.array([math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)])
     across = np.array([-closing[1], closing[0]])
@@ -40,7 +44,8 @@ def caught_segments(world: SimWorld, pose: TcpPose, gripper: GripperGeometry,
             if held.any():
                 caught.append((index, k, 2 * r))
         for geom in np.concatenate([h.connector_geoms, h.clip_geoms]):
-            width = _connector_width(world, int(geom), centre, closing, across, tip_z, reach_z, gripper, tolerance_m)
+            width = _block_width(world, int(geom), centre, closing, across, tip_z, reach_z, gripper,
+                                 block_grip_depth_m)
             if width > 0:
                 body = world.model.geom_bodyid[geom]
                 k = int(np.nonzero(h.bodies == body)[0][0])
@@ -49,18 +54,22 @@ def caught_segments(world: SimWorld, pose: TcpPose, gripper: GripperGeometry,
     return caught
 
 
-def _connector_width(world: SimWorld, geom: int, centre, closing, across, tip_z, reach_z, gripper,
-                     tolerance_m) -> float:
-    """How far a block (connector or clip) holds the fingers apart, 0 where they do not close on it."""
+def _block_width(world: SimWorld, geom: int, centre, closing, across, tip_z, reach_z, gripper,
+                 grip_depth_m) -> float:
+    """How far a block (connector or clip) holds the fingers apart, 0 where they do not close on it.
+
+    The block is sampled on a grid through its volume: an edge crossing the fingers counts as well as a
+    corner; the part between the fingers must reach `grip_depth_m` above the tips.
+    """
     d = world.data
     R = d.geom_xmat[geom].reshape(3, 3)
-    half = world.model.geom_size[geom]
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    corners = d.geom_xpos[geom] + (signs * half) @ R.T
-    points = np.vstack([corners, d.geom_xpos[geom][None]])
+    points = d.geom_xpos[geom] + (_BLOCK_GRID * world.model.geom_size[geom]) @ R.T
     rel = points[:, :2] - centre
-    inside = (np.abs(rel @ closing) <= gripper.opening_m / 2) & (np.abs(rel @ across) <= gripper.finger_width_m / 2)
-    z_top, z_bottom, z_mid = corners[:, 2].max(), corners[:, 2].min(), d.geom_xpos[geom][2]
-    if inside.any() and z_top > tip_z and tip_z <= z_mid + tolerance_m and z_bottom < reach_z:
-        return float(np.ptp(corners[:, :2] @ closing))
+    along = rel @ closing
+    inside = (np.abs(along) <= gripper.opening_m / 2) & (np.abs(rel @ across) <= gripper.finger_width_m / 2)
+    if not inside.any():
+        return 0.0
+    z = points[inside, 2]
+    if tip_z <= z.max() - grip_depth_m and z.min() < reach_z:
+        return float(np.ptp(along[inside]))
     return 0.0
