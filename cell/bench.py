@@ -124,11 +124,12 @@ PAPER: dict[tuple[str, str], tuple[float, int, float | None]] = {
 # 6 attempts per run x the default 5 seeds gives as many.
 FULL_RANDOMIZED_ATTEMPTS = 6
 DEFAULT_SEEDS = 5
-# --quick: one seed; a consecutive run stops after 5 attempts (the 5-object bin is all but emptied, the
-# 10- and 15-object bins give their first, most entangled picks), a randomized run after 2.
+# --quick, a smoke run of every row and column (a few attempts a cell: its rates say little): one seed; a
+# consecutive run stops after 3 attempts (the first, most entangled picks of each bin), a randomized run
+# after 1 (one fresh bin of the range). At 5 and 2 attempts the sim bench took 42 min on two slow cores.
 QUICK_SEEDS = 1
-QUICK_CONSECUTIVE_ATTEMPTS = 5
-QUICK_RANDOMIZED_ATTEMPTS = 2
+QUICK_CONSECUTIVE_ATTEMPTS = 3
+QUICK_RANDOMIZED_ATTEMPTS = 1
 
 
 @dataclass(frozen=True)

@@ -277,7 +277,7 @@ def test_the_protocols_are_the_papers():
                                               "randomized-18-20", "randomized-20-22", "randomized-22-25"]
     assert full.seeds == (0, 1, 2, 3, 4)
     assert [s.max_attempts for s in full.settings] == [0, 0, 0, 6, 6, 6]
-    assert [s.max_attempts for s in bench.quick().settings] == [5, 5, 5, 2, 2, 2] and bench.quick().seeds == (0,)
+    assert [s.max_attempts for s in bench.quick().settings] == [3, 3, 3, 1, 1, 1] and bench.quick().seeds == (0,)
     assert [m.label for m in full.methods] == ["DL", "RAND", "TFS", "IM", "FM", "FM-R"]
     assert bench.PAPER[("FM", "consecutive-15")] == (86.0, 143, 2.3)
     assert bench.PAPER[("FM-R", "randomized-22-25")] == (76.9, 107, 4.6)
