@@ -1,4 +1,4 @@
-"""What the closing fingers catch: the segments (and connectors) lying between them, as the fake decides it.
+"""What the closing fingers catch: the segments (and connectors) lying between them.
 
 Caught: a point of the segment's axis lies in the closing region between the fingers, the cable's top is
 above the fingertips, the tips are at or below its centre line (plus a tolerance) so the fingers close
