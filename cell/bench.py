@@ -11,9 +11,9 @@ for a seed: seed s builds the same pile for DL as for FM.
 PPH is successful picks per hour of the backend's clock. On the fake and sim backends that clock
 is simulated: motion durations from the arm's trajectory source, the camera's modelled scan time
 (`capture_time_s`, 1 s; the renderer's own cost is not the cell's), and the planning time measured
-on the wall clock, which `behaviors/perception.py` adds through `clock.add_compute_time` (on sim
-that steps the physics by as much, so a loaded machine lowers PPH a little and sim runs are not
-bit-repeatable).
+on the wall clock, which `behaviors/perception.py` adds through `clock.add_compute_time` (a loaded
+machine lowers PPH a little; on sim the physics does not step through it, so a run of a seed picks
+the same way however fast the machine plans).
 
 The task config has one bin size; a randomized setting has a range. The bench draws the size of
 every fill (the first bin and each reload) uniformly from the range, from a generator seeded by

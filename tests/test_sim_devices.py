@@ -168,6 +168,22 @@ def test_a_connector_is_clamped_by_its_sides_once_the_fingertips_reach_far_enoug
     assert not backend.gripper.is_holding()  # only its top 3 mm between the tips: they slide off
 
 
+def test_planning_time_counts_on_the_clock_but_does_not_move_the_world():
+    # the cell charges its measured planning time; two runs that planned at different speeds must agree
+    states, clocks = [], []
+    for planning_s in (0.013, 0.871):
+        backend = backend_with(*cables_along_x(0.0, 0.03))
+        start_s = backend.clock.now()
+        backend.clock.add_compute_time(planning_s)
+        close_at(backend, TcpPose(0.52, 0.03, R, math.pi / 2))
+        backend.clock.add_compute_time(planning_s)
+        lift(backend)
+        states.append(backend.world.data.qpos.copy())
+        clocks.append(backend.clock.now() - start_s)
+    assert np.array_equal(states[0], states[1])
+    assert clocks[1] - clocks[0] == pytest.approx(2 * (0.871 - 0.013))
+
+
 def test_open_releases_and_the_harness_falls_back():
     backend = backend_with(*cables_along_x(0.065))
     close_at(backend, TcpPose(0.52, 0.065, R, math.pi / 2))

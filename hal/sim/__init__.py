@@ -51,7 +51,7 @@ class SimBackend(Backend):
         if not self.arm.is_idle or self.gripper.is_moving():
             raise DeviceFault("sim", "snapshot only while the arm and the gripper are still")
         source = self.arm.source.save() if hasattr(self.arm.source, "save") else None
-        return self.world.snapshot(), self.clock.now(), source
+        return self.world.snapshot(), self.clock.save(), source
 
     def load_scene(self, placements: list[Placement], settle: bool = True) -> None:
         """Replace the bin by exactly these harnesses (hand-built scenes); the gripper lets go."""
@@ -61,11 +61,11 @@ class SimBackend(Backend):
         self.gripper.resync()
 
     def restore(self, saved: tuple) -> None:
-        snapshot, now_s, source = saved
+        snapshot, times, source = saved
         if source is not None:
             self.arm.source.load(source)
         self.world.restore(snapshot)
-        self.clock.reset_to(now_s)
+        self.clock.load(times)
         self.arm.resync()
         self.gripper.resync()
 
@@ -84,8 +84,9 @@ def build_sim_backend(config: SimConfig, camera: CameraModel, bin_geometry: BinG
     source = trajectory_source or _source_from_config(config)
     if hasattr(source, "start_pose"):
         world.set_gripper_pose(source.start_pose())  # the robot's own home, not the config's
-    arm = SimArm(world, clock, faults, config, source)
-    grip = SimGripper(world, clock, arm, gripper, faults, config)
+    device_time = clock.device_time()  # physics time: planning time does not move the devices
+    arm = SimArm(world, device_time, faults, config, source)
+    grip = SimGripper(world, device_time, arm, gripper, faults, config)
 
     def after_reload():
         clock.resync()
@@ -97,7 +98,7 @@ def build_sim_backend(config: SimConfig, camera: CameraModel, bin_geometry: BinG
         camera=SimCamera(world, clock, camera, faults, config, seed, bin_geometry),
         arm=arm,
         gripper=grip,
-        wrist=SimForceTorque(world, clock, faults, config, seed),
+        wrist=SimForceTorque(world, device_time, faults, config, seed),
         clock=clock,
         referee=SimReferee(world, after_reload),
         world=world,
