@@ -1,7 +1,8 @@
 """A physics-simulated cell: MuJoCo harness piles behind the HAL interfaces.
 
 `build_sim_backend(...)` builds one settled bin and wires the devices to it and to one physics clock
-(`sleep(dt)` steps the physics). Same seed, same calls -> the same frames, forces and outcomes.
+(`sleep(dt)` steps the physics; measured planning time counts on it without stepping). Same seed, same
+calls -> the same frames, forces and outcomes, however fast the machine plans.
 `SimBackend.snapshot()` / `restore()` replay from a saved physics state (every action on the same pile
 and grasp); `load_scene(placements)` puts hand-built harnesses in the bin (`hal.sim.handmade`).
 
