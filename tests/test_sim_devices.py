@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 from hal.errors import DeviceFault, DeviceTimeout, SafetyStop, Unreachable
+from hal.fake.harness import ConnectorSpec
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import NextageSource, SimConfig, build_sim_backend
 from hal.sim.handmade import as_placements, straight
+from hal.sim.harness import HarnessLayout
 from hal.types import Motion, MotionState, TcpPose
 from policy.observation import CameraModel
 
@@ -143,8 +145,6 @@ def test_the_grasp_holds_what_the_fingers_closed_on_and_nothing_else():
 def test_a_connector_is_clamped_by_its_sides_once_the_fingertips_reach_far_enough_down():
     # a housing standing 30 mm tall: the FGE's 9 mm insertion leaves the tips above its centre line, where a
     # round cable would slip out, but flat sides are clamped
-    from hal.fake.harness import ConnectorSpec
-    from hal.sim.harness import HarnessLayout
     line = np.array([[0.40 + 0.04 * k, 0.065, R] for k in range(7)])
     housing = ConnectorSpec(0, False, (0.030, 0.020, 0.030))  # along the cable, across, height
     backend = backend_with(HarnessLayout((line,), (), (housing,), R))
