@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/sim_actions.py [--objects 6 10 12 18] [--trials 2] [--seed 0]
         [--actions dl h hs f fs tf tfs] [--kind training] [--set key=value ...] [--judge settled|place] [--no-rtf]
+        [--workers 2] [--out piles.jsonl]
 
 For every object count and trial: a fresh settled pile, one depth capture, the best FGE grasp (the next
 one where the fingers close on nothing), approach, descend and close once, then a saved physics state;
@@ -10,13 +11,17 @@ hold, place (phases two actions share run once, from a bit-identical snapshot). 
 that delivered exactly one harness: by default judged as soon as it is settled (`hal.sim.protocol`, as the
 data generator does), with `--judge place` by the referee's count at the end of the place. Prints each
 action's success rate beside Table I (of 80 real attempts), then the real-time factor of a `tfs`
-action at 10 and 20 objects and the settle and capture times. `--set` overrides SimConfig fields.
+action at 10 and 20 objects and the settle and capture times. `--set` overrides SimConfig fields;
+`--workers` runs piles in parallel processes (same piles, same records); `--out` keeps every pile's records.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import json
+import multiprocessing
 import sys
 import time
 import typing
@@ -30,27 +35,52 @@ from hal.sim.protocol import BIN, CAMERA, HAND, JUDGES, grasp_pile, run_action, 
 from policy.actions import ACTIONS  # noqa: E402
 
 
-def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool, judge: str = "settled") -> dict:
+def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: str = "settled") -> dict:
+    """One pile of the protocol: its settle, best-first grasp and every action's record (or why it was skipped)."""
+    pile_seed = seed * 100_003 + n * 1009 + trial
+    pile = {"objects": n, "trial": trial, "pile_seed": pile_seed, "skipped_grasps": [], "records": []}
+    try:
+        backend = build_sim_backend(config, CAMERA, BIN, HAND, n, pile_seed)
+    except HalError as error:
+        return {**pile, "skipped": f"the pile did not settle ({error})"}
+    backend.connect()
+    backend.wrist.set_bias()
+    grasp = grasp_pile(backend, pile["skipped_grasps"])
+    if grasp is None:
+        return {**pile, "skipped": "no grasp held one harness"}
+    # a diverged physics state fails that action only, said so
+    pile["records"] = run_actions(backend, grasp, actions, judge=judge)
+    return pile
+
+
+def _pile_task(args) -> dict:  # module level, for the process pool
+    return run_pile(*args)
+
+
+def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool, judge: str = "settled",
+            workers: int = 1, out: Path | None = None) -> dict:
+    jobs = [(config, n, trial, seed, actions, judge) for n in counts for trial in range(trials)]
+    if workers > 1:
+        # spawn: each worker starts clean (no copied MuJoCo state); piles come back in order
+        pool = multiprocessing.get_context("spawn").Pool(min(workers, len(jobs)))
+        piles = pool.imap(_pile_task, jobs)
+    else:
+        pool, piles = None, map(_pile_task, jobs)
     results = {n: {a: [] for a in actions} for n in counts}
     skipped: list[str] = []
     diverged: list[str] = []
-    for n in counts:
-        for trial in range(trials):
-            pile_seed = seed * 100_003 + n * 1009 + trial
-            try:
-                backend = build_sim_backend(config, CAMERA, BIN, HAND, n, pile_seed)
-            except HalError as error:
-                print(f"  {n} objects, trial {trial}: the pile did not settle ({error}), skipped", flush=True)
-                continue
-            backend.connect()
-            backend.wrist.set_bias()
-            grasp = grasp_pile(backend, skipped)
-            if grasp is None:
-                print(f"  {n} objects, trial {trial}: no grasp held one harness, skipped", flush=True)
+    with open(out, "a") if out else contextlib.nullcontext() as log:
+        for pile in piles:
+            n, trial = pile["objects"], pile["trial"]
+            skipped += pile["skipped_grasps"]
+            if log:
+                log.write(json.dumps({**pile, "config": dataclasses.asdict(config)}) + "\n")
+                log.flush()
+            if "skipped" in pile:
+                print(f"  {n} objects, trial {trial}: {pile['skipped']}, skipped", flush=True)
                 continue
             line = []
-            # a diverged physics state fails that action only, said so
-            for outcome in run_actions(backend, grasp, actions, judge=judge):
+            for outcome in pile["records"]:
                 name = outcome["action"]
                 if outcome["outcome"] == "diverged":
                     diverged.append(f"{n} objects, trial {trial}, {name}: {outcome['error']}")
@@ -58,6 +88,9 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
                 line.append(f"{name}:{'ok' if outcome['success'] else outcome['outcome']}({outcome['peak_n']:.1f}N)")
             if verbose:
                 print(f"  {n} objects, trial {trial}: " + " ".join(line), flush=True)
+    if pool is not None:
+        pool.close()
+        pool.join()
     print(f"grasps passed over: {skipped.count('empty')} closed on nothing, {skipped.count('double')} on two "
           f"harnesses at once; physics diverged in {len(diverged)} action(s)")
     for line in diverged:
@@ -132,18 +165,21 @@ def main(argv=None) -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="SimConfig overrides")
     parser.add_argument("--no-rtf", action="store_true", help="skip the real-time factor runs")
     parser.add_argument("--quiet", action="store_true", help="no per-trial lines")
+    parser.add_argument("--workers", type=int, default=1, help="piles computed in parallel processes")
+    parser.add_argument("--out", type=Path, help="append every pile's records to this JSON-lines file")
     parser.add_argument("--judge", choices=JUDGES, default="settled",
                         help="settled: stop each place once its outcome is settled (the data generator's); "
                              "place: run every place to its end and count what was delivered")
     args = parser.parse_args(argv)
     config = dataclasses.replace(SimConfig(harness_kind=args.kind), **parse_overrides(args.set))
     started = time.perf_counter()
-    results = collect(config, args.objects, args.trials, args.seed, args.actions, not args.quiet, args.judge)
+    results = collect(config, args.objects, args.trials, args.seed, args.actions, not args.quiet, args.judge,
+                      args.workers, args.out)
     print(format_table(results, args.actions))
     if not args.no_rtf:
         for n in (10, 20):
             print(real_time_factor(config, n, args.seed + 7))
-    print(f"({time.perf_counter() - started:.0f} s wall, one core)")
+    print(f"({time.perf_counter() - started:.0f} s wall, {args.workers} worker(s); the real-time factors on one core)")
 
 
 if __name__ == "__main__":

@@ -24,7 +24,6 @@ from hal.sim.harness import make_layout
 from hal.sim.scene import HarnessIndex, Placement, Scene, build_scene
 from hal.types import TcpPose
 
-_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
 _SPECULATIVE = int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
 _DIVERGED = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
              int(mujoco.mjtWarning.mjWARN_BADQVEL))
@@ -286,7 +285,9 @@ class SimWorld:
         if not self.held_welds:
             return np.zeros(3)
         d = self.data
-        rows = np.nonzero((d.efc_type[:d.nefc] == _EQUALITY) & np.isin(d.efc_id[:d.nefc], self.held_welds))[0]
+        # equality rows come first among the constraint rows (MuJoCo orders them so), d.ne of them
+        ids = d.efc_id[:d.ne]
+        rows = np.nonzero(ids == self.held_welds[0] if len(self.held_welds) == 1 else np.isin(ids, self.held_welds))[0]
         force = np.zeros(3)
         # a weld's rows come 3 translational (cell axes) then 3 rotational, per active weld in order; the
         # constraint is body1 (gripper) minus body2 (segment), so its force is what pulls on the gripper
