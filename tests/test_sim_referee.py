@@ -11,7 +11,7 @@ from hal import primitives
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import SimConfig, build_sim_backend
 from hal.sim.delivery import share_outside_bin
-from hal.sim.handmade import as_placements, ring, straight
+from hal.sim.handmade import as_placements, polyline_layout, ring, straight
 from hal.types import Motion, MotionState, TcpPose
 from policy.observation import CameraModel
 
@@ -116,3 +116,23 @@ def test_place_counts_what_the_physics_delivered_and_reload_refills():
     assert backend.referee.objects_in_bin() == 4
     assert backend.arm.poll_motion().state is MotionState.IDLE
     run(backend, Motion("home", (TcpPose(0.45, 0.0, 0.45, 0.0),), 0.5))  # the devices work on the new bin
+
+
+def draped_over_the_wall():
+    """A cable lying on the floor, up the +x wall, over the rim and a little way down outside: about a
+    quarter of it out of the bin, the rest inside."""
+    wall_x = BIN.center_x_m + BIN.size_x_m / 2
+    rim_z = BIN.floor_z_m + BIN.wall_height_m + 0.01 + R
+    return polyline_layout(np.array([(0.55, -0.06, R), (wall_x - 0.01, -0.06, R), (wall_x - 0.005, -0.06, rim_z),
+                                     (wall_x + 0.03, -0.06, rim_z), (wall_x + 0.035, -0.06, rim_z - 0.08)]))
+
+
+@pytest.mark.parametrize("dragged_share, placed", [(0.5, 1), (0.1, 2)])
+def test_a_harness_draped_over_the_rim_is_dragged_out_only_beyond_the_configured_share(dragged_share, placed):
+    free = ring((0.45, 0.15, R), 0.07, turns=0.9)
+    backend = scene(free, draped_over_the_wall(), config=SimConfig(dragged_share=dragged_share))
+    backend.clock.sleep(0.5)  # the draped cable comes to rest on the rim
+    assert 0.1 < share_outside_bin(backend.world, 1) < 0.5
+    lift_and_place(backend, grasp_near(backend, 0, (0.38, 0.15)))
+    assert backend.referee.last_placed_count() == placed
+    assert backend.referee.objects_in_bin() == 2 - placed

@@ -2,7 +2,7 @@
 
 Out of the bin: more than `out_of_bin_share` of the held harness's length lies outside the bin volume (the
 box up to the rim, grown by `inside_margin_m`), or more than `dragged_share` of any other's: every other
-harness must still be inside for a single pick. Everything out is parked in the output area.
+harness must still be mostly inside for a single pick. Everything out is parked in the output area.
 """
 
 from __future__ import annotations

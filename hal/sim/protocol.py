@@ -11,9 +11,10 @@ How the outcome is judged (`judge`):
   exactly one harness delivered (`hal.sim.delivery`). The reference label: 8 s of physics per action.
 - ``"settled"``: the same place, watched every 0.05 s (`PlaceWatch`) and stopped as soon as its outcome is
   settled; where it never is, the place runs to the end and the referee judges as above. Settled success:
-  for 0.15 s the held harness touches no other harness, no other one has any part out of the bin and all
-  are still (nothing hooked on it, nothing dragged along). Settled failure: the harness slipped out of the
-  fingers, or another one hangs more than 30 % of its length beyond the bin walls. With `measure`, a
+  for 0.15 s the held harness touches no other harness, no other one has more than the referee's
+  `dragged_share` out of the bin and all are still (nothing hooked on it, nothing dragged along). Settled
+  failure: the harness slipped out of the fingers, or another one hangs beyond the bin walls by more than
+  30 % of its length and more than `dragged_share`. With `measure`, a
   "place" run also says what the settled judgement would have said (`settled_success`), from the same run:
   the agreement figure. Judging right after the hold without any place was tried and rejected: it agreed
   with the place on 42 of 77 actions (the held harness's tail still lies in the pile during the hold).
@@ -145,10 +146,11 @@ class PlaceWatch:
             return False, "slipped"
         target = held[0]
         others = [i for i in world.in_bin_indices() if i not in held]
-        if any(share_beyond_walls(world, i) > BEYOND_WALLS_SHARE for i in others):
+        dragged_share = world.config.dragged_share
+        if any(share_beyond_walls(world, i) > max(BEYOND_WALLS_SHARE, dragged_share) for i in others):
             return False, "dragged"
         clear = (touching(world, target) == 0 and world.max_speed_m_s(others) < STILL_M_S
-                 and all(share_outside_bin(world, i) == 0.0 for i in others))
+                 and all(share_outside_bin(world, i) <= dragged_share for i in others))
         self.clear_polls = self.clear_polls + 1 if clear else 0
         if self.clear_polls >= CLEAR_POLLS:
             return True, "single"
