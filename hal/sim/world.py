@@ -286,8 +286,7 @@ class SimWorld:
             return np.zeros(3)
         d = self.data
         # equality rows come first among the constraint rows (MuJoCo orders them so), d.ne of them
-        ids = d.efc_id[:d.ne]
-        rows = np.nonzero(ids == self.held_welds[0] if len(self.held_welds) == 1 else np.isin(ids, self.held_welds))[0]
+        rows = np.nonzero(np.isin(d.efc_id[:d.ne], self.held_welds))[0]
         force = np.zeros(3)
         # a weld's rows come 3 translational (cell axes) then 3 rotational, per active weld in order; the
         # constraint is body1 (gripper) minus body2 (segment), so its force is what pulls on the gripper
