@@ -139,8 +139,8 @@ class SimConfig:
     out_of_bin_share: float = 0.5  # the held harness is out with more than this share of its length out of the bin
     # any other harness with more than this share out was dragged out with it. Less is still in the bin (a tail
     # draped over the rim, or one lifted a little and fallen back): the pick took one harness, as the paper
-    # counts a success. At 0.1 such disturbances failed a pick; on 24 piles (seed 10) that gave dl 42 % and
-    # tfs 71 %, this gives dl 71 % and tfs 92 % on the same piles (benchmarks/sim_actions.py)
+    # counts a success. At 0.1 such disturbances failed a pick: on the same 24 piles (sim_actions --seed 10)
+    # dl 42 %, tfs 71 % at 0.1 against dl 71 %, tfs 92 % at 0.5
     dragged_share: float = 0.5
     inside_margin_m: float = 0.02  # "inside the bin": within the bin box grown by this much
     output_carry_m: float = 0.3  # after a place the held harness is carried this much further out, then judged
