@@ -95,6 +95,16 @@ def test_a_settled_bin_is_inside_the_walls_at_rest_and_deterministic_for_a_seed(
         assert points[:, 2].min() > -0.002  # nothing sank through the floor
 
 
+def test_the_bin_settles_at_its_own_solver_tolerance():
+    """A looser tolerance for motions leaves the settled pile as it was; settling looser changes it."""
+    default = make(4, seed=3)
+    loose_motions = make(4, seed=3, solver_tolerance=1e-3)
+    loose_settle = make(4, seed=3, solver_tolerance=1e-3, settle_solver_tolerance=1e-3)
+    np.testing.assert_array_equal(default.world.data.qpos, loose_motions.world.data.qpos)
+    assert not np.array_equal(default.world.data.qpos, loose_settle.world.data.qpos)
+    assert loose_motions.world.model.opt.tolerance == 1e-3  # ... and the motions then run at theirs
+
+
 def test_snapshot_replays_are_bit_identical():
     backend = make(4, seed=5)
     world = backend.world

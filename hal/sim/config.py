@@ -79,7 +79,8 @@ class SimConfig:
     # --- physics ---
     timestep_s: float = 0.004
     solver_iterations: int = 100  # a cap: CG converges in about 25 on a pile being pulled
-    solver_tolerance: float = 1e-4
+    solver_tolerance: float = 1e-4  # during motions (and grasps)
+    settle_solver_tolerance: float = 1e-4  # while a fresh bin settles: how the pile lies and holds
     contact_timeconst_s: float = 0.008  # geom solref; at least two timesteps
     speculative: bool = False  # speculative contacts during motions (settling has its own switch)
     sleep: bool = True  # resting harnesses drop out of the pipeline (the main speed-up in big piles)
@@ -167,7 +168,8 @@ class SimConfig:
         for name in ("cable_radius_min_m", "segment_length_m", "bending_stiffness_nm2", "cable_mass_per_m_kg",
                      "connector_mass_kg", "timestep_s", "solver_iterations", "contact_timeconst_s",
                      "capture_time_s", "gripper_close_time_s", "grip_force_limit_n", "ft_sample_rate_hz",
-                     "settle_time_max_s", "park_spacing_m", "friction_impratio", "block_grip_depth_m"):
+                     "settle_time_max_s", "park_spacing_m", "friction_impratio", "block_grip_depth_m",
+                     "solver_tolerance", "settle_solver_tolerance"):
             if getattr(self, name) <= 0:
                 bad(name, "must be positive")
         if self.contact_timeconst_s < 2 * self.timestep_s:

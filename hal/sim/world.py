@@ -122,12 +122,14 @@ class SimWorld:
         self.settle_time_s = self.settle() if settle else 0.0
 
     def settle(self) -> float:
-        """Let the bin come to rest (speculative contacts on if configured); returns the simulated time taken.
+        """Let the bin come to rest (speculative contacts on if configured, at the settle tolerance); returns the
+        simulated time taken.
 
         Settling runs outside the cell's clock: filling a bin is an operator's job, not cell time.
         """
         c, m, d = self.config, self.model, self.data
-        flags = m.opt.enableflags
+        flags, tolerance = m.opt.enableflags, m.opt.tolerance
+        m.opt.tolerance = c.settle_solver_tolerance
         if c.settle_speculative:
             m.opt.enableflags = flags | _SPECULATIVE
         start, calm_since = d.time, None
@@ -143,7 +145,7 @@ class SimWorld:
                 else:
                     calm_since = None
         finally:
-            m.opt.enableflags = flags
+            m.opt.enableflags, m.opt.tolerance = flags, tolerance
         self.check_finite()
         elapsed = d.time - start
         d.time = start
