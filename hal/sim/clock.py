@@ -64,3 +64,6 @@ class DeviceTime(Clock):
 
     def sleep(self, duration_s: float) -> None:
         self._clock.sleep(duration_s)
+
+    def add_compute_time(self, duration_s: float) -> None:
+        self._clock.add_compute_time(duration_s)  # on the cell's clock: planning never steps the physics

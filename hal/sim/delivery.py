@@ -19,15 +19,17 @@ if TYPE_CHECKING:
     from hal.sim.world import SimWorld
 
 
-def share_outside_bin(world: "SimWorld", index: int) -> float:
-    """Share of a harness's cable length lying outside the bin volume."""
+def share_outside_bin(world: "SimWorld", index: int, above_rim_counts: bool = True) -> float:
+    """Share of a harness's cable length lying outside the bin volume; with `above_rim_counts=False`, only
+    what lies beyond the walls (at any height) counts."""
     b, margin = world.bin_geometry, world.config.inside_margin_m
     starts, ends = world.segment_ends(index)
     mid = (starts + ends) / 2
     lengths = np.linalg.norm(ends - starts, axis=1)
     inside = ((np.abs(mid[:, 0] - b.center_x_m) <= b.size_x_m / 2 + margin)
-              & (np.abs(mid[:, 1] - b.center_y_m) <= b.size_y_m / 2 + margin)
-              & (mid[:, 2] <= b.floor_z_m + b.wall_height_m + margin))
+              & (np.abs(mid[:, 1] - b.center_y_m) <= b.size_y_m / 2 + margin))
+    if above_rim_counts:
+        inside &= mid[:, 2] <= b.floor_z_m + b.wall_height_m + margin
     return float(lengths[~inside].sum() / lengths.sum())
 
 

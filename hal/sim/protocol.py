@@ -30,8 +30,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
 from hal import primitives
 from hal.errors import HalError
 from hal.geometry import BinGeometry, GripperGeometry
@@ -113,17 +111,6 @@ def grasp_pile(backend, skipped: list | None = None) -> TcpPose | None:
 
 # ---------------------------------------------------------------------------- judging
 
-def share_beyond_walls(world, index: int) -> float:
-    """Share of a harness's cable length whose segment centres lie outside the bin's walls (at any height)."""
-    b, margin = world.bin_geometry, world.config.inside_margin_m
-    starts, ends = world.segment_ends(index)
-    mid = (starts + ends) / 2
-    lengths = np.linalg.norm(ends - starts, axis=1)
-    inside = ((np.abs(mid[:, 0] - b.center_x_m) <= b.size_x_m / 2 + margin)
-              & (np.abs(mid[:, 1] - b.center_y_m) <= b.size_y_m / 2 + margin))
-    return float(lengths[~inside].sum() / lengths.sum())
-
-
 def touching(world, index: int) -> int:
     """Contacts between harness `index` and any other harness now."""
     d, geom_harness = world.data, world.scene.geom_harness
@@ -147,7 +134,8 @@ class PlaceWatch:
         target = held[0]
         others = [i for i in world.in_bin_indices() if i not in held]
         dragged_share = world.config.dragged_share
-        if any(share_beyond_walls(world, i) > max(BEYOND_WALLS_SHARE, dragged_share) for i in others):
+        beyond_walls = max(BEYOND_WALLS_SHARE, dragged_share)
+        if any(share_outside_bin(world, i, above_rim_counts=False) > beyond_walls for i in others):
             return False, "dragged"
         clear = (touching(world, target) == 0 and world.max_speed_m_s(others) < STILL_M_S
                  and all(share_outside_bin(world, i) <= dragged_share for i in others))
