@@ -149,7 +149,9 @@ def _candidate_on(world, index) -> GraspCandidate:
 
 
 R = 0.0045
-STIFF = SimConfig(bending_stiffness_nm2=0.02)  # rings that keep their shape when lifted, so a link holds
+# rings that keep their shape when lifted, so a link holds; 4 cm segments keep these small rings round (at the
+# default 6 cm a 7 cm ring is a heptagon: the link still holds, but the carried ring swings past the place's end)
+STIFF = SimConfig(bending_stiffness_nm2=0.02, segment_length_m=0.04)
 
 
 @pytest.mark.parametrize("linked", [True, False])

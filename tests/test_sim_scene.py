@@ -13,6 +13,8 @@ from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import HARNESS_KINDS, SimConfig, build_sim_backend
 from hal.sim.delivery import share_outside_bin
 from hal.sim.harness import make_layout, segment_tree
+from hal.sim.scene import STIRRER_PARKED_M
+from hal.sim.shuffle import stir_path
 from hal.types import Motion, MotionState, TcpPose
 from policy.observation import CameraModel
 
@@ -48,7 +50,8 @@ def test_harness_kinds_have_their_length_branches_and_connectors(kind):
 
 
 def test_segment_tree_is_connected_parents_first_with_a_connector_on_every_end():
-    layout = make_layout(np.random.default_rng(3), SimConfig())
+    config = SimConfig()
+    layout = make_layout(np.random.default_rng(3), config)
     segments = segment_tree(layout)
     n_points = sum(len(line) for line in layout.lines) - len(layout.branch_starts)
     assert len(segments) == n_points - 1  # a tree over all the points
@@ -58,7 +61,7 @@ def test_segment_tree_is_connected_parents_first_with_a_connector_on_every_end()
         np.testing.assert_allclose(s.start, parent.end if s.at_parent_end else parent.start)
         np.testing.assert_allclose(s.frame[:, 0], (s.end - s.start) / s.length_m, atol=1e-9)
     assert sum(s.connector is not None for s in segments) == len(layout.connectors)
-    assert all(0.02 < s.length_m < 0.06 for s in segments)
+    assert all(0.5 < s.length_m / config.segment_length_m < 1.5 for s in segments)
 
 
 def test_model_gives_each_harness_its_own_contact_bit():
@@ -103,6 +106,33 @@ def test_the_bin_settles_at_its_own_solver_tolerance():
     np.testing.assert_array_equal(default.world.data.qpos, loose_motions.world.data.qpos)
     assert not np.array_equal(default.world.data.qpos, loose_settle.world.data.qpos)
     assert loose_motions.world.model.opt.tolerance == 1e-3  # ... and the motions then run at theirs
+
+
+def test_the_shuffle_rod_stirs_near_the_floor_inside_the_walls_at_its_speed():
+    config = SimConfig(shuffle_turns=2)
+    path = stir_path(config, BIN)
+    steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    assert steps.max() <= config.shuffle_speed_m_s * config.timestep_s + 1e-12
+    rim_z = BIN.floor_z_m + BIN.wall_height_m
+    assert path[0, 2] > rim_z and path[-1, 2] > rim_z  # enters and leaves from above the walls
+    assert path[:, 2].min() == pytest.approx(BIN.floor_z_m + config.shuffle_tip_height_m)
+    x_min, x_max, y_min, y_max = BIN.interior_xy(config.shuffle_rod_radius_m)
+    assert x_min < path[:, 0].min() and path[:, 0].max() < x_max
+    assert y_min < path[:, 1].min() and path[:, 1].max() < y_max
+    around = np.unwrap(np.arctan2(path[:, 1] - BIN.center_y_m, path[:, 0] - BIN.center_x_m))
+    assert around[-1] - around[0] == pytest.approx(2 * 2 * np.pi, abs=1e-6)
+
+
+def test_a_shuffled_bin_is_stirred_deterministically_and_left_at_rest_inside_the_walls():
+    plain, a, b = make(5, seed=4), make(5, seed=4, shuffle_turns=1), make(5, seed=4, shuffle_turns=1)
+    np.testing.assert_array_equal(a.world.data.qpos, b.world.data.qpos)
+    assert not np.allclose(plain.world.data.qpos, a.world.data.qpos, atol=0.01)  # the rod moved the pile
+    world = a.world
+    assert world.settle_time_s > plain.world.settle_time_s
+    assert world.max_speed_m_s() < SimConfig().settle_speed_m_s
+    assert tuple(world.data.mocap_pos[world.scene.stirrer_mocap]) == STIRRER_PARKED_M  # out of the way again
+    for i in range(len(world.harnesses)):
+        assert share_outside_bin(world, i) == 0.0
 
 
 def test_snapshot_replays_are_bit_identical():

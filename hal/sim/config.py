@@ -41,7 +41,10 @@ class SimConfig:
     cable_radius_max_m: float = 0.005
     branch_length_min_m: float = 0.10
     branch_length_max_m: float = 0.20
-    segment_length_m: float = 0.04  # capsule length; shorter is smoother and slower
+    # capsule length; shorter is smoother and slower. At 4 cm a tfs action ran at 1.8 x real time with 10 objects
+    # and 0.65 with 20 (the same 3 piles each), at 6 cm at 3.6 and 1.16; Table I stayed within its noise (71
+    # and 69 piles: dl 65 / 70 %, tfs 89 / 84 %)
+    segment_length_m: float = 0.06
     # EI of the bundle; joint stiffness is EI / segment length. Stiffer rings keep their loops when lifted and
     # hook more (0.01: few picks succeed by any action), softer ones drape and slide off (0.002: most do)
     bending_stiffness_nm2: float = 4e-3
@@ -75,6 +78,13 @@ class SimConfig:
     settle_speed_m_s: float = 0.01  # ... it is at rest when no point moves faster than this
     settle_speculative: bool = True  # speculative contacts while settling: falling cables do not tunnel
     wall_margin_m: float = 0.005  # the initial packing keeps cables this clear of the inner walls
+    # the paper's operators shuffle a reloaded bin by hand: a rod stirs the settled pile this many turns around
+    # the bin centre near the floor, then the pile settles again (0: no shuffle)
+    shuffle_turns: float = 0.0
+    shuffle_rod_radius_m: float = 0.012
+    shuffle_circle_share: float = 0.3  # circle radius as a share of the bin's smaller inner side
+    shuffle_tip_height_m: float = 0.025  # rod tip above the bin floor while stirring
+    shuffle_speed_m_s: float = 0.3
 
     # --- physics ---
     timestep_s: float = 0.004
@@ -169,7 +179,8 @@ class SimConfig:
                      "connector_mass_kg", "timestep_s", "solver_iterations", "contact_timeconst_s",
                      "capture_time_s", "gripper_close_time_s", "grip_force_limit_n", "ft_sample_rate_hz",
                      "settle_time_max_s", "park_spacing_m", "friction_impratio", "block_grip_depth_m",
-                     "solver_tolerance", "settle_solver_tolerance"):
+                     "solver_tolerance", "settle_solver_tolerance", "shuffle_rod_radius_m",
+                     "shuffle_speed_m_s"):
             if getattr(self, name) <= 0:
                 bad(name, "must be positive")
         if self.contact_timeconst_s < 2 * self.timestep_s:
@@ -181,6 +192,10 @@ class SimConfig:
                 bad(name, "must be in (0, 1)")
         if not 0.0 <= self.drop_tilt_max_rad <= math.pi / 2:
             bad("drop_tilt_max_rad", "must be in [0, pi/2]")
+        if self.shuffle_turns < 0:
+            bad("shuffle_turns", "must be >= 0")
+        if not 0.0 < self.shuffle_circle_share < 1.0:
+            bad("shuffle_circle_share", "must be in (0, 1)")
         if self.clips_per_harness < 0:
             bad("clips_per_harness", "must be >= 0")
         for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("helix_center_xy_m", 2), ("home_pose", 4),

@@ -4,7 +4,7 @@ Collision filtering: the bin and table own bit 0; harness k owns bit 1 + k % 30 
 bit but its own, so harnesses hit each other and the bin but not themselves (neighbouring capsules of a
 bent cable would otherwise fight). The gripper is a mocap body without collision geoms; it holds what
 it grasps through one inactive weld per segment, switched on at grasp time (see `hal.sim.world`).
-Geom groups: 0 the cell as the camera sees it, 3 the gripper (left out of ray casts).
+Geom groups: 0 the cell as the camera sees it, 3 the gripper and the stirrer (left out of ray casts).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from hal.sim.config import SimConfig
 from hal.sim.harness import HarnessLayout, Segment, blocks, segment_tree
 
 GRIPPER_GROUP = 3
-_ALL_BITS = 0x7FFFFFFF
+ALL_BITS = 0x7FFFFFFF
 _Z_TO_X = np.array([math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])  # capsule axis z -> body x
 
 
@@ -61,6 +61,8 @@ class Scene:
     harnesses: list[HarnessIndex]
     gripper_body: int
     gripper_mocap: int
+    stirrer_mocap: int  # the rod that shuffles a fresh bin (`hal.sim.shuffle`), parked out of reach otherwise
+    lid_geom: int  # a lid over the bin while it is shuffled (an operator's hand): collides only then
     geom_harness: np.ndarray  # harness list index of every geom, -1 for the cell and the gripper
 
 
@@ -70,6 +72,7 @@ def build_scene(config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGe
     _options(spec, config)
     _cell(spec, config, bin_geometry)
     _gripper(spec, config, gripper)
+    _stirrer(spec, config, bin_geometry)
     names = []
     for k, placement in enumerate(placements):
         names.append(_harness(spec, config, k, placement))
@@ -93,7 +96,9 @@ def build_scene(config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGe
         geom_harness[h.connector_geoms] = k
         geom_harness[h.clip_geoms] = k
     gripper_body = model.body("gripper").id
-    return Scene(model, harnesses, gripper_body, int(model.body_mocapid[gripper_body]), geom_harness)
+    stirrer_mocap = int(model.body_mocapid[model.body("stirrer").id])
+    return Scene(model, harnesses, gripper_body, int(model.body_mocapid[gripper_body]), stirrer_mocap,
+                 model.geom("shuffle_lid").id, geom_harness)
 
 
 def _options(spec: mujoco.MjSpec, config: SimConfig) -> None:
@@ -127,14 +132,14 @@ def _cell(spec: mujoco.MjSpec, config: SimConfig, b: BinGeometry) -> None:
     world = spec.worldbody
     table = world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
                            pos=[0, 0, config.table_z_m])
-    _contact(table, config, 1, _ALL_BITS)
+    _contact(table, config, 1, ALL_BITS)
     th = config.bin_wall_thickness_m
     floor_thickness = b.floor_z_m - config.table_z_m
     if floor_thickness > 0:
         slab = world.add_geom(name="bin_floor", type=mujoco.mjtGeom.mjGEOM_BOX,
                               size=[b.size_x_m / 2 + th, b.size_y_m / 2 + th, floor_thickness / 2],
                               pos=[b.center_x_m, b.center_y_m, config.table_z_m + floor_thickness / 2])
-        _contact(slab, config, 1, _ALL_BITS)
+        _contact(slab, config, 1, ALL_BITS)
     z_lo, z_hi = config.table_z_m, b.floor_z_m + b.wall_height_m
     half_z, mid_z = (z_hi - z_lo) / 2, (z_hi + z_lo) / 2
     for sign in (-1, 1):
@@ -144,8 +149,8 @@ def _cell(spec: mujoco.MjSpec, config: SimConfig, b: BinGeometry) -> None:
         y_wall = world.add_geom(name=f"wall_y{sign:+d}", type=mujoco.mjtGeom.mjGEOM_BOX,
                                 size=[b.size_x_m / 2, th / 2, half_z],
                                 pos=[b.center_x_m, b.center_y_m + sign * (b.size_y_m / 2 + th / 2), mid_z])
-        _contact(x_wall, config, 1, _ALL_BITS)
-        _contact(y_wall, config, 1, _ALL_BITS)
+        _contact(x_wall, config, 1, ALL_BITS)
+        _contact(y_wall, config, 1, ALL_BITS)
 
 
 def _gripper(spec: mujoco.MjSpec, config: SimConfig, g: GripperGeometry) -> None:
@@ -161,11 +166,31 @@ def _gripper(spec: mujoco.MjSpec, config: SimConfig, g: GripperGeometry) -> None
         finger.contype = finger.conaffinity = 0
 
 
+STIRRER_PARKED_M = (-5.0, 0.0, 1.0)  # far from the bin and the park area: touches nothing
+
+
+def _stirrer(spec: mujoco.MjSpec, config: SimConfig, b: BinGeometry) -> None:
+    """A vertical rod, its tip at the body origin, that collides with the harnesses (bit 0, like the bin), and
+    a lid on the walls that collides with nothing until a shuffle switches it on (cables pushed against a
+    wall would climb over it)."""
+    r, half = config.shuffle_rod_radius_m, 0.15
+    body = spec.worldbody.add_body(name="stirrer", mocap=True, pos=list(STIRRER_PARKED_M))
+    rod = body.add_geom(name="stirrer_rod", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[r, half, 0],
+                        pos=[0, 0, r + half], group=GRIPPER_GROUP, rgba=[0.2, 0.6, 0.9, 1])
+    _contact(rod, config, 1, ALL_BITS)
+    th, lid_half = config.bin_wall_thickness_m, 0.025  # thick: a cable the rod flicks up does not tunnel through
+    lid = spec.worldbody.add_geom(name="shuffle_lid", type=mujoco.mjtGeom.mjGEOM_BOX,
+                                  size=[b.size_x_m / 2 + th, b.size_y_m / 2 + th, lid_half],
+                                  pos=[b.center_x_m, b.center_y_m, b.floor_z_m + b.wall_height_m + lid_half],
+                                  group=GRIPPER_GROUP, rgba=[0.2, 0.6, 0.9, 0.2])
+    _contact(lid, config, 0, 0)
+
+
 def _harness(spec: mujoco.MjSpec, config: SimConfig, k: int, placement: Placement) -> list[Segment]:
     layout = placement.layout
     segments = segment_tree(layout)
     bit = 1 << (1 + k % 30)
-    contype, conaffinity = bit, (_ALL_BITS & ~bit) | 1
+    contype, conaffinity = bit, (ALL_BITS & ~bit) | 1
     radius = layout.radius_m
     stiffness = config.bending_stiffness_nm2 / config.segment_length_m
     R = placement.rotation

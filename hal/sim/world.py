@@ -7,6 +7,7 @@ Step listeners run before each physics step (`pre`) with the time the step ends 
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 from dataclasses import dataclass
@@ -21,7 +22,8 @@ from hal.sim.config import SimConfig
 from hal.sim.delivery import deliver
 from hal.sim.drop import pack
 from hal.sim.harness import make_layout
-from hal.sim.scene import HarnessIndex, Placement, Scene, build_scene
+from hal.sim.scene import ALL_BITS, STIRRER_PARKED_M, HarnessIndex, Placement, Scene, build_scene
+from hal.sim.shuffle import stir_path
 from hal.types import TcpPose
 
 _SPECULATIVE = int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
@@ -105,6 +107,8 @@ class SimWorld:
         """A fresh bin of `n_objects` harnesses, dropped and settled; the gripper lets go of anything."""
         layouts = [make_layout(self._rng, self.config) for _ in range(int(n_objects))]
         self.load(pack(self._rng, layouts, self.config, self.bin_geometry))
+        if self.config.shuffle_turns > 0:
+            self.settle_time_s += self.shuffle()
 
     def load(self, placements: list[Placement], settle: bool = True) -> None:
         """A bin holding exactly these harnesses where they are placed (hand-built scenes in tests)."""
@@ -128,13 +132,9 @@ class SimWorld:
         Settling runs outside the cell's clock: filling a bin is an operator's job, not cell time.
         """
         c, m, d = self.config, self.model, self.data
-        flags, tolerance = m.opt.enableflags, m.opt.tolerance
-        m.opt.tolerance = c.settle_solver_tolerance
-        if c.settle_speculative:
-            m.opt.enableflags = flags | _SPECULATIVE
         start, calm_since = d.time, None
         steps_per_check = max(1, int(round(0.05 / c.timestep_s)))
-        try:
+        with self._filling_options():
             while d.time - start < c.settle_time_max_s:
                 for _ in range(steps_per_check):
                     mujoco.mj_step(m, d)
@@ -144,12 +144,44 @@ class SimWorld:
                         break
                 else:
                     calm_since = None
-        finally:
-            m.opt.enableflags, m.opt.tolerance = flags, tolerance
         self.check_finite()
         elapsed = d.time - start
         d.time = start
         return elapsed
+
+    def shuffle(self) -> float:
+        """Stir the settled bin with the rod (`hal.sim.shuffle`) and let it settle again; returns the simulated
+        time taken. Outside the cell's clock, as settling is."""
+        m, d = self.model, self.data
+        k, lid, start = self.scene.stirrer_mocap, self.scene.lid_geom, d.time
+        m.geom_contype[lid], m.geom_conaffinity[lid] = 1, ALL_BITS
+        try:
+            with self._filling_options(sleep=False):  # a sleeping cable would not feel the rod
+                for tip in stir_path(self.config, self.bin_geometry):
+                    d.mocap_pos[k] = tip
+                    mujoco.mj_step(m, d)
+        finally:
+            d.mocap_pos[k] = STIRRER_PARKED_M
+            m.geom_contype[lid] = m.geom_conaffinity[lid] = 0
+        self.check_finite()
+        elapsed = d.time - start
+        d.time = start
+        return elapsed + self.settle()
+
+    @contextlib.contextmanager
+    def _filling_options(self, sleep: bool = True):
+        """The solver options a bin is filled under (settle tolerance, speculative contacts if configured)."""
+        c, m = self.config, self.model
+        flags, tolerance = m.opt.enableflags, m.opt.tolerance
+        m.opt.tolerance = c.settle_solver_tolerance
+        if c.settle_speculative:
+            m.opt.enableflags |= _SPECULATIVE
+        if not sleep:
+            m.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        try:
+            yield
+        finally:
+            m.opt.enableflags, m.opt.tolerance = flags, tolerance
 
     def max_speed_m_s(self, harnesses: list[int] | None = None) -> float:
         """Fastest dof of the given harnesses (all in the bin by default), rotations scaled by their lever."""
