@@ -124,7 +124,7 @@ def test_the_shuffle_rod_stirs_near_the_floor_inside_the_walls_at_its_speed():
 
 
 def test_a_shuffled_bin_is_stirred_deterministically_and_left_at_rest_inside_the_walls():
-    plain, a, b = make(5, seed=4), make(5, seed=4, shuffle_turns=1), make(5, seed=4, shuffle_turns=1)
+    plain, a, b = make(5, seed=4, shuffle_turns=0), make(5, seed=4, shuffle_turns=1), make(5, seed=4, shuffle_turns=1)
     np.testing.assert_array_equal(a.world.data.qpos, b.world.data.qpos)
     assert not np.allclose(plain.world.data.qpos, a.world.data.qpos, atol=0.01)  # the rod moved the pile
     world = a.world

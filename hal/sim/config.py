@@ -79,8 +79,11 @@ class SimConfig:
     settle_speculative: bool = True  # speculative contacts while settling: falling cables do not tunnel
     wall_margin_m: float = 0.005  # the initial packing keeps cables this clear of the inner walls
     # the paper's operators shuffle a reloaded bin by hand: a rod stirs the settled pile this many turns around
-    # the bin centre near the floor, then the pile settles again (0: no shuffle)
-    shuffle_turns: float = 0.0
+    # the bin centre near the floor, then the pile settles again (0: no shuffle). Table I on 72 piles
+    # (sim_actions --seed 10 --trials 6 and --seed 12 --trials 12) went from dl 70, h 71, hs 74, f 71, fs 74,
+    # tf 87, tfs 84 % unshuffled to dl 51, h 65, hs 65, f 65, fs 67, tf 71, tfs 79 % at 2 turns: in the
+    # paper's order, a straight lift now fails as often as it succeeds
+    shuffle_turns: float = 2.0
     shuffle_rod_radius_m: float = 0.012
     shuffle_circle_share: float = 0.3  # circle radius as a share of the bin's smaller inner side
     shuffle_tip_height_m: float = 0.025  # rod tip above the bin floor while stirring
