@@ -6,10 +6,10 @@ calls -> the same frames, forces and outcomes, however fast the machine plans.
 `SimBackend.snapshot()` / `restore()` replay from a saved physics state (every action on the same pile
 and grasp); `load_scene(placements)` puts hand-built harnesses in the bin (`hal.sim.handmade`).
 
-Modules: config (SimConfig), harness (rest shapes, segment trees), drop (initial packing), scene (MjSpec
-model), world (data, stepping, welds, parking, snapshots), shuffle (the stir of a reloaded bin), delivery (what a place took out), clock,
-camera (mj_multiRay), trajectory (arm motion sources: Cartesian, NEXTAGE planner), arm, grasp (what the
-fingers close on), devices (gripper, wrist F/T), referee.
+Modules: config (SimConfig), harness (rest shapes, segment trees), drop (initial packing), shuffle (the
+stir of a reloaded bin), scene (MjSpec model), world (data, stepping, welds, parking, snapshots), delivery
+(what a place took out), clock, camera (mj_multiRay), trajectory (arm motion sources: Cartesian, NEXTAGE
+planner), arm, grasp (what the fingers close on), devices (gripper, wrist F/T), referee.
 
 Physics (MuJoCo 4.x, no plugins): each harness a tree of 6 cm capsules, free root at the first junction,
 ball joints with stiffness EI/l towards the coiled rest shape, box connectors the size of the real housings

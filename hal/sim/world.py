@@ -104,7 +104,7 @@ class SimWorld:
     # ------------------------------------------------------------------ bins
 
     def reload(self, n_objects: int) -> None:
-        """A fresh bin of `n_objects` harnesses, dropped and settled; the gripper lets go of anything."""
+        """A fresh bin of `n_objects` harnesses, dropped, settled and shuffled; the gripper lets go of anything."""
         layouts = [make_layout(self._rng, self.config) for _ in range(int(n_objects))]
         self.load(pack(self._rng, layouts, self.config, self.bin_geometry))
         if self.config.shuffle_turns > 0:
