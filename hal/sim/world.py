@@ -144,10 +144,7 @@ class SimWorld:
                         break
                 else:
                     calm_since = None
-        self.check_finite()
-        elapsed = d.time - start
-        d.time = start
-        return elapsed
+        return self._rewind_to(start)
 
     def shuffle(self) -> float:
         """Stir the settled bin with the rod (`hal.sim.shuffle`) and let it settle again; returns the simulated
@@ -163,10 +160,14 @@ class SimWorld:
         finally:
             d.mocap_pos[k] = STIRRER_PARKED_M
             m.geom_contype[lid] = m.geom_conaffinity[lid] = 0
+        return self._rewind_to(start) + self.settle()
+
+    def _rewind_to(self, start_s: float) -> float:
+        """After filling the bin: check the state, set the clock back to `start_s`, return the time filling took."""
         self.check_finite()
-        elapsed = d.time - start
-        d.time = start
-        return elapsed + self.settle()
+        elapsed = self.data.time - start_s
+        self.data.time = start_s
+        return elapsed
 
     @contextlib.contextmanager
     def _filling_options(self, sleep: bool = True):
