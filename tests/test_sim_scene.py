@@ -185,6 +185,8 @@ def test_config_names_a_bad_value():
         SimConfig(timestep_s=0.01, contact_timeconst_s=0.008)
     with pytest.raises(ValueError, match="trajectory_source"):
         SimConfig(trajectory_source="teleport")
+    with pytest.raises(ValueError, match="shuffle_circle_share.*along the wall"):
+        SimConfig(shuffle_circle_share=0.6)  # the rod's circle would leave the bin
     config = SimConfig(reach_min_m=[0.0, -0.5, 0.0])  # TOML arrays arrive as lists
     assert config.reach_min_m == (0.0, -0.5, 0.0)
     assert dataclasses.replace(config, harness_kind="long").kind.length_m == 1.15

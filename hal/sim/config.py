@@ -197,8 +197,9 @@ class SimConfig:
             bad("drop_tilt_max_rad", "must be in [0, pi/2]")
         if self.shuffle_turns < 0:
             bad("shuffle_turns", "must be >= 0")
-        if not 0.0 < self.shuffle_circle_share < 1.0:
-            bad("shuffle_circle_share", "must be in (0, 1)")
+        if not 0.0 < self.shuffle_circle_share < 0.5:
+            bad("shuffle_circle_share", "must be in (0, 0.5): the circle's radius is this share of the bin's smaller "
+                "side, so at 0.5 the rod would run along the wall")
         if self.clips_per_harness < 0:
             bad("clips_per_harness", "must be >= 0")
         for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("helix_center_xy_m", 2), ("home_pose", 4),
