@@ -8,12 +8,16 @@ of any action a policy picks for that grasp is known. The scenes scored are the 
 `split_by_scene` (the split `cell train` uses: the fit never trained on them, though it stopped on their loss).
 Each model scores the scene's grasp for all seven actions and Module III picks the cheapest action whose score
 passes p_thld (tfs if none does). Beside the models: always dl, always tfs, and the oracle (the cheapest action
-that succeeds). Prints success rate and mean action complexity A per row.
+that succeeds). Prints success rate and mean action complexity A per row, for every threshold of the grid.
+
+A checkpoint's tuned threshold (`cell train`, policy/threshold.py) was chosen on these same scenes, so its row is
+the best case; fresh bins (`cell bench`) are the test.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -21,56 +25,54 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from policy.actions import ACTION_NAMES, MOST_COMPLEX, action_by_name  # noqa: E402
-from policy.asp_policy import AspScorer, predicted_action_index  # noqa: E402
+from policy.actions import ACTION_NAMES  # noqa: E402
+from policy.asp_policy import AspScorer  # noqa: E402
 from policy.dataset import Dataset, split_by_scene  # noqa: E402
+from policy.threshold import (THRESHOLD_GRID, format_figures, full_label_matrix, reference_figures,  # noqa: E402
+                              threshold_figures)
 
 
-def labelled_scenes(data: Dataset, validation_fraction: float) -> list:
-    """One (record, {action: success}) per held-out scene that tried every action."""
+def labelled_scenes(data: Dataset, validation_fraction: float) -> tuple[list, np.ndarray]:
+    """(one record per held-out scene that tried every action, those scenes' outcomes (S, 7))."""
     _, held_out = split_by_scene(data.records, validation_fraction)
     scenes = {}
     for record in held_out:
         successes = record.extra.get("successes")
         if successes and set(successes) == set(ACTION_NAMES):
-            scenes.setdefault(record.scene_id, (record, {a: bool(s) for a, s in successes.items()}))
-    return [scenes[k] for k in sorted(scenes)]
-
-
-def row(name: str, chosen: list[str], labels: list[dict]) -> str:
-    wins = sum(label[a] for a, label in zip(chosen, labels))
-    complexity = np.mean([action_by_name(a).complexity for a in chosen])
-    counts = ", ".join(f"{a} {chosen.count(a)}" for a in ACTION_NAMES if chosen.count(a))
-    return f"{name:<22} {100 * wins / len(labels):5.1f} % ({wins}/{len(labels)})  A {complexity:.2f}  chose: {counts}"
+            scenes.setdefault(record.scene_id, record)
+    records = [scenes[k] for k in sorted(scenes)]
+    return records, full_label_matrix([r.extra["successes"] for r in records])
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", required=True, help="a `cell datagen` data set folder")
     parser.add_argument("--model", nargs="*", default=[], metavar="NAME=PATH", help="checkpoints to compare")
-    parser.add_argument("--p-thld", type=float, nargs="+", default=[0.5])
+    parser.add_argument("--p-thld", type=float, nargs="+", help="thresholds to try (default: policy.threshold's "
+                        "grid); each model's own tuned threshold, if it records one, is marked")
     parser.add_argument("--validation-fraction", type=float, default=0.2)
     args = parser.parse_args(argv)
     data = Dataset(args.data)
-    scenes = labelled_scenes(data, args.validation_fraction)
-    if not scenes:
+    records, outcomes = labelled_scenes(data, args.validation_fraction)
+    if not records:
         raise SystemExit(f"{args.data}: no held-out scene has all seven actions' outcomes (a `cell datagen` set?)")
-    labels = [label for _, label in scenes]
-    print(f"{len(scenes)} held-out fully labelled scenes of {len(data.scenes())} in {args.data}")
-    print(row("always dl", ["dl"] * len(scenes), labels))
-    print(row("always tfs", [MOST_COMPLEX.name] * len(scenes), labels))
-    oracle = [next((a for a in ACTION_NAMES if label[a]), MOST_COMPLEX.name) for label in labels]
-    print(row("oracle (cheapest win)", oracle, labels))
+    print(f"{len(records)} held-out fully labelled scenes of {len(data.scenes())} in {args.data}")
+    for reference in reference_figures(outcomes):
+        print(format_figures(reference))
     for spec in args.model:
         name, _, path = spec.partition("=")
         if not path:
             raise SystemExit(f"--model {spec}: give NAME=PATH")
         scorer = AspScorer.from_checkpoint(path, device="cpu")
         scores = np.array([scorer.score_pairs(data.frame(r), r.workspace_xy_m, [(r.grasp.u_px, r.grasp.v_px)])[0]
-                           for r, _ in scenes])
-        for p_thld in args.p_thld:
-            chosen = [ACTION_NAMES[predicted_action_index(s, p_thld)] for s in scores]
-            print(row(f"{name} p_thld {p_thld:g}", chosen, labels))
+                           for r in records])
+        grid = args.p_thld or THRESHOLD_GRID
+        for p_thld, row in zip(grid, threshold_figures(scores, outcomes, grid)):
+            mark = "  <- its tuned p_thld" if scorer.tuned_p_thld == p_thld else ""
+            print(format_figures(dataclasses.replace(row, name=f"{name} p_thld {p_thld:g}")) + mark)
+        if scorer.tuned_p_thld is not None and scorer.tuned_p_thld not in grid:
+            chosen = threshold_figures(scores, outcomes, [scorer.tuned_p_thld])[0]
+            print(format_figures(dataclasses.replace(chosen, name=f"{name} tuned {scorer.tuned_p_thld:g}")))
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +22,7 @@ from hal.sim.config import SimConfig
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.nextage.model import NextageConfig, chest_assisted_config
 from hal.primitives import HelixParams, PickGeometry
+from policy.asp_policy import P_THLD_FROM_MODEL
 from policy.fge import FgeParams
 
 
@@ -57,7 +59,9 @@ class PolicyConfig:
     # with the project, policy/models/sim_fm.pt, trained on the simulated cell), Module III's
     # threshold, where it runs, and the backbone the checkpoint must hold
     model_path: str = ""
-    p_thld: float = 0.5
+    # a number in [0, 1], or "model": the threshold `cell train` chose for the checkpoint on its fully
+    # labelled validation scenes (policy/threshold.py), the paper's 0.5 where it records none
+    p_thld: float | str = P_THLD_FROM_MODEL
     device: str = "auto"
     backbone: str = "auto"
 
@@ -149,8 +153,10 @@ class CellConfig:
         _choice("policy.name", self.policy.name, POLICIES)
         _choice("policy.device", self.policy.device, DEVICES)
         _choice("policy.backbone", self.policy.backbone, ASP_BACKBONES)
-        if not 0.0 <= self.policy.p_thld <= 1.0:
-            raise ConfigError(f"policy.p_thld must be in [0, 1], got {self.policy.p_thld}")
+        p_thld = self.policy.p_thld
+        if p_thld != P_THLD_FROM_MODEL and (isinstance(p_thld, str) or not 0.0 <= p_thld <= 1.0):
+            raise ConfigError(f"policy.p_thld must be a number in [0, 1] or {P_THLD_FROM_MODEL!r} (the checkpoint's "
+                              f"own), got {p_thld!r}")
         _choice("backend.name", self.backend.name, BACKENDS)
         _positive("task.objects", self.task.objects)
         _positive("backend.dry_run_time_scale", self.backend.dry_run_time_scale)
@@ -223,7 +229,13 @@ def overlay(base, table: dict, source: str = "config", prefix: str = ""):
 
 def _coerce(value, hint, key: str, source: str):
     origin = typing.get_origin(hint)
-    if hint is bool:
+    if origin is types.UnionType:  # the first member type the value fits
+        for member in typing.get_args(hint):
+            try:
+                return _coerce(value, member, key, source)
+            except ConfigError:
+                pass
+    elif hint is bool:
         if isinstance(value, bool):
             return value
     elif hint is int:
@@ -250,6 +262,8 @@ def _coerce(value, hint, key: str, source: str):
 def _type_name(hint) -> str:
     if typing.get_origin(hint) is tuple:
         return "a list of " + ", ".join(_type_name(h) for h in typing.get_args(hint) if h is not Ellipsis)
+    if typing.get_origin(hint) is types.UnionType:
+        return " or ".join(_type_name(h) for h in typing.get_args(hint))
     return {bool: "true or false", int: "an integer", float: "a finite number", str: "a string"}.get(hint, str(hint))
 
 

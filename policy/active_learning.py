@@ -44,7 +44,7 @@ from policy.asp_model import resolve_device, save_checkpoint
 from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
 from policy.training import (FitState, Fitter, Progress, TrainConfig, load_splits, load_state, new_model,
                              predicted_actions, round_metrics, save_state, score_all_actions, stderr_progress,
-                             write_report)
+                             threshold_summary, write_report)
 
 OBJECT_BUCKET_EDGES = (3, 6, 9, 12, 15, 18)  # bucket k holds counts in (edges[k-1], edges[k]]
 
@@ -217,7 +217,7 @@ def train_active_learning(data_dir: str | Path, out_dir: str | Path, config: Tra
                 best = {**best, "stale_rounds": best["stale_rounds"] + 1}
         progress(f"{name}: {len(train_rows)} training, {len(pool_rows)} pool, val acc {row['val_accuracy']:.1%}, "
                  f"val loss {row['val_loss']:.4f}, logical S {row['validation_logical']['success_logical']:.1%} "
-                 f"F {row['validation_logical']['failure_logical']:.1%}; wrote {path.name}")
+                 f"F {row['validation_logical']['failure_logical']:.1%}{threshold_summary(row)}; wrote {path.name}")
         fit_state = None
         persist(None)
         if round_index > 0 and best["stale_rounds"] >= config.round_patience:

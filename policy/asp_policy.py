@@ -19,7 +19,8 @@ from policy.fge import FgeParams
 from policy.observation import DepthFrame
 from policy.plan import GraspCandidate, Plan, Policy, ReachCheck, first_reachable
 
-DEFAULT_P_THLD = 0.5
+DEFAULT_P_THLD = 0.5  # the paper's
+P_THLD_FROM_MODEL = "model"  # policy.p_thld: the threshold `cell train` recorded in the checkpoint
 COMPLEXITIES = np.array([a.complexity for a in ACTIONS])
 FALLBACK_INDEX = ACTIONS.index(MOST_COMPLEX)
 
@@ -118,6 +119,18 @@ class AspScorer:
     @property
     def backbone(self) -> str:
         return self.model.backbone
+
+    @property
+    def tuned_p_thld(self) -> float | None:
+        """The threshold `cell train` chose for this model on fully labelled scenes (policy.threshold), if any."""
+        threshold = (self.info.get("metrics") or {}).get("threshold") or {}
+        return threshold.get("p_thld")
+
+    def p_thld_for(self, setting: float | str) -> float:
+        """policy.p_thld resolved: a number as given; P_THLD_FROM_MODEL: the tuned one, else the paper's."""
+        if setting != P_THLD_FROM_MODEL:
+            return float(setting)
+        return DEFAULT_P_THLD if self.tuned_p_thld is None else float(self.tuned_p_thld)
 
     def model_input(self, image):
         """(224, 224) tensor -> the (1, 3, 224, 224) batch the encoder takes, in this scorer's memory layout."""

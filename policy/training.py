@@ -31,6 +31,7 @@ from policy.actions import ACTION_NAMES, ACTIONS
 from policy.asp_model import AspNet, grasp_features, observation_image, resolve_device, save_checkpoint
 from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
 from policy.dataset import Dataset, SampleRecord, split_by_scene
+from policy.threshold import DEFAULT_TOLERANCE, full_label_matrix, reference_figures, tune_p_thld
 
 STATE_NAME = "state.pt"
 
@@ -94,14 +95,27 @@ class PreparedSet:
     actions: torch.Tensor  # (N,) int64 index into ACTIONS
     labels: torch.Tensor  # (N,) float32 0/1
     objects: list[int | None] = field(default_factory=list)
+    scene_ids: list[str] = field(default_factory=list)
+    # a `cell datagen` sample's scene tried every action on its grasp: {action name: 0/1}; else None
+    full_labels: list[dict | None] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.ids)
 
     def subset(self, rows) -> "PreparedSet":
         rows = torch.as_tensor(list(rows), dtype=torch.long)
-        return PreparedSet([self.ids[i] for i in rows.tolist()], self.images[rows], self.grasps[rows],
-                           self.actions[rows], self.labels[rows], [self.objects[i] for i in rows.tolist()])
+        picked = rows.tolist()
+        return PreparedSet([self.ids[i] for i in picked], self.images[rows], self.grasps[rows],
+                           self.actions[rows], self.labels[rows], [self.objects[i] for i in picked],
+                           [self.scene_ids[i] for i in picked], [self.full_labels[i] for i in picked])
+
+    def fully_labelled_scene_rows(self) -> list[int]:
+        """One row per scene whose every action's outcome is known (all its rows share one grasp)."""
+        first: dict[str, int] = {}
+        for i, (scene, label) in enumerate(zip(self.scene_ids, self.full_labels)):
+            if label is not None and set(label) == set(ACTION_NAMES):
+                first.setdefault(scene, i)
+        return sorted(first.values())
 
 
 def usable(records: list[SampleRecord], include_empty_grasps: bool = False) -> list[SampleRecord]:
@@ -122,7 +136,8 @@ def prepare_samples(dataset: Dataset, records: list[SampleRecord], progress: Pro
     return PreparedSet([r.sample_id for r in records], images, torch.from_numpy(grasps),
                        torch.tensor([r.action_index for r in records], dtype=torch.long),
                        torch.tensor([float(r.success) for r in records], dtype=torch.float32),
-                       [r.objects for r in records])
+                       [r.objects for r in records], [r.scene_id for r in records],
+                       [r.extra.get("successes") for r in records])
 
 
 def _batches(n: int, size: int, generator: torch.Generator | None = None):
@@ -373,8 +388,18 @@ def train_supervised(data_dir: str | Path, out_dir: str | Path, config: TrainCon
     row = round_metrics(model, "supervised", 0, train, validation, None, device, config.p_thld)
     save_checkpoint(out_dir / "model.pt", model, metrics=row, train_config=config.as_dict())
     write_report(out_dir, [row], history, config, title="ASP, plain supervised training")
-    progress(f"wrote {out_dir / 'model.pt'}: val acc {row['val_accuracy']:.1%}, val loss {row['val_loss']:.4f}")
+    progress(f"wrote {out_dir / 'model.pt'}: val acc {row['val_accuracy']:.1%}, val loss {row['val_loss']:.4f}"
+             + threshold_summary(row))
     return row
+
+
+def threshold_summary(row: dict) -> str:
+    t = row.get("threshold")
+    if not t:
+        return ""
+    chosen = next(f for f in t["figures"] if f["name"] == f"p_thld {t['p_thld']:g}")
+    return (f"; p_thld {t['p_thld']:g} on {t['scenes']} labelled scenes: success {chosen['success_rate']:.1%}, "
+            f"mean A {chosen['mean_complexity']:.2f}")
 
 
 def round_metrics(model: AspNet, name: str, round_index: int, train: PreparedSet, validation: PreparedSet,
@@ -388,7 +413,20 @@ def round_metrics(model: AspNet, name: str, round_index: int, train: PreparedSet
            "action_scores": action_score_table(val_scores, validation)}
     if pool is not None and len(pool):
         row["pool_logical"] = logical_ratios(score_all_actions(model, pool, device), pool, p_thld)
+    row["threshold"] = tuned_threshold(val_scores, validation)
     return row
+
+
+def tuned_threshold(val_scores: np.ndarray, validation: PreparedSet) -> dict | None:
+    """Module III's threshold for this model, chosen on the fully labelled validation scenes (policy.threshold);
+    None when the validation split has none (real-robot data: one action per grasp)."""
+    rows = validation.fully_labelled_scene_rows()
+    if not rows:
+        return None
+    outcomes = full_label_matrix([validation.full_labels[i] for i in rows])
+    p_thld, table = tune_p_thld(val_scores[rows], outcomes)
+    return {"p_thld": p_thld, "tolerance": DEFAULT_TOLERANCE, "scenes": len(rows),
+            "figures": [f.as_dict() for f in table], "references": [f.as_dict() for f in reference_figures(outcomes)]}
 
 
 # ---------------------------------------------------------------------------- report
@@ -413,7 +451,7 @@ def markdown_tables(rows: list[dict]) -> str:
                      + " | ".join(_pct(r.get("pool_logical", {}).get("failure_logical")) for r in rows) + " |")
     lines.append("| validation accuracy (%) | " + " | ".join(_pct(r["val_accuracy"]) for r in rows) + " |")
     lines.append("| validation loss | " + " | ".join(f"{r['val_loss']:.4f}" for r in rows) + " |")
-    out = "\n".join(lines)
+    out = "\n".join(lines) + threshold_lines(rows)
     for r in rows:
         table = r["action_scores"]
         out += (f"\n\nAverage predicted score of the labelled action, validation samples, {r['model']}:\n\n"
@@ -422,6 +460,24 @@ def markdown_tables(rows: list[dict]) -> str:
             cells = [("-" if c["mean"] is None else f"{c['mean']:.3f}") + f" ({c['n']})" for c in table[s_name].values()]
             out += f"| {s_name} | " + " | ".join(cells) + " |\n"
     return out
+
+
+def threshold_lines(rows: list[dict]) -> str:
+    """Each model's chosen p_thld and what Module III did with it on the fully labelled validation scenes."""
+    tuned = [r for r in rows if r.get("threshold")]
+    if not tuned:
+        return ""
+    first = tuned[0]["threshold"]
+    out = (f"\n\nModule III on the {first['scenes']} fully labelled validation scenes (p_thld chosen by "
+           f"policy.threshold: the lowest mean A within {100 * first['tolerance']:g} points of the best success):\n\n"
+           "| | p_thld | success (%) | mean A |\n|---|---|---|---|\n")
+    for ref in first["references"]:
+        out += f"| {ref['name']} | - | {_pct(ref['success_rate'])} | {ref['mean_complexity']:.2f} |\n"
+    for r in tuned:
+        t = r["threshold"]
+        chosen = next(f for f in t["figures"] if f["name"] == f"p_thld {t['p_thld']:g}")
+        out += f"| {r['model']} | {t['p_thld']:g} | {_pct(chosen['success_rate'])} | {chosen['mean_complexity']:.2f} |\n"
+    return out.rstrip("\n")
 
 
 def write_report(out_dir: Path, rows: list[dict], history: list[dict], config: TrainConfig, title: str) -> None:

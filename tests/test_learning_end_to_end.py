@@ -132,8 +132,18 @@ def test_active_learning_resumes_where_it_stopped(collected, tmp_path):
     assert len(again["rounds"]) <= 2 and all(h["round"] <= 1 for h in again["history"])
 
 
+def test_p_thld_is_the_checkpoints_own_unless_a_number_is_given(tmp_path):
+    from cell.config import load_config
+    assert load_config().policy.p_thld == "model"
+    path = tmp_path / "cell.toml"
+    path.write_text("[policy]\np_thld = 0.7\n")
+    assert load_config(path).policy.p_thld == 0.7
+
+
 @pytest.mark.parametrize("text, message", [
     ("[policy]\np_thld = 1.5\n", "policy.p_thld"),
+    ("[policy]\np_thld = 'auto'\n", "policy.p_thld"),
+    ("[policy]\np_thld = true\n", "'policy.p_thld' must be a finite number or a string"),
     ("[policy]\ndevice = 'tpu'\n", "policy.device"),
     ("[policy]\nbackbone = 'vgg'\n", "policy.backbone"),
 ])

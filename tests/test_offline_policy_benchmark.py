@@ -15,12 +15,6 @@ import offline_policy  # noqa: E402
 from cell.datagen import JobSpec, run_datagen  # noqa: E402
 
 
-def test_a_row_counts_the_wins_of_the_chosen_actions_and_their_complexity():
-    labels = [{"dl": False, "tfs": True}, {"dl": True, "tfs": True}]
-    line = offline_policy.row("x", ["dl", "tfs"], labels)
-    assert "50.0 % (1/2)" in line and "A 3.00" in line and "chose: dl 1, tfs 1" in line
-
-
 def test_models_and_baselines_are_scored_on_the_held_out_scenes(tmp_path, capsys):
     from policy.asp_model import AspNet, save_checkpoint
     run_datagen(JobSpec(scenes=4, objects_min=3, objects_max=3, seed=515), tmp_path / "data", workers=1,
@@ -32,7 +26,7 @@ def test_models_and_baselines_are_scored_on_the_held_out_scenes(tmp_path, capsys
     out = capsys.readouterr().out
     held_out = int(re.match(r"(\d+) held-out", out).group(1))
     assert held_out >= 1
-    rates = {name.strip(): float(rate) for name, rate in re.findall(r"^(.{22}) +([\d.]+) %", out, re.M)}
+    rates = {name.strip(): float(rate) for name, rate in re.findall(r"^(.{24}) +([\d.]+) %", out, re.M)}
     assert rates["m p_thld 0"] == rates["always dl"]  # every score passes: the cheapest action
     assert rates["m p_thld 1"] == rates["always tfs"]  # none passes: the fallback
     assert all(rate <= rates["oracle (cheapest win)"] for rate in rates.values())

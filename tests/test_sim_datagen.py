@@ -122,6 +122,27 @@ def test_the_data_set_prepares_for_training(generated):
     assert ((prepared.grasps >= 0) & (prepared.grasps <= 1)).all()
 
 
+def test_training_on_full_labels_records_the_threshold_the_cell_then_uses(generated, tmp_path):
+    from policy.asp_model import AspNet, save_checkpoint
+    from policy.asp_policy import DEFAULT_P_THLD, AspScorer
+    from policy.threshold import THRESHOLD_GRID
+    from policy.training import TrainConfig, train_supervised
+    root, summary = generated
+    if summary.scenes_done < 2:
+        pytest.skip("needs two scenes: one to train on, one to hold out")
+    row = train_supervised(root, tmp_path, TrainConfig(epochs=1, validation_fraction=0.5, device="cpu", threads=1),
+                           progress=quiet)
+    threshold = row["threshold"]
+    assert threshold["scenes"] == 1 and threshold["p_thld"] in THRESHOLD_GRID
+    assert [f["name"] for f in threshold["figures"]] == [f"p_thld {p:g}" for p in THRESHOLD_GRID]
+    assert "fully labelled validation scenes" in (tmp_path / "report.md").read_text()
+    scorer = AspScorer.from_checkpoint(tmp_path / "model.pt", device="cpu")
+    assert scorer.p_thld_for("model") == threshold["p_thld"]
+    assert scorer.p_thld_for(0.7) == 0.7  # a number in the config wins
+    bare = AspScorer.from_checkpoint(save_checkpoint(tmp_path / "bare.pt", AspNet("compact")), device="cpu")
+    assert bare.tuned_p_thld is None and bare.p_thld_for("model") == DEFAULT_P_THLD
+
+
 def test_shared_action_prefixes_replay_the_independent_runs_exactly():
     backend = build_sim_backend(SimConfig(), CAMERA, BIN, HAND, 3, SEED)
     backend.connect()
