@@ -5,33 +5,28 @@ runs on a copy of that same bin (same grasp, same latent), through the fake devi
 lift, helix, spin, place. A success is a place that delivered exactly one harness. The analytic column
 averages p(success) of the outcome model over the same grasps (no sampling noise).
 
-The motions here are the fake's own stand-ins for the cell's motion builder, after the paper's helix
-(c_H = (0.525, 0.065) m, r_x = 0.1 m, r_y = 0.225 m, h_0 = 0.32 m, h = 0.14 m).
+The motions are the cell's own (hal.primitives, the paper's helix H).
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
-import math
 import time
 
 import numpy as np
 
+from hal import primitives
 from hal.fake import FakeBackend, FakeConfig, build_fake_backend
 from hal.fake.attempt import AttemptRecord
 from hal.fake.outcome import Effort
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.types import Motion, MotionState, TcpPose
-from policy.actions import ACTIONS, Action
+from policy.actions import ACTIONS, DIRECT_LIFT, Action, nominal_phase_durations_s
 from policy.observation import CameraModel
 
-HELIX_CENTRE_XY_M = (0.525, 0.065)
-HELIX_RADII_M = (0.1, 0.225)
-HELIX_H0_M = 0.32
-HELIX_RISE_M = 0.14
 PLACE_POSE = TcpPose(0.30, 0.45, 0.30, 0.0)
-SPIN_DURATION_S = 0.5
+HELIX = primitives.HelixParams()  # the paper's
 
 
 def default_camera() -> CameraModel:
@@ -39,26 +34,7 @@ def default_camera() -> CameraModel:
 
 
 def lift_motion(grasp: TcpPose) -> Motion:
-    return Motion("lift", (TcpPose(grasp.x_m, grasp.y_m, HELIX_H0_M, grasp.yaw_rad),), 1.2)
-
-
-def helix_motion(start: TcpPose, angle_rad: float, duration_s: float) -> Motion:
-    """An elliptic helix around c_H over `angle_rad`, starting on the ellipse at the start's bearing."""
-    cx, cy = HELIX_CENTRE_XY_M
-    rx, ry = HELIX_RADII_M
-    phi0 = math.atan2((start.y_m - cy) / ry, (start.x_m - cx) / rx)
-    n = max(2, int(round(angle_rad / (math.pi / 16))) + 1)
-    waypoints = []
-    for phi in np.linspace(0.0, angle_rad, n):
-        z = HELIX_H0_M + HELIX_RISE_M * phi / (4 * math.pi)
-        waypoints.append(TcpPose(cx + rx * math.cos(phi0 + phi), cy + ry * math.sin(phi0 + phi), z, start.yaw_rad))
-    return Motion("helix", tuple(waypoints), duration_s)
-
-
-def spin_motion(at: TcpPose, angle_rad: float = math.pi / 2) -> Motion:
-    """Two-way spin about the vertical: out by angle_rad, back, the other way, back."""
-    yaws = (at.yaw_rad + angle_rad, at.yaw_rad, at.yaw_rad - angle_rad, at.yaw_rad)
-    return Motion("spin", tuple(TcpPose(at.x_m, at.y_m, at.z_m, y) for y in yaws), SPIN_DURATION_S)
+    return primitives.lift(grasp, HELIX, nominal_phase_durations_s(DIRECT_LIFT)[0])
 
 
 def run_motion(backend: FakeBackend, motion: Motion, step_s: float = 0.05) -> None:
@@ -77,13 +53,9 @@ def grasp(backend: FakeBackend, pose: TcpPose) -> None:
 
 
 def disentangle(backend: FakeBackend, pose: TcpPose, action: Action) -> None:
-    """The motions of one action of Table I after the grasp: lift, then helix, then spin."""
-    run_motion(backend, lift_motion(pose))
-    if action.has_helix:
-        helix_time = action.paper_duration_s - 1.2 - (SPIN_DURATION_S if action.has_spin else 0.0)
-        run_motion(backend, helix_motion(backend.arm.tcp_pose(), action.helix_angle_rad, helix_time))
-    if action.has_spin:
-        run_motion(backend, spin_motion(backend.arm.tcp_pose(), action.spin_angle_rad))
+    """The motions of one action of Table I after the grasp (the cell's own: lift, then helix, then spin)."""
+    for _, make_motion in primitives.action_phases(pose, action, HELIX):
+        run_motion(backend, make_motion(backend.arm.tcp_pose()))
 
 
 def run_attempt(backend: FakeBackend, pose: TcpPose, action: Action) -> AttemptRecord:
