@@ -146,6 +146,20 @@ class Protocol:
         return f"{self.name} protocol, seeds {' '.join(map(str, self.seeds))}; {per}"
 
 
+def part_of(protocol: Protocol, methods: list[str] | None, settings: list[str] | None) -> Protocol:
+    """The protocol restricted to the named rows (method labels) and columns (setting keys); None: all."""
+    def pick(items, names, key, what):
+        if not names:
+            return items
+        known = {key(i): i for i in items}
+        unknown = [n for n in names if n not in known]
+        if unknown:
+            raise ConfigError(f"--{what}: no {', '.join(unknown)} in Table V; choose from {', '.join(known)}")
+        return tuple(i for i in items if key(i) in names)
+    return dataclasses.replace(protocol, methods=pick(protocol.methods, methods, lambda m: m.label, "methods"),
+                               settings=pick(protocol.settings, settings, lambda s: s.key, "settings"))
+
+
 def table_v(seeds: int = DEFAULT_SEEDS) -> Protocol:
     """The whole protocol: consecutive runs empty the bin (attempt limit 3 x objects + 5)."""
     settings = tuple(s if s.kind == "consecutive" else dataclasses.replace(s, max_attempts=FULL_RANDOMIZED_ATTEMPTS)
@@ -561,6 +575,10 @@ def add_bench_command(commands) -> None:
     bench.add_argument("--model-im", help=f"initial ASP checkpoint (default {_shown(DEFAULT_MODEL_IM)})")
     bench.add_argument("--model-fm", help=f"final ASP checkpoint (default {_shown(DEFAULT_MODEL_FM)})")
     bench.add_argument("--workers", type=int, help="parallel runs (default: the number of cores)")
+    bench.add_argument("--methods", nargs="+", metavar="M",
+                       help=f"only these rows ({' '.join(m.label for m in METHODS)}; default all)")
+    bench.add_argument("--settings", nargs="+", metavar="S",
+                       help=f"only these columns ({' '.join(s.key for s in TABLE_V_SETTINGS)}; default all)")
 
 
 def _shown(path: Path) -> str:
@@ -584,6 +602,7 @@ def run_bench_command(args) -> int:
         protocol = quick(args.seeds or QUICK_SEEDS)
     else:
         protocol = table_v(args.seeds or DEFAULT_SEEDS)
+    protocol = part_of(protocol, args.methods, args.settings)
     out = args.out or Path(config.run.runs_dir) / (f"bench-{time.strftime('%Y%m%d-%H%M%S')}-{backend}"
                                                     f"{'-quick' if args.quick else ''}")
     result = run_bench(protocol, config, out, args.model_im, args.model_fm, args.workers,

@@ -214,6 +214,18 @@ def test_the_command_line_runs_the_protocol_and_prints_the_table(tmp_path, monke
     assert max(int(r["attempts"]) for r in runs if r["setting"] == "randomized-3-5") <= 2
 
 
+def test_the_command_line_runs_only_the_rows_and_columns_asked_for(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
+    out = tmp_path / "out"
+    column = TINY_SETTINGS[0].key
+    assert main(["bench", "--backend", "fake", "--quick", "--workers", "1", "--out", str(out),
+                 "--methods", "DL", "TFS", "--settings", column]) == 0
+    rows = read_csv(out / "table.csv")
+    assert {r["method"] for r in rows} == {"DL", "TFS"} and {r["setting"] for r in rows} == {column}
+    assert main(["bench", "--backend", "fake", "--quick", "--out", str(tmp_path / "o"), "--methods", "XX"]) == 2
+    assert "--methods: no XX in Table V" in capsys.readouterr().err
+
+
 def test_parallel_workers_give_the_runs_the_serial_bench_gives(tmp_path):
     protocol = Protocol("tiny", TINY_SETTINGS, (0, 1), methods=(Method("RAND", "rand"),))
     serial = bench.run_bench(protocol, fake_config(), tmp_path / "serial", workers=1, emit=lambda _: None)
