@@ -40,9 +40,10 @@ def add_learning_commands(commands) -> None:
     train.add_argument("--ratio", type=float, help="transfer ratio r (default 0.4)")
     train.add_argument("--batch-size", type=int)
     train.add_argument("--lr", type=float, help="learning rate of the plain fit and the initial model")
-    train.add_argument("--p-thld", type=float, help="Module III threshold used to judge logical samples")
+    train.add_argument("--p-thld", type=float, help="Module III threshold used to judge logical samples (default: "
+                       "each model's own, tuned on fully labelled validation scenes; 0.5 without them)")
     train.add_argument("--seed-p-thld", type=float,
-                       help="threshold of the seed set's optimal action per clutter (default: --p-thld)")
+                       help="threshold of the seed set's optimal action per clutter (default: --p-thld, else 0.5)")
     train.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
     train.add_argument("--threads", type=int, help="CPU threads for torch (default: one per core)")
     train.add_argument("--imagenet-weights", help="resnet50: local torchvision ImageNet state dict (never downloaded)")

@@ -1,7 +1,10 @@
 """The paper's Algorithm 1: train on a seed set, then move logical samples from the pool and fine-tune.
 
 Logical (section IV.B.4), with a_p = ActionGraspInference(o, g, M, tau) on the sample's own
-observation and grasp (Module III on its 7 scores) and a the labelled action:
+observation and grasp (Module III on its 7 scores) and a the labelled action; tau is `p_thld` when
+given, else the current model's own threshold tuned on fully labelled validation scenes
+(policy.threshold; at 0.5 a model of the simulated cell, where most lifts work, predicts dl everywhere, so
+every success is logical and no failure is, and the rounds teach it that dl always works):
     success-logical   S = 1 and A(a_p) <= A(a)   (the label was enough, possibly redundant)
     failure-logical   S = 0 and A(a_p) >  A(a)   (the label was too simple)
 
@@ -43,8 +46,8 @@ from policy.actions import ACTIONS
 from policy.asp_model import resolve_device, save_checkpoint
 from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
 from policy.training import (FitState, Fitter, Progress, TrainConfig, load_splits, load_state, new_model,
-                             predicted_actions, round_metrics, save_state, score_all_actions, stderr_progress,
-                             threshold_summary, write_report)
+                             judging_p_thld, predicted_actions, round_metrics, save_state, score_all_actions,
+                             stderr_progress, threshold_summary, write_report)
 
 OBJECT_BUCKET_EDGES = (3, 6, 9, 12, 15, 18)  # bucket k holds counts in (edges[k-1], edges[k]]
 
@@ -157,7 +160,7 @@ def train_active_learning(data_dir: str | Path, out_dir: str | Path, config: Tra
         progress(f"resuming active learning in round {round_index} ({len(train_rows)} training, "
                  f"{len(pool_rows)} pool)")
     else:
-        seed_p_thld = config.p_thld if config.seed_p_thld is None else config.seed_p_thld
+        seed_p_thld = next(p for p in (config.seed_p_thld, config.p_thld, DEFAULT_P_THLD) if p is not None)
         train_rows, seed_info = select_seed(labels_action, labels_success, data.objects, seed_p_thld, config.seed)
         chosen = set(train_rows)
         pool_rows = [i for i in range(len(data)) if i not in chosen]
@@ -185,7 +188,9 @@ def train_active_learning(data_dir: str | Path, out_dir: str | Path, config: Tra
                 break
             started = time.monotonic()
             pool = data.subset(pool_rows)
-            predicted = dict(zip(pool_rows, predicted_actions(score_all_actions(model, pool, device), config.p_thld)))
+            # A(pred) at the threshold the current model is judged at (its tuned one unless p_thld is given)
+            tau = judging_p_thld(config.p_thld, rows[-1])
+            predicted = dict(zip(pool_rows, predicted_actions(score_all_actions(model, pool, device), tau)))
             rng = np.random.default_rng(config.seed * 7919 + round_index + 1)
             moved = select_transfers(pool_rows, predicted, labels_action, labels_success, config.transfer_ratio, rng)
             if not moved:

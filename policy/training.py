@@ -53,7 +53,9 @@ class TrainConfig:
     augment_flips: bool = True  # mirror image and grasp: the bin and the outcome have no handedness
     include_empty_grasps: bool = False
     imagenet_weights: str = ""  # resnet50 only: a local torchvision state dict file
-    p_thld: float = DEFAULT_P_THLD
+    # Module III's threshold for judging logical samples (and active learning's pool queries); None: each
+    # model's own tuned threshold where the validation split has full labels (policy.threshold), else 0.5
+    p_thld: float | None = None
     # active learning (Algorithm 1)
     transfer_ratio: float = 0.4
     # threshold defining the seed set's neighbourhood-optimal action a*(n); None: p_thld (see active_learning)
@@ -69,6 +71,8 @@ class TrainConfig:
             raise ValueError("fine_tune_epochs and max_rounds must be >= 0, round_patience >= 1")
         if not 0.0 < self.transfer_ratio <= 1.0:
             raise ValueError(f"transfer_ratio must be in (0, 1], got {self.transfer_ratio}")
+        if self.p_thld is not None and not 0.0 <= self.p_thld <= 1.0:
+            raise ValueError(f"p_thld must be in [0, 1], got {self.p_thld}")
         if not 0.0 < self.validation_fraction < 1.0:
             raise ValueError(f"validation_fraction must be in (0, 1), got {self.validation_fraction}")
 
@@ -403,18 +407,26 @@ def threshold_summary(row: dict) -> str:
 
 
 def round_metrics(model: AspNet, name: str, round_index: int, train: PreparedSet, validation: PreparedSet,
-                  pool: PreparedSet | None, device, p_thld: float) -> dict:
-    """One column of Table II (and Table III) for a model."""
+                  pool: PreparedSet | None, device, p_thld: float | None) -> dict:
+    """One column of Table II (and Table III) for a model; logical ratios at `p_thld` (None: its tuned one)."""
     val_eval = evaluate(model, validation, device)
     val_scores = score_all_actions(model, validation, device)
+    threshold = tuned_threshold(val_scores, validation)
     row = {"model": name, "round": round_index, "n_train": len(train), "n_pool": len(pool) if pool is not None else 0,
            "val_loss": val_eval["loss"], "val_accuracy": val_eval["accuracy"], "n_validation": len(validation),
-           "validation_logical": logical_ratios(val_scores, validation, p_thld),
-           "action_scores": action_score_table(val_scores, validation)}
+           "threshold": threshold, "action_scores": action_score_table(val_scores, validation)}
+    row["p_thld"] = judging_p_thld(p_thld, row)
+    row["validation_logical"] = logical_ratios(val_scores, validation, row["p_thld"])
     if pool is not None and len(pool):
-        row["pool_logical"] = logical_ratios(score_all_actions(model, pool, device), pool, p_thld)
-    row["threshold"] = tuned_threshold(val_scores, validation)
+        row["pool_logical"] = logical_ratios(score_all_actions(model, pool, device), pool, row["p_thld"])
     return row
+
+
+def judging_p_thld(p_thld: float | None, row: dict) -> float:
+    """The threshold a model's Module III is judged at: the one given, else the model's tuned one, else 0.5."""
+    if p_thld is not None:
+        return p_thld
+    return row["threshold"]["p_thld"] if row.get("threshold") else DEFAULT_P_THLD
 
 
 def tuned_threshold(val_scores: np.ndarray, validation: PreparedSet) -> dict | None:
@@ -483,7 +495,8 @@ def threshold_lines(rows: list[dict]) -> str:
 def write_report(out_dir: Path, rows: list[dict], history: list[dict], config: TrainConfig, title: str) -> None:
     (out_dir / "rounds.json").write_text(json.dumps({"rounds": rows, "history": history, "config": config.as_dict()},
                                                     indent=1, default=float) + "\n")
-    (out_dir / "report.md").write_text(f"# {title}\n\nbackbone {config.backbone}, p_thld {config.p_thld}, "
+    judged = config.p_thld if config.p_thld is not None else "each model's tuned one"
+    (out_dir / "report.md").write_text(f"# {title}\n\nbackbone {config.backbone}, p_thld {judged}, "
                                        f"transfer ratio {config.transfer_ratio}\n\n" + markdown_tables(rows) + "\n")
     draw_learning_curve(out_dir / "learning_curve.png", history)
 

@@ -141,6 +141,11 @@ def test_training_on_full_labels_records_the_threshold_the_cell_then_uses(genera
     assert scorer.p_thld_for(0.7) == 0.7  # a number in the config wins
     bare = AspScorer.from_checkpoint(save_checkpoint(tmp_path / "bare.pt", AspNet("compact")), device="cpu")
     assert bare.tuned_p_thld is None and bare.p_thld_for("model") == DEFAULT_P_THLD
+    # logical samples (and active learning's queries) are judged at the model's own threshold unless one is given
+    assert row["p_thld"] == threshold["p_thld"]
+    given = train_supervised(root, tmp_path / "given", TrainConfig(epochs=1, validation_fraction=0.5, device="cpu",
+                                                                   threads=1, p_thld=0.65), progress=quiet)
+    assert given["p_thld"] == 0.65
 
 
 def test_shared_action_prefixes_replay_the_independent_runs_exactly():
