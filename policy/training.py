@@ -31,7 +31,7 @@ from policy.actions import ACTION_NAMES, ACTIONS
 from policy.asp_model import AspNet, grasp_features, observation_image, resolve_device, save_checkpoint
 from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
 from policy.dataset import Dataset, SampleRecord, split_by_scene
-from policy.threshold import DEFAULT_TOLERANCE, full_label_matrix, reference_figures, tune_p_thld
+from policy.threshold import DEFAULT_TOLERANCE, THRESHOLD_GRID, full_label_matrix, reference_figures, tune_p_thld
 
 STATE_NAME = "state.pt"
 
@@ -401,9 +401,8 @@ def threshold_summary(row: dict) -> str:
     t = row.get("threshold")
     if not t:
         return ""
-    chosen = next(f for f in t["figures"] if f["name"] == f"p_thld {t['p_thld']:g}")
-    return (f"; p_thld {t['p_thld']:g} on {t['scenes']} labelled scenes: success {chosen['success_rate']:.1%}, "
-            f"mean A {chosen['mean_complexity']:.2f}")
+    return (f"; p_thld {t['p_thld']:g} on {t['scenes']} labelled scenes: success {t['chosen']['success_rate']:.1%}, "
+            f"mean A {t['chosen']['mean_complexity']:.2f}")
 
 
 def round_metrics(model: AspNet, name: str, round_index: int, train: PreparedSet, validation: PreparedSet,
@@ -438,7 +437,8 @@ def tuned_threshold(val_scores: np.ndarray, validation: PreparedSet) -> dict | N
     outcomes = full_label_matrix([validation.full_labels[i] for i in rows])
     p_thld, table = tune_p_thld(val_scores[rows], outcomes)
     return {"p_thld": p_thld, "tolerance": DEFAULT_TOLERANCE, "scenes": len(rows),
-            "figures": [f.as_dict() for f in table], "references": [f.as_dict() for f in reference_figures(outcomes)]}
+            "chosen": table[THRESHOLD_GRID.index(p_thld)].as_dict(), "figures": [f.as_dict() for f in table],
+            "references": [f.as_dict() for f in reference_figures(outcomes)]}
 
 
 # ---------------------------------------------------------------------------- report
@@ -487,7 +487,7 @@ def threshold_lines(rows: list[dict]) -> str:
         out += f"| {ref['name']} | - | {_pct(ref['success_rate'])} | {ref['mean_complexity']:.2f} |\n"
     for r in tuned:
         t = r["threshold"]
-        chosen = next(f for f in t["figures"] if f["name"] == f"p_thld {t['p_thld']:g}")
+        chosen = t["chosen"]
         out += f"| {r['model']} | {t['p_thld']:g} | {_pct(chosen['success_rate'])} | {chosen['mean_complexity']:.2f} |\n"
     return out.rstrip("\n")
 
