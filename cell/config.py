@@ -56,7 +56,7 @@ class TaskConfig:
 class PolicyConfig:
     name: str = "asp"
     # the learned policy ("asp"): its checkpoint (IM or FM, from `cell train`; empty: the model shipped
-    # with the project, policy/models/sim_fm.pt, trained on the simulated cell), Module III's
+    # with the project, policy/models/sim_plain.pt, trained on the simulated cell), Module III's
     # threshold, where it runs, and the backbone the checkpoint must hold
     model_path: str = ""
     # a number in [0, 1], or "model": the threshold `cell train` chose for the checkpoint on its fully

@@ -16,6 +16,7 @@ bit-identically from its seed), so nothing is duplicated.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import multiprocessing
@@ -442,9 +443,23 @@ def run_datagen_command(args) -> int:
     try:
         job = JobSpec(scenes=args.scenes, objects_min=args.objects[0], objects_max=args.objects[1], seed=args.seed,
                       sim=sim, fge=config.fge_params(), judge=args.judge)
-        summary = run_datagen(job, args.out, workers=args.workers, ray_address=args.ray_address)
+        with _stop_on_sigterm():
+            summary = run_datagen(job, args.out, workers=args.workers, ray_address=args.ray_address)
     except (ValueError, RuntimeError) as bad:
         print(f"datagen: {bad}", file=sys.stderr)
         return 2
     print("\n".join(summary.lines()))
     return 0
+
+
+@contextlib.contextmanager
+def _stop_on_sigterm():
+    """`kill` stops a long run as Ctrl-C does: the pool stops, the summary prints, and a rerun completes a scene
+    cut off while being written (without this the writer dies at once and every worker prints a broken pipe)."""
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

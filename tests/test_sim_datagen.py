@@ -99,6 +99,28 @@ def test_a_seed_gives_the_same_data_in_other_processes_with_two_workers(generate
     assert os.getpid() not in pids
 
 
+def test_a_killed_run_stops_as_ctrl_c_does_and_a_rerun_goes_on(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "data"
+    command = [sys.executable, "-m", "cell.cli", "datagen", "--out", str(out), "--scenes", "50", "--objects", "3",
+               "3", "--seed", str(SEED), "--workers", "2"]
+    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 300
+    while not ((out / LOG_NAME).is_file() and (out / LOG_NAME).read_text().count("\n") >= 1):
+        assert run.poll() is None and time.monotonic() < deadline, "no scene finished"
+        time.sleep(0.2)
+    run.send_signal(signal.SIGTERM)
+    printed, _ = run.communicate(timeout=120)
+    assert run.returncode == 0, printed
+    assert "datagen: stopped; rerun the same command to go on" in printed and "Traceback" not in printed
+    done = len((out / LOG_NAME).read_text().splitlines())
+    assert 1 <= done < 50
+    assert run_datagen(small_job(scenes=done + 1), out, workers=1, progress=quiet).scenes_resumed == done
+
+
 def test_a_second_writer_on_the_same_folder_is_refused(generated):
     from cell.datagen import _lock
     root, _ = generated
