@@ -25,11 +25,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from policy.actions import ACTION_NAMES  # noqa: E402
 from policy.asp_policy import AspScorer  # noqa: E402
 from policy.dataset import Dataset, split_by_scene  # noqa: E402
-from policy.threshold import (THRESHOLD_GRID, format_figures, full_label_matrix, reference_figures,  # noqa: E402
-                              threshold_figures)
+from policy.threshold import (THRESHOLD_GRID, format_figures, full_label_matrix, is_full_label,  # noqa: E402
+                              reference_figures, threshold_figures)
 
 
 def labelled_scenes(data: Dataset, validation_fraction: float) -> tuple[list, np.ndarray]:
@@ -37,8 +36,7 @@ def labelled_scenes(data: Dataset, validation_fraction: float) -> tuple[list, np
     _, held_out = split_by_scene(data.records, validation_fraction)
     scenes = {}
     for record in held_out:
-        successes = record.extra.get("successes")
-        if successes and set(successes) == set(ACTION_NAMES):
+        if is_full_label(record.extra.get("successes")):
             scenes.setdefault(record.scene_id, record)
     records = [scenes[k] for k in sorted(scenes)]
     return records, full_label_matrix([r.extra["successes"] for r in records])

@@ -123,8 +123,8 @@ class AspScorer:
     @property
     def tuned_p_thld(self) -> float | None:
         """The threshold `cell train` chose for this model on fully labelled scenes (policy.threshold), if any."""
-        threshold = (self.info.get("metrics") or {}).get("threshold") or {}
-        return threshold.get("p_thld")
+        from policy.threshold import recorded_p_thld  # it imports this module
+        return recorded_p_thld(self.info.get("metrics"))
 
     def p_thld_for(self, setting: float | str) -> float:
         """policy.p_thld resolved: a number as given; P_THLD_FROM_MODEL: the tuned one, else the paper's."""

@@ -39,10 +39,21 @@ class ChoiceFigures:
         return asdict(self)
 
 
+def is_full_label(successes: dict | None) -> bool:
+    """True when a sample's {action name: 0/1} holds every action's outcome (a `cell datagen` scene)."""
+    return bool(successes) and set(successes) == set(ACTION_NAMES)
+
+
+def recorded_p_thld(metrics: dict | None) -> float | None:
+    """The threshold `cell train` tuned for a model, from its metrics row (a checkpoint's `metrics`), if any."""
+    threshold = (metrics or {}).get("threshold") or {}
+    return threshold.get("p_thld")
+
+
 def full_label_matrix(successes: list[dict]) -> np.ndarray:
     """(S, 7) bool: every scene's outcome of every action, from each scene's {action name: 0/1}."""
     for i, s in enumerate(successes):
-        if set(s) != set(ACTION_NAMES):
+        if not is_full_label(s):
             raise ValueError(f"scene {i} has outcomes for {sorted(s)}, not for all of {', '.join(ACTION_NAMES)}")
     return np.array([[bool(s[a]) for a in ACTION_NAMES] for s in successes], dtype=bool).reshape(-1, len(ACTIONS))
 

@@ -31,7 +31,8 @@ from policy.actions import ACTION_NAMES, ACTIONS
 from policy.asp_model import AspNet, grasp_features, observation_image, resolve_device, save_checkpoint
 from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
 from policy.dataset import Dataset, SampleRecord, split_by_scene
-from policy.threshold import DEFAULT_TOLERANCE, THRESHOLD_GRID, full_label_matrix, reference_figures, tune_p_thld
+from policy.threshold import (DEFAULT_TOLERANCE, THRESHOLD_GRID, full_label_matrix, is_full_label, recorded_p_thld,
+                              reference_figures, tune_p_thld)
 
 STATE_NAME = "state.pt"
 
@@ -117,7 +118,7 @@ class PreparedSet:
         """One row per scene whose every action's outcome is known (all its rows share one grasp)."""
         first: dict[str, int] = {}
         for i, (scene, label) in enumerate(zip(self.scene_ids, self.full_labels)):
-            if label is not None and set(label) == set(ACTION_NAMES):
+            if is_full_label(label):
                 first.setdefault(scene, i)
         return sorted(first.values())
 
@@ -425,7 +426,8 @@ def judging_p_thld(p_thld: float | None, row: dict) -> float:
     """The threshold a model's Module III is judged at: the one given, else the model's tuned one, else 0.5."""
     if p_thld is not None:
         return p_thld
-    return row["threshold"]["p_thld"] if row.get("threshold") else DEFAULT_P_THLD
+    tuned = recorded_p_thld(row)
+    return DEFAULT_P_THLD if tuned is None else tuned
 
 
 def tuned_threshold(val_scores: np.ndarray, validation: PreparedSet) -> dict | None:
