@@ -10,8 +10,9 @@ every action of Table I starts from that same state (same pile, same grasp): lif
 hold, place (phases two actions share run once, from a bit-identical snapshot). A success is a place
 that delivered exactly one harness: by default judged as soon as it is settled (`hal.sim.protocol`, as the
 data generator does), with `--judge place` by the referee's count at the end of the place. Prints each
-action's success rate beside Table I (of 80 real attempts), then the real-time factor of a `tfs`
-action at 10 and 20 objects and the settle and capture times. `--set` overrides SimConfig fields;
+action's success rate beside Table I (of 80 real attempts) and its failures (the phase its grip slipped
+in, or the outcome), then the real-time factor of a `tfs` action at 10 and 20 objects and the settle and
+capture times. `--set` overrides SimConfig fields;
 `--workers` runs piles in parallel processes (same piles, same records); `--out` keeps every pile's records.
 """
 
@@ -118,6 +119,27 @@ def format_table(results: dict, actions) -> str:
     return "\n".join(lines)
 
 
+FAILURE_KINDS = ("lift", "helix or spin", "hold", "place", "multiple", "dragged", "other")
+
+
+def failure_kind(record: dict) -> str:
+    """Why an action failed: the phase its grip slipped in, else its outcome."""
+    if record.get("slipped_in"):
+        return record["slipped_in"]
+    return record["outcome"] if record["outcome"] in FAILURE_KINDS else "other"
+
+
+def format_failures(results: dict, actions) -> str:
+    """Failures of each action over all piles: slips by the phase they happened in, then the other outcomes."""
+    lines = [f"{'failed':>14} " + " ".join(f"{a:>5}" for a in actions)]
+    for kind in FAILURE_KINDS:
+        counts = [sum(failure_kind(o) == kind for per_action in results.values() for o in per_action[a]
+                      if not o["success"]) for a in actions]
+        label = f"slip {kind}" if kind in ("lift", "helix or spin", "hold", "place") else kind
+        lines.append(f"{label[:14]:>14} " + " ".join(f"{c:>5}" for c in counts))
+    return "\n".join(lines)
+
+
 def real_time_factor(config: SimConfig, n_objects: int, seed: int) -> str:
     """Wall and simulated time of the bin's settling, one capture and one `tfs` action."""
     wall = time.perf_counter()
@@ -176,6 +198,7 @@ def main(argv=None) -> None:
     results = collect(config, args.objects, args.trials, args.seed, args.actions, not args.quiet, args.judge,
                       args.workers, args.out)
     print(format_table(results, args.actions))
+    print(format_failures(results, args.actions))
     if not args.no_rtf:
         for n in (10, 20):
             print(real_time_factor(config, n, args.seed + 7))

@@ -187,6 +187,19 @@ def test_shared_action_prefixes_replay_the_independent_runs_exactly():
     assert [{k: r.get(k) for k in keep} for r in shared] == [{k: r.get(k) for k in keep} for r in alone]
 
 
+@pytest.mark.parametrize("limit_n, slipped_in", [(0.15, "lift"), (8.0, None)])
+def test_a_record_says_in_which_phase_the_grip_slipped(limit_n, slipped_in):
+    backend = build_sim_backend(SimConfig(grip_force_limit_n=limit_n), CAMERA, BIN, HAND, 3, SEED)
+    backend.connect()
+    backend.wrist.set_bias()
+    world = backend.world
+    top = max(range(3), key=lambda i: world.segment_ends(i)[0][:, 2].max())
+    assert close_on(backend, _candidate_on(world, top)) == 1
+    record = run_action(backend, world.tcp, "dl", judge="settled")
+    assert record["slipped_in"] == slipped_in  # 0.15 N is less than a harness weighs: it slips as it rises
+    assert (record["outcome"] == "slipped") is (slipped_in is not None)
+
+
 def _candidate_on(world, index) -> GraspCandidate:
     """A grasp across harness `index` at its highest segment, tips on the centre line."""
     starts, ends = world.segment_ends(index)

@@ -35,7 +35,7 @@ from hal.errors import HalError
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim.delivery import share_outside_bin
 from hal.types import Motion, MotionState, TcpPose
-from policy.actions import ACTIONS, Action, action_by_name, nominal_phase_durations_s
+from policy.actions import ACTIONS, DIRECT_LIFT, Action, action_by_name, nominal_phase_durations_s
 from policy.baselines import detect_grasps_in
 from policy.fge import FgeParams
 from policy.observation import CameraModel, DepthFrame
@@ -194,11 +194,15 @@ def _place(backend, stop_when_settled: bool) -> tuple[tuple[bool, str] | None, f
 def _finish(backend, run: _Run, judge: str, measure: bool) -> dict:
     """Hold, then place and judge (see the module docstring)."""
     wall = time.perf_counter()
+    action_end_s = backend.clock.now()
+    slipped_in = _slip_phase(backend.world.attempt, action_end_s - run.sim_s)
     backend.clock.sleep(HOLD_S)
     hold_n = float(backend.wrist.read(0.2).force_magnitude_n)
+    slipped_in = slipped_in or _slip_phase(backend.world.attempt, action_end_s, "hold")
     record = {"action": run.name, "hold_n": hold_n, "action_sim_s": run.sim_s, "action_wall_s": run.wall_s,
               "judge": judge}
     verdict, fraction = _place(backend, stop_when_settled=judge == "settled")
+    record["slipped_in"] = slipped_in or _slip_phase(backend.world.attempt, action_end_s + HOLD_S, "place")
     if judge == "settled" and verdict is not None:
         success, outcome = verdict
         record.update({"success": success, "outcome": outcome, "placed": None, "settled_at": round(fraction, 3),
@@ -217,11 +221,22 @@ def _finish(backend, run: _Run, judge: str, measure: bool) -> dict:
     return record
 
 
+def _slip_phase(attempt, since_s: float, phase: str | None = None) -> str | None:
+    """Where the grip slipped, if it has by now: `phase`, or within the action by its time since `since_s`
+    (the lift is the first DIRECT_LIFT.paper_duration_s of every action)."""
+    if attempt is None or attempt.slipped_s is None:
+        return None
+    if phase is not None:
+        return phase
+    return "lift" if attempt.slipped_s - since_s <= DIRECT_LIFT.paper_duration_s else "helix or spin"
+
+
 def run_action(backend, grasp: TcpPose, name: str, judge: str = "place", measure: bool = False) -> dict:
     """One action from the current state (the gripper closed on one harness), judged as `judge` says.
 
     The record: action, success, outcome, placed (None when settled early), settled_at (share of the place
-    run when it settled, None if it never did), hold_n, peak_n, action_sim_s, action_wall_s, judge_wall_s;
+    run when it settled, None if it never did), slipped_in (lift, helix or spin, hold, place; None if the
+    grip held), hold_n, peak_n, action_sim_s, action_wall_s, judge_wall_s;
     with `measure` (judge "place") also settled_success / settled_outcome from the same run."""
     _check_judge(judge, measure)
     run = _Run(name)
