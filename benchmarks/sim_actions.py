@@ -36,12 +36,17 @@ from hal.sim.protocol import BIN, CAMERA, HAND, JUDGES, grasp_pile, run_action, 
 from policy.actions import ACTIONS  # noqa: E402
 
 
+def pile_seed(seed: int, n_objects: int, trial: int) -> int:
+    """The physics seed of one pile of the protocol (sim_render.py finds the same pile by it)."""
+    return seed * 100_003 + n_objects * 1009 + trial
+
+
 def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: str = "settled") -> dict:
     """One pile of the protocol: its settle, best-first grasp and every action's record (or why it was skipped)."""
-    pile_seed = seed * 100_003 + n * 1009 + trial
-    pile = {"objects": n, "trial": trial, "pile_seed": pile_seed, "skipped_grasps": [], "records": []}
+    physics_seed = pile_seed(seed, n, trial)
+    pile = {"objects": n, "trial": trial, "pile_seed": physics_seed, "skipped_grasps": [], "records": []}
     try:
-        backend = build_sim_backend(config, CAMERA, BIN, HAND, n, pile_seed)
+        backend = build_sim_backend(config, CAMERA, BIN, HAND, n, physics_seed)
     except HalError as error:
         return {**pile, "skipped": f"the pile did not settle ({error})"}
     backend.connect()

@@ -1,15 +1,22 @@
-"""benchmarks/sim_actions.py: piles run in parallel processes give the records one process gives."""
+"""benchmarks/sim_actions.py: piles run in parallel processes give the records one process gives;
+benchmarks/sim_render.py draws one action of such a pile."""
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
+import cv2
+import pytest
+
 from hal.sim import SimConfig
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import sim_render  # noqa: E402
 SAME = ("action", "success", "outcome", "peak_n", "hold_n", "action_sim_s")  # wall times differ, nothing else
 
 
@@ -29,3 +36,22 @@ def test_parallel_piles_keep_the_records_of_one_process(tmp_path):
         assert [[r[k] for k in SAME] for r in a["records"]] == [[r[k] for k in SAME] for r in b["records"]]
         assert [r["action"] for r in a["records"]] == ["dl", "h"]
     assert one[0]["config"]["friction"] == SimConfig().friction  # the run's config is kept with its piles
+
+
+def test_sim_render_draws_a_contact_sheet_of_one_action(tmp_path):
+    probe = subprocess.run([sys.executable, "-c", "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string("
+                            "'<mujoco/>'), 8, 8)"], env={**os.environ, "MUJOCO_GL": "egl"}, capture_output=True)
+    if probe.returncode != 0:
+        pytest.skip(f"no offscreen GL here (MUJOCO_GL=egl): {probe.stderr.decode()[-200:]}")
+    out = tmp_path / "frames.png"
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sim_render.py"), "--objects", "3", "--seed", "1",
+                           "--action", "dl", "--every", "1.0", "--out", str(out)],
+                          env={**os.environ, "MUJOCO_GL": "egl"}, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "dl, 3 objects, seed 1 trial 0:" in done.stdout
+    frames = int(done.stdout.rsplit(";", 1)[1].split()[0])
+    sheet = cv2.imread(str(out))
+    rows = -(-frames // sim_render.COLUMNS)
+    (h, w), columns = sim_render.FRAME_PX, sim_render.COLUMNS
+    assert frames >= 3 and sheet.shape == (40 + rows * h, columns * w, 3)
+    assert sheet[40:].std() > 10  # a picture, not a blank page
