@@ -198,7 +198,8 @@ def write_scene(writer: DatasetWriter, result: dict, already: set[str]) -> int:
         extra = {"label": result["label"], "outcome": r["outcome"], "successes": successes,
                  "grasp_rank": g["rank"], "grasp_candidates": g["candidates"], "seed": result["seed"],
                  "kind": result["kind"], "judge": r.get("judge"), "placed": r.get("placed"),
-                 "hold_n": r.get("hold_n"), "peak_n": r.get("peak_n"), "action_sim_s": r.get("action_sim_s")}
+                 "hold_n": r.get("hold_n"), "peak_n": r.get("peak_n"), "action_sim_s": r.get("action_sim_s"),
+                 "slipped_in": r.get("slipped_in")}
         for key in ("settled_success", "settled_outcome", "settled_at"):
             if key in r:
                 extra[key] = r[key]

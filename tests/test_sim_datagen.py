@@ -57,6 +57,7 @@ def test_every_scene_has_all_seven_actions_and_a_consistent_full_label(generated
             assert r.extra["successes"] == {a: int(s) for a, s in successes.items()}
             assert r.extra["label"] == full_label([{"action": a, "success": s} for a, s in successes.items()])
             assert r.extra["outcome"] == "single" if r.success else r.extra["outcome"] != "single"
+            assert (r.extra["slipped_in"] is not None) is (r.extra["outcome"] == "slipped")
         winners = [a for a in ACTION_NAMES if successes[a]]
         label = records[0].extra["label"]
         assert label == (min(winners, key=lambda a: action_by_name(a).complexity) if winners else None)
