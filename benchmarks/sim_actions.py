@@ -54,6 +54,7 @@ def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: s
     grasp = grasp_pile(backend, pile["skipped_grasps"])
     if grasp is None:
         return {**pile, "skipped": "no grasp held one harness"}
+    pile["grasp_on"] = backend.world.held_part()
     # a diverged physics state fails that action only, said so
     pile["records"] = run_actions(backend, grasp, actions, judge=judge)
     return pile
@@ -75,6 +76,7 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
     results = {n: {a: [] for a in actions} for n in counts}
     skipped: list[str] = []
     diverged: list[str] = []
+    grasped_parts: list[str] = []
     with open(out, "a") if out else contextlib.nullcontext() as log:
         for pile in piles:
             n, trial = pile["objects"], pile["trial"]
@@ -85,6 +87,7 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
             if "skipped" in pile:
                 print(f"  {n} objects, trial {trial}: {pile['skipped']}, skipped", flush=True)
                 continue
+            grasped_parts.append(pile["grasp_on"])
             line = []
             for outcome in pile["records"]:
                 name = outcome["action"]
@@ -101,6 +104,7 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
           f"harnesses at once; physics diverged in {len(diverged)} action(s)")
     for line in diverged:
         print("  diverged:", line)
+    print("grasps held on: " + ", ".join(f"{p} {grasped_parts.count(p)}" for p in ("connector", "clip", "cable")))
     return results
 
 

@@ -119,6 +119,7 @@ def test_the_grasp_holds_what_the_fingers_closed_on_and_nothing_else():
     close_at(backend, TcpPose(0.52, 0.13, R, across))
     assert backend.gripper.is_holding()
     assert backend.world.held_ids() == (backend.world.harnesses[2].harness_id,)
+    assert backend.world.held_part() == "cable"
     assert backend.gripper.width_m() == pytest.approx(2 * R, abs=1e-3)
     lift(backend)
     assert highest_z(backend, 2) > 0.25
@@ -134,7 +135,7 @@ def test_the_grasp_holds_what_the_fingers_closed_on_and_nothing_else():
 
     backend.restore(start)
     close_at(backend, TcpPose(0.52, 0.075, R, across))  # floor between the cables
-    assert not backend.gripper.is_holding()
+    assert not backend.gripper.is_holding() and backend.world.held_part() is None
     assert backend.gripper.width_m() == 0.0
 
     backend.restore(start)
@@ -159,7 +160,7 @@ def test_a_connector_is_clamped_by_its_sides_once_the_fingertips_reach_far_enoug
     tip_z = top_z - 0.009
     assert tip_z > centre[2] + config.grasp_centre_tolerance_m
     close_at(backend, TcpPose(float(centre[0]), float(centre[1]), tip_z, along_cable))
-    assert world.held_ids() == (world.harnesses[0].harness_id,)
+    assert world.held_ids() == (world.harnesses[0].harness_id,) and world.held_part() == "connector"
     assert 0.028 <= backend.gripper.width_m() <= math.hypot(0.030, 0.020)  # its extent along the closing
 
     backend.restore(start)

@@ -312,6 +312,18 @@ class SimWorld:
                 held.append(k)
         return held
 
+    def held_part(self) -> str | None:
+        """What the fingers closed on: "connector", "clip" (a tab along the line) or "cable"; None if nothing."""
+        parts = set()
+        for h in self.scene.harnesses:
+            bodies = {int(h.bodies[s]) for s, eq in enumerate(h.welds) if eq in self.held_welds}
+            for part, geoms in (("connector", h.connector_geoms), ("clip", h.clip_geoms)):
+                if bodies & set(self.model.geom_bodyid[geoms].tolist()):
+                    parts.add(part)
+            if bodies:
+                parts.add("cable")
+        return next((p for p in ("connector", "clip", "cable") if p in parts), None)
+
     def held_ids(self) -> tuple[int, ...]:
         return tuple(self.harness(i).harness_id for i in self.held_indices())
 
