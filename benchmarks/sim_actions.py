@@ -9,11 +9,12 @@ one where the fingers close on nothing), approach, descend and close once, then 
 every action of Table I starts from that same state (same pile, same grasp): lift, helix, spin, a 0.5 s
 hold, place (phases two actions share run once, from a bit-identical snapshot). A success is a place
 that delivered exactly one harness: by default judged as soon as it is settled (`hal.sim.protocol`, as the
-data generator does), with `--judge place` by the referee's count at the end of the place. Prints each
-action's success rate beside Table I (of 80 real attempts) and its failures (the phase its grip slipped
-in, or the outcome), then the real-time factor of a `tfs` action at 10 and 20 objects and the settle and
-capture times. `--set` overrides SimConfig fields;
-`--workers` runs piles in parallel processes (same piles, same records); `--out` keeps every pile's records.
+data generator does), with `--judge place` by the referee's count at the end of the place. Prints what
+the grasps held (connector, clip or cable), each action's success rate beside Table I (of 80 real
+attempts) and its failures (the phase its grip slipped in, or the outcome), then the real-time factor of
+a `tfs` action at 10 and 20 objects and the settle and capture times. `--set` overrides SimConfig
+fields; `--workers` runs piles in parallel processes (same piles, same records); `--out` keeps every
+pile's records.
 """
 
 from __future__ import annotations
