@@ -313,7 +313,8 @@ class SimWorld:
         return held
 
     def held_part(self) -> str | None:
-        """What the fingers closed on: "connector", "clip" (a tab along the line) or "cable"; None if nothing."""
+        """What the fingers closed on, by the held segments: "connector" (an end segment, which carries a housing),
+        "clip" (one with a tab along the line) or "cable"; None if nothing."""
         parts = set()
         for h in self.scene.harnesses:
             bodies = {int(h.bodies[s]) for s, eq in enumerate(h.welds) if eq in self.held_welds}
