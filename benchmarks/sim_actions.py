@@ -129,7 +129,8 @@ def format_table(results: dict, actions) -> str:
     return "\n".join(lines)
 
 
-FAILURE_KINDS = ("lift", "helix or spin", "hold", "place", "multiple", "dragged", "other")
+SLIP_PHASES = ("lift", "helix or spin", "hold", "place")  # a record's slipped_in
+FAILURE_KINDS = SLIP_PHASES + ("multiple", "dragged", "other")
 
 
 def failure_kind(record: dict) -> str:
@@ -141,12 +142,12 @@ def failure_kind(record: dict) -> str:
 
 def format_failures(results: dict, actions) -> str:
     """Failures of each action over all piles: slips by the phase they happened in, then the other outcomes."""
-    lines = [f"{'failed':>14} " + " ".join(f"{a:>5}" for a in actions)]
+    lines = [f"{'failed':>18} " + " ".join(f"{a:>5}" for a in actions)]
     for kind in FAILURE_KINDS:
         counts = [sum(failure_kind(o) == kind for per_action in results.values() for o in per_action[a]
                       if not o["success"]) for a in actions]
-        label = f"slip {kind}" if kind in ("lift", "helix or spin", "hold", "place") else kind
-        lines.append(f"{label[:14]:>14} " + " ".join(f"{c:>5}" for c in counts))
+        label = f"slip {kind}" if kind in SLIP_PHASES else kind
+        lines.append(f"{label:>18} " + " ".join(f"{c:>5}" for c in counts))
     return "\n".join(lines)
 
 

@@ -55,3 +55,15 @@ def test_sim_render_draws_a_contact_sheet_of_one_action(tmp_path):
     (h, w), columns = sim_render.FRAME_PX, sim_render.COLUMNS
     assert frames >= 3 and sheet.shape == (40 + rows * h, columns * w, 3)
     assert sheet[40:].std() > 10  # a picture, not a blank page
+
+
+def test_failures_are_counted_by_slip_phase_else_by_outcome():
+    import sim_actions
+    results = {6: {"dl": [{"success": False, "outcome": "slipped", "slipped_in": "place"},
+                          {"success": False, "outcome": "multiple", "slipped_in": None},
+                          {"success": True, "outcome": "single", "slipped_in": None}],
+                   "tfs": [{"success": False, "outcome": "diverged"}]}}
+    rows = {line[:18].strip(): line[18:].split() for line in sim_actions.format_failures(results, ["dl", "tfs"])
+            .splitlines()[1:]}
+    assert rows["slip place"] == ["1", "0"] and rows["multiple"] == ["1", "0"] and rows["other"] == ["0", "1"]
+    assert sum(int(c) for counts in rows.values() for c in counts) == 3  # the success is not a failure
