@@ -15,8 +15,7 @@ import pytest
 from hal.sim import SimConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-import sim_render  # noqa: E402
+sys.path.insert(0, str(ROOT / "benchmarks"))  # sim_actions and sim_render, imported where a test needs them
 SAME = ("action", "success", "outcome", "peak_n", "hold_n", "action_sim_s")  # wall times differ, nothing else
 
 
@@ -39,6 +38,7 @@ def test_parallel_piles_keep_the_records_of_one_process(tmp_path):
 
 
 def test_sim_render_draws_a_contact_sheet_of_one_action(tmp_path):
+    import sim_render
     probe = subprocess.run([sys.executable, "-c", "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string("
                             "'<mujoco/>'), 8, 8)"], env={**os.environ, "MUJOCO_GL": "egl"}, capture_output=True)
     if probe.returncode != 0:

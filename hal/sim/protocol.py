@@ -195,14 +195,13 @@ def _finish(backend, run: _Run, judge: str, measure: bool) -> dict:
     """Hold, then place and judge (see the module docstring)."""
     wall = time.perf_counter()
     action_end_s = backend.clock.now()
-    slipped_in = _slip_phase(backend.world.attempt, action_end_s - run.sim_s)
     backend.clock.sleep(HOLD_S)
     hold_n = float(backend.wrist.read(0.2).force_magnitude_n)
-    slipped_in = slipped_in or _slip_phase(backend.world.attempt, action_end_s, "hold")
     record = {"action": run.name, "hold_n": hold_n, "action_sim_s": run.sim_s, "action_wall_s": run.wall_s,
               "judge": judge}
+    place_start_s = backend.clock.now()
     verdict, fraction = _place(backend, stop_when_settled=judge == "settled")
-    record["slipped_in"] = slipped_in or _slip_phase(backend.world.attempt, action_end_s + HOLD_S, "place")
+    record["slipped_in"] = _slip_phase(backend.world.attempt, action_end_s - run.sim_s, action_end_s, place_start_s)
     if judge == "settled" and verdict is not None:
         success, outcome = verdict
         record.update({"success": success, "outcome": outcome, "placed": None, "settled_at": round(fraction, 3),
@@ -221,14 +220,17 @@ def _finish(backend, run: _Run, judge: str, measure: bool) -> dict:
     return record
 
 
-def _slip_phase(attempt, since_s: float, phase: str | None = None) -> str | None:
-    """Where the grip slipped, if it has by now: `phase`, or within the action by its time since `since_s`
-    (the lift is the first DIRECT_LIFT.paper_duration_s of every action)."""
+def _slip_phase(attempt, action_start_s: float, action_end_s: float, place_start_s: float) -> str | None:
+    """The phase the grip slipped in, by the slip's time (None if it held). The lift is the first
+    DIRECT_LIFT.paper_duration_s of every action; the hold lies between the action's end and the place."""
     if attempt is None or attempt.slipped_s is None:
         return None
-    if phase is not None:
-        return phase
-    return "lift" if attempt.slipped_s - since_s <= DIRECT_LIFT.paper_duration_s else "helix or spin"
+    t = attempt.slipped_s
+    if t <= action_start_s + DIRECT_LIFT.paper_duration_s:
+        return "lift"
+    if t <= action_end_s:
+        return "helix or spin"
+    return "hold" if t <= place_start_s else "place"
 
 
 def run_action(backend, grasp: TcpPose, name: str, judge: str = "place", measure: bool = False) -> dict:

@@ -316,13 +316,12 @@ class SimWorld:
         """What the fingers closed on, by the held segments: "connector" (an end segment, which carries a housing),
         "clip" (one with a tab along the line) or "cable"; None if nothing."""
         parts = set()
-        for h in self.scene.harnesses:
+        for h in map(self.harness, self.held_indices()):
             bodies = {int(h.bodies[s]) for s, eq in enumerate(h.welds) if eq in self.held_welds}
+            parts.add("cable")
             for part, geoms in (("connector", h.connector_geoms), ("clip", h.clip_geoms)):
                 if bodies & set(self.model.geom_bodyid[geoms].tolist()):
                     parts.add(part)
-            if bodies:
-                parts.add("cable")
         return next((p for p in ("connector", "clip", "cable") if p in parts), None)
 
     def held_ids(self) -> tuple[int, ...]:
