@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/sim_actions.py [--objects 6 10 12 18] [--trials 2] [--seed 0]
         [--actions dl h hs f fs tf tfs] [--kind training] [--set key=value ...] [--judge settled|place] [--no-rtf]
-        [--workers 2] [--out piles.jsonl]
+        [--workers 2] [--out piles.jsonl] [--avoid-grasps-on connector]
 
 For every object count and trial: a fresh settled pile, one depth capture, the best FGE grasp (the next
 one where the fingers close on nothing), approach, descend and close once, then a saved physics state;
@@ -14,7 +14,8 @@ the grasps held (connector, clip or cable), each action's success rate beside Ta
 attempts) and its failures (the phase its grip slipped in, or the outcome), then the real-time factor of
 a `tfs` action at 10 and 20 objects and the settle and capture times. `--set` overrides SimConfig
 fields; `--workers` runs piles in parallel processes (same piles, same records); `--out` keeps every
-pile's records.
+pile's records. `--avoid-grasps-on connector` passes over grasps on an end (a reference only: the paper's
+protocol, and the default here, takes the best FGE grasp whatever it holds).
 """
 
 from __future__ import annotations
@@ -42,7 +43,8 @@ def pile_seed(seed: int, n_objects: int, trial: int) -> int:
     return seed * 100_003 + n_objects * 1009 + trial
 
 
-def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: str = "settled") -> dict:
+def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: str = "settled",
+             avoid_parts: tuple[str, ...] = ()) -> dict:
     """One pile of the protocol: its settle, best-first grasp and every action's record (or why it was skipped)."""
     physics_seed = pile_seed(seed, n, trial)
     pile = {"objects": n, "trial": trial, "pile_seed": physics_seed, "skipped_grasps": [], "records": []}
@@ -52,7 +54,7 @@ def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: s
         return {**pile, "skipped": f"the pile did not settle ({error})"}
     backend.connect()
     backend.wrist.set_bias()
-    grasp = grasp_pile(backend, pile["skipped_grasps"])
+    grasp = grasp_pile(backend, pile["skipped_grasps"], avoid_parts)
     if grasp is None:
         return {**pile, "skipped": "no grasp held one harness"}
     pile["grasp_on"] = backend.world.held_part()
@@ -66,8 +68,8 @@ def _pile_task(args) -> dict:  # module level, for the process pool
 
 
 def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool, judge: str = "settled",
-            workers: int = 1, out: Path | None = None) -> dict:
-    jobs = [(config, n, trial, seed, actions, judge) for n in counts for trial in range(trials)]
+            workers: int = 1, out: Path | None = None, avoid_parts: tuple[str, ...] = ()) -> dict:
+    jobs = [(config, n, trial, seed, actions, judge, avoid_parts) for n in counts for trial in range(trials)]
     if workers > 1:
         # spawn: each worker starts clean (no copied MuJoCo state); piles come back in order
         pool = multiprocessing.get_context("spawn").Pool(min(workers, len(jobs)))
@@ -101,8 +103,9 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
     if pool is not None:
         pool.close()
         pool.join()
+    avoided = "".join(f", {skipped.count(p)} held a {p}" for p in avoid_parts)
     print(f"grasps passed over: {skipped.count('empty')} closed on nothing, {skipped.count('double')} on two "
-          f"harnesses at once; physics diverged in {len(diverged)} action(s)")
+          f"harnesses at once{avoided}; physics diverged in {len(diverged)} action(s)")
     for line in diverged:
         print("  diverged:", line)
     print("grasps held on: " + ", ".join(f"{p} {grasped_parts.count(p)}" for p in ("connector", "clip", "cable")))
@@ -203,11 +206,14 @@ def main(argv=None) -> None:
     parser.add_argument("--judge", choices=JUDGES, default="settled",
                         help="settled: stop each place once its outcome is settled (the data generator's); "
                              "place: run every place to its end and count what was delivered")
+    parser.add_argument("--avoid-grasps-on", nargs="+", default=[], choices=("connector", "clip", "cable"),
+                        help="pass over FGE grasps that hold this part (a sim-only reference: the protocol "
+                             "takes the best grasp whatever it holds)")
     args = parser.parse_args(argv)
     config = dataclasses.replace(SimConfig(harness_kind=args.kind), **parse_overrides(args.set))
     started = time.perf_counter()
     results = collect(config, args.objects, args.trials, args.seed, args.actions, not args.quiet, args.judge,
-                      args.workers, args.out)
+                      args.workers, args.out, tuple(args.avoid_grasps_on))
     print(format_table(results, args.actions))
     print(format_failures(results, args.actions))
     if not args.no_rtf:

@@ -100,6 +100,8 @@ def main(argv=None) -> None:
     parser.add_argument("--every", type=float, default=0.5, help="simulated seconds between frames")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="SimConfig overrides")
     parser.add_argument("--out", type=Path, default=Path("frames.png"))
+    parser.add_argument("--avoid-grasps-on", nargs="+", default=[], choices=("connector", "clip", "cable"),
+                        help="as sim_actions: pass over grasps that hold this part")
     args = parser.parse_args(argv)
     if args.every <= 0:
         raise SystemExit(f"--every must be positive (got {args.every})")
@@ -107,7 +109,7 @@ def main(argv=None) -> None:
     backend = build_sim_backend(config, CAMERA, BIN, HAND, args.objects, pile_seed(args.seed, args.objects, args.trial))
     backend.connect()
     backend.wrist.set_bias()
-    grasp = grasp_pile(backend)
+    grasp = grasp_pile(backend, avoid_parts=tuple(args.avoid_grasps_on))
     if grasp is None:
         raise SystemExit("no grasp held exactly one harness in this pile: sim_actions skips it too")
     taker = FrameTaker(backend.world, args.every)

@@ -13,9 +13,11 @@ from hal.fake.harness import ConnectorSpec
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import NextageSource, SimConfig, build_sim_backend
 from hal.sim.handmade import as_placements, straight
+from hal.sim.protocol import grasp_in_order
 from hal.sim.harness import HarnessLayout
 from hal.types import Motion, MotionState, TcpPose
 from policy.observation import CameraModel
+from policy.plan import GraspCandidate
 
 CAMERA = CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0))
 BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
@@ -167,6 +169,24 @@ def test_a_connector_is_clamped_by_its_sides_once_the_fingertips_reach_far_enoug
     close_at(backend, TcpPose(float(centre[0]), float(centre[1]), top_z - config.block_grip_depth_m + 0.002,
                               along_cable))
     assert not backend.gripper.is_holding()  # only its top 3 mm between the tips: they slide off
+
+
+def test_grasps_on_an_avoided_part_are_passed_over_and_noted():
+    # sim_actions --avoid-grasps-on connector: the best grasp holds the housing, the next one the cable
+    line = np.array([[0.40 + 0.04 * k, 0.065, R] for k in range(7)])
+    backend = backend_with(HarnessLayout((line,), (), (ConnectorSpec(0, False, (0.030, 0.020, 0.030)),), R))
+    geom = int(backend.world.harnesses[0].connector_geoms[0])
+    centre = backend.world.data.geom_xpos[geom]
+    top_z = float(centre[2] + 0.015)
+    on_connector = GraspCandidate(0, 0, 0.0, 1.0, float(centre[0]), float(centre[1]), top_z - 0.009, 0.0)
+    on_cable = GraspCandidate(0, 0, 0.0, 0.5, 0.52, 0.065, R, math.pi / 2)
+    skipped, start = [], backend.snapshot()
+    assert grasp_in_order(backend, [on_connector, on_cable], [0, 1], skipped)[0] == 0
+    assert backend.world.held_part() == "connector" and skipped == []
+    backend.restore(start)  # grasp_in_order starts from the state it is given: open fingers again
+    found = grasp_in_order(backend, [on_connector, on_cable], [0, 1], skipped, avoid_parts=("connector",))
+    assert found[0] == 1 and backend.world.held_part() == "cable"
+    assert skipped == ["connector"]
 
 
 def test_planning_time_counts_on_the_clock_but_does_not_move_the_world():

@@ -84,28 +84,33 @@ def close_on(backend, candidate: GraspCandidate) -> int:
     return len(backend.world.held_ids())
 
 
-def grasp_in_order(backend, grasps, order, skipped: list | None = None) -> tuple[int, TcpPose] | None:
+def grasp_in_order(backend, grasps, order, skipped: list | None = None,
+                   avoid_parts: tuple[str, ...] = ()) -> tuple[int, TcpPose] | None:
     """Close on `grasps[i]` for i in `order` (each from the same state) until the fingers hold exactly one
     harness: (i, pose), the gripper closed on it. Grasps that close on nothing or on two harnesses at once
-    are tried no further (no action can make those a single pick) and noted in `skipped`."""
+    are tried no further (no action can make those a single pick) and noted in `skipped`, as are grasps
+    whose held part (`SimWorld.held_part`) is one of `avoid_parts` (a sim-only reference, not the protocol)."""
     start = backend.snapshot()
     for i in order:
         backend.restore(start)
         held = close_on(backend, grasps[i])
-        if held == 1:
+        part = backend.world.held_part()
+        if held == 1 and part not in avoid_parts:
             return i, primitives.pose_of(grasps[i])
         if skipped is not None:
-            skipped.append("empty" if held == 0 else "double")
+            skipped.append("empty" if held == 0 else "double" if held > 1 else part)
     return None
 
 
-def grasp_pile(backend, skipped: list | None = None) -> TcpPose | None:
-    """Capture, then close on FGE grasps best first (at most MAX_GRASP_TRIES) until one holds exactly one."""
+def grasp_pile(backend, skipped: list | None = None, avoid_parts: tuple[str, ...] = ()) -> TcpPose | None:
+    """Capture, then close on FGE grasps best first (at most MAX_GRASP_TRIES, or every candidate when some
+    parts are avoided) until one holds exactly one harness, by none of `avoid_parts`."""
     try:
         _, grasps = capture_grasps(backend)
     except NoGraspFound:
         return None
-    found = grasp_in_order(backend, grasps, range(min(MAX_GRASP_TRIES, len(grasps))), skipped)
+    tries = len(grasps) if avoid_parts else min(MAX_GRASP_TRIES, len(grasps))
+    found = grasp_in_order(backend, grasps, range(tries), skipped, avoid_parts)
     return None if found is None else found[1]
 
 
