@@ -63,7 +63,10 @@ class SimConfig:
     # at 0.5 most direct lifts succeed, at 0.7 tangles lock until the grip slips, whatever the action
     friction: float = 0.6
     # MuJoCo's impratio: frictional over normal impedance of the elliptic cones. At 1 a loaded contact creeps
-    # (hooked cables slowly slide off each other under any steady pull); larger values hold a static hook
+    # (hooked cables slowly slide off each other under any steady pull); larger values hold a static hook.
+    # Table I on the same 24 piles (sim_actions --seed 10 --trials 6): at 1 dl 62, tfs 83 %; at 5 dl 33, h 38,
+    # hs 54, f 58, fs 62, tf 71, tfs 71 % (the paper's order, a wider spread, but tfs further from 85 %).
+    # Kept at 1: the shipped models were trained on data made at 1
     friction_impratio: float = 1.0
     loop_ellipticity_max: float = 0.15  # rest shape: rings are not circles
     loop_spiral_max: float = 0.15  # rest shape: radius drift per turn, the overlapping ends do not coincide
