@@ -35,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from hal.errors import HalError  # noqa: E402
 from hal.sim import SimConfig, build_sim_backend  # noqa: E402
 from hal.sim.protocol import BIN, CAMERA, HAND, JUDGES, grasp_pile, run_action, run_actions  # noqa: E402
+from hal.sim.world import HELD_PARTS  # noqa: E402
 from policy.actions import ACTIONS  # noqa: E402
 
 
@@ -108,7 +109,7 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
           f"harnesses at once{avoided}; physics diverged in {len(diverged)} action(s)")
     for line in diverged:
         print("  diverged:", line)
-    print("grasps held on: " + ", ".join(f"{p} {grasped_parts.count(p)}" for p in ("connector", "clip", "cable")))
+    print("grasps held on: " + ", ".join(f"{p} {grasped_parts.count(p)}" for p in HELD_PARTS))
     return results
 
 
@@ -206,7 +207,7 @@ def main(argv=None) -> None:
     parser.add_argument("--judge", choices=JUDGES, default="settled",
                         help="settled: stop each place once its outcome is settled (the data generator's); "
                              "place: run every place to its end and count what was delivered")
-    parser.add_argument("--avoid-grasps-on", nargs="+", default=[], choices=("connector", "clip", "cable"),
+    parser.add_argument("--avoid-grasps-on", nargs="+", default=[], choices=HELD_PARTS,
                         help="pass over FGE grasps that hold this part (a sim-only reference: the protocol "
                              "takes the best grasp whatever it holds)")
     args = parser.parse_args(argv)

@@ -26,6 +26,7 @@ from hal.sim.scene import ALL_BITS, STIRRER_PARKED_M, HarnessIndex, Placement, S
 from hal.sim.shuffle import stir_path
 from hal.types import TcpPose
 
+HELD_PARTS = ("connector", "clip", "cable")  # what a grasp can hold (`SimWorld.held_part`), most rigid first
 _SPECULATIVE = int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
 _DIVERGED = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
              int(mujoco.mjtWarning.mjWARN_BADQVEL))
@@ -322,7 +323,7 @@ class SimWorld:
             for part, geoms in (("connector", h.connector_geoms), ("clip", h.clip_geoms)):
                 if bodies & set(self.model.geom_bodyid[geoms].tolist()):
                     parts.add(part)
-        return next((p for p in ("connector", "clip", "cable") if p in parts), None)
+        return next((p for p in HELD_PARTS if p in parts), None)
 
     def held_ids(self) -> tuple[int, ...]:
         return tuple(self.harness(i).harness_id for i in self.held_indices())
