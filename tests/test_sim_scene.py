@@ -98,14 +98,20 @@ def test_a_settled_bin_is_inside_the_walls_at_rest_and_deterministic_for_a_seed(
         assert points[:, 2].min() > -0.002  # nothing sank through the floor
 
 
-def test_the_bin_settles_at_its_own_solver_tolerance():
-    """A looser tolerance for motions leaves the settled pile as it was; settling looser changes it."""
+def test_the_bin_settles_at_its_own_solver_tolerance_and_impratio():
+    """A looser tolerance or firmer friction for motions leaves the settled pile as it was; settling under
+    them changes it."""
     default = make(4, seed=3)
     loose_motions = make(4, seed=3, solver_tolerance=1e-3)
     loose_settle = make(4, seed=3, solver_tolerance=1e-3, settle_solver_tolerance=1e-3)
     np.testing.assert_array_equal(default.world.data.qpos, loose_motions.world.data.qpos)
     assert not np.array_equal(default.world.data.qpos, loose_settle.world.data.qpos)
     assert loose_motions.world.model.opt.tolerance == 1e-3  # ... and the motions then run at theirs
+    firm_motions = make(4, seed=3, friction_impratio=5.0)
+    firm_settle = make(4, seed=3, friction_impratio=5.0, settle_friction_impratio=5.0)
+    np.testing.assert_array_equal(default.world.data.qpos, firm_motions.world.data.qpos)
+    assert not np.array_equal(default.world.data.qpos, firm_settle.world.data.qpos)
+    assert firm_motions.world.model.opt.impratio == 5.0
 
 
 def test_the_shuffle_rod_stirs_near_the_floor_inside_the_walls_at_its_speed():

@@ -64,9 +64,9 @@ class SimConfig:
     friction: float = 0.6
     # MuJoCo's impratio: frictional over normal impedance of the elliptic cones. At 1 a loaded contact creeps
     # (hooked cables slowly slide off each other under any steady pull); larger values hold a static hook.
-    # Table I on the same 24 piles (sim_actions --seed 10 --trials 6): at 1 dl 62, tfs 83 %; at 5 dl 33, h 38,
-    # hs 54, f 58, fs 62, tf 71, tfs 71 % (the paper's order, a wider spread, but tfs further from 85 %).
-    # Kept at 1: the shipped models were trained on data made at 1
+    # Table I, sim_actions --seed 10 --trials 6 (24 piles): at 1 dl 62, tfs 83 %; at 5, the piles also settled
+    # at 5 (so not the same piles), dl 33, h 38, hs 54, f 58, fs 62, tf 71, tfs 71 %; at 3, dl 67, tfs 54 %.
+    # Kept at 1: 24 piles do not tell these apart, and the shipped models were trained on data made at 1
     friction_impratio: float = 1.0
     loop_ellipticity_max: float = 0.15  # rest shape: rings are not circles
     loop_spiral_max: float = 0.15  # rest shape: radius drift per turn, the overlapping ends do not coincide
@@ -97,6 +97,9 @@ class SimConfig:
     solver_iterations: int = 100  # a cap: CG converges in about 25 on a pile being pulled
     solver_tolerance: float = 1e-4  # during motions (and grasps)
     settle_solver_tolerance: float = 1e-4  # while a fresh bin settles: how the pile lies and holds
+    # impratio while a bin is filled (dropped, settled, shuffled): apart from friction_impratio, so that a probe
+    # of how hooks hold under a pull runs on the very same piles
+    settle_friction_impratio: float = 1.0
     contact_timeconst_s: float = 0.008  # geom solref; at least two timesteps
     speculative: bool = False  # speculative contacts during motions (settling has its own switch)
     sleep: bool = True  # resting harnesses drop out of the pipeline (the main speed-up in big piles)
@@ -185,7 +188,7 @@ class SimConfig:
                      "connector_mass_kg", "timestep_s", "solver_iterations", "contact_timeconst_s",
                      "capture_time_s", "gripper_close_time_s", "grip_force_limit_n", "ft_sample_rate_hz",
                      "settle_time_max_s", "park_spacing_m", "friction_impratio", "block_grip_depth_m",
-                     "solver_tolerance", "settle_solver_tolerance", "shuffle_rod_radius_m",
+                     "solver_tolerance", "settle_solver_tolerance", "settle_friction_impratio", "shuffle_rod_radius_m",
                      "shuffle_speed_m_s"):
             if getattr(self, name) <= 0:
                 bad(name, "must be positive")

@@ -172,10 +172,11 @@ class SimWorld:
 
     @contextlib.contextmanager
     def _filling_options(self, sleep: bool = True):
-        """The solver options a bin is filled under (settle tolerance, speculative contacts if configured)."""
+        """The solver options a bin is filled under (settle tolerance and impratio, speculative contacts if
+        configured)."""
         c, m = self.config, self.model
-        flags, tolerance = m.opt.enableflags, m.opt.tolerance
-        m.opt.tolerance = c.settle_solver_tolerance
+        flags, tolerance, impratio = m.opt.enableflags, m.opt.tolerance, m.opt.impratio
+        m.opt.tolerance, m.opt.impratio = c.settle_solver_tolerance, c.settle_friction_impratio
         if c.settle_speculative:
             m.opt.enableflags |= _SPECULATIVE
         if not sleep:
@@ -183,7 +184,7 @@ class SimWorld:
         try:
             yield
         finally:
-            m.opt.enableflags, m.opt.tolerance = flags, tolerance
+            m.opt.enableflags, m.opt.tolerance, m.opt.impratio = flags, tolerance, impratio
 
     def max_speed_m_s(self, harnesses: list[int] | None = None) -> float:
         """Fastest dof of the given harnesses (all in the bin by default), rotations scaled by their lever."""
