@@ -64,9 +64,10 @@ class SimConfig:
     friction: float = 0.6
     # MuJoCo's impratio: frictional over normal impedance of the elliptic cones. At 1 a loaded contact creeps
     # (hooked cables slowly slide off each other under any steady pull); larger values hold a static hook.
-    # Table I, piles settled at the same value (so other piles than at 1): at 5, dl 33 / tfs 71 % on seed 10's
-    # 24 piles but dl 71 / tfs 83 % on seed 12's, 52 / 77 % on all 48 (at 1: 51 / 79 % on 72 piles); at 3, dl
-    # 67 / tfs 54 % on seed 10's. Pile-to-pile spread swamps the setting: kept at 1
+    # Table I at 5 on the same 24 piles as at 1 (seed 10, settled at 1): dl 62 / tfs 71 % against 62 / 83 %; dl
+    # flipped 4 piles each way, tf and tfs lost 3 and gained none. Settled at 5 too (other piles): dl 33 / tfs
+    # 71 % on seed 10's, 71 / 83 % on seed 12's (at 1: 51 / 79 % on 72 piles). Firmer hooks do not single out
+    # the straight lift: kept at 1
     friction_impratio: float = 1.0
     loop_ellipticity_max: float = 0.15  # rest shape: rings are not circles
     loop_spiral_max: float = 0.15  # rest shape: radius drift per turn, the overlapping ends do not coincide
