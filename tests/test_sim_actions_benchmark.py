@@ -1,5 +1,5 @@
 """benchmarks/sim_actions.py: piles run in parallel processes give the records one process gives;
-benchmarks/sim_render.py draws one action of such a pile."""
+benchmarks/sim_render.py draws one action of such a pile; benchmarks/sim_compare.py pairs two runs."""
 
 from __future__ import annotations
 
@@ -67,3 +67,23 @@ def test_failures_are_counted_by_slip_phase_else_by_outcome():
             .splitlines()[1:]}
     assert rows["slip place"] == ["1", "0"] and rows["multiple"] == ["1", "0"] and rows["other"] == ["0", "1"]
     assert sum(int(c) for counts in rows.values() for c in counts) == 3  # the success is not a failure
+
+
+def test_two_runs_are_compared_on_the_piles_they_share(tmp_path):
+    from sim_compare import compare, load_outcomes
+
+    def pile(trial, dl, tfs, skipped=False):
+        base = {"objects": 6, "trial": trial, "pile_seed": 600 + trial}
+        if skipped:
+            return {**base, "skipped": "no grasp held one harness"}
+        return {**base, "records": [{"action": "dl", "success": dl}, {"action": "tfs", "success": tfs}]}
+
+    first, second = tmp_path / "first.jsonl", tmp_path / "second.jsonl"
+    first.write_text("\n".join(json.dumps(p) for p in (pile(0, True, True), pile(1, True, False),
+                                                         pile(2, False, False), pile(3, True, True))))
+    second.write_text("\n".join(json.dumps(p) for p in (pile(0, False, True), pile(1, True, True),
+                                                          pile(2, False, True), pile(3, True, True, skipped=True))))
+    lines = compare(load_outcomes(first), load_outcomes(second)).splitlines()
+    assert lines[0] == "3 piles in both runs"  # pile 3 had no grasp in the second run
+    assert lines[2].split() == ["dl", "67%", "33%", "1", "0"]
+    assert lines[3].split() == ["tfs", "33%", "100%", "0", "2"]

@@ -1,0 +1,59 @@
+"""Two `sim_actions.py --out` files compared on the piles they share (same objects and trial).
+
+    .venv/bin/python benchmarks/sim_compare.py default.jsonl probe.jsonl
+
+Piles of one seed are the same physical piles in both runs when the probe changes nothing the bin is filled
+under (a `--set` of a motion-time field, `--avoid-grasps-on`). Per action it prints both success rates over
+the shared piles and how many piles only the first, or only the second, run won: outcomes of one pile move
+together across actions, so these discordant counts tell two settings apart where 24 unpaired piles cannot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from policy.actions import ACTIONS  # noqa: E402
+
+
+def load_outcomes(path: Path) -> dict[tuple[int, int, int], dict[str, bool]]:
+    """(pile seed, objects, trial) -> action -> success, for the piles that had a grasp."""
+    piles = {}
+    for line in path.read_text().splitlines():
+        pile = json.loads(line)
+        if "skipped" not in pile:
+            key = (pile["pile_seed"], pile["objects"], pile["trial"])
+            piles[key] = {r["action"]: bool(r["success"]) for r in pile["records"]}
+    return piles
+
+
+def compare(first: dict, second: dict) -> str:
+    shared = sorted(set(first) & set(second))
+    if not shared:
+        raise SystemExit("the two runs share no pile (same --seed, objects and trial): nothing to compare")
+    actions = [a.name for a in ACTIONS if all(a.name in first[k] and a.name in second[k] for k in shared)]
+    lines = [f"{len(shared)} piles in both runs", f"{'action':>6} {'first':>6} {'second':>6} {'first only':>11} "
+             f"{'second only':>12}"]
+    for a in actions:
+        wins = [sum(run[k][a] for k in shared) for run in (first, second)]
+        only_first = sum(first[k][a] and not second[k][a] for k in shared)
+        only_second = sum(second[k][a] and not first[k][a] for k in shared)
+        lines.append(f"{a:>6} {100 * wins[0] / len(shared):5.0f}% {100 * wins[1] / len(shared):5.0f}% "
+                     f"{only_first:>11} {only_second:>12}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("first", type=Path)
+    parser.add_argument("second", type=Path)
+    args = parser.parse_args(argv)
+    print(compare(load_outcomes(args.first), load_outcomes(args.second)))
+
+
+if __name__ == "__main__":
+    main()
