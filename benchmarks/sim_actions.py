@@ -192,6 +192,13 @@ def parse_overrides(pairs: list[str]) -> dict:
     return changes
 
 
+def add_avoid_grasps_argument(parser: argparse.ArgumentParser) -> None:
+    """--avoid-grasps-on, shared with sim_render.py so that it finds the same grasp."""
+    parser.add_argument("--avoid-grasps-on", nargs="+", default=[], choices=HELD_PARTS,
+                        help="pass over FGE grasps that hold this part (a sim-only reference: the protocol "
+                             "takes the best grasp whatever it holds)")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", type=int, nargs="+", default=[6, 10, 12, 18])
@@ -207,9 +214,7 @@ def main(argv=None) -> None:
     parser.add_argument("--judge", choices=JUDGES, default="settled",
                         help="settled: stop each place once its outcome is settled (the data generator's); "
                              "place: run every place to its end and count what was delivered")
-    parser.add_argument("--avoid-grasps-on", nargs="+", default=[], choices=HELD_PARTS,
-                        help="pass over FGE grasps that hold this part (a sim-only reference: the protocol "
-                             "takes the best grasp whatever it holds)")
+    add_avoid_grasps_argument(parser)
     args = parser.parse_args(argv)
     config = dataclasses.replace(SimConfig(harness_kind=args.kind), **parse_overrides(args.set))
     started = time.perf_counter()

@@ -1,4 +1,4 @@
-"""Two `sim_actions.py --out` files compared on the piles they share (same objects and trial).
+"""Two `sim_actions.py --out` files compared on the piles they share (same pile seed, objects, trial).
 
     .venv/bin/python benchmarks/sim_compare.py default.jsonl probe.jsonl
 

@@ -27,10 +27,9 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.sim_actions import parse_overrides, pile_seed  # noqa: E402
+from benchmarks.sim_actions import add_avoid_grasps_argument, parse_overrides, pile_seed  # noqa: E402
 from hal.sim import SimConfig, build_sim_backend  # noqa: E402
 from hal.sim.protocol import BIN, CAMERA, HAND, grasp_pile, run_action  # noqa: E402
-from hal.sim.world import HELD_PARTS  # noqa: E402
 from policy.actions import ACTION_NAMES  # noqa: E402
 
 HELD_RGBA = (0.9, 0.1, 0.1, 1.0)
@@ -101,8 +100,7 @@ def main(argv=None) -> None:
     parser.add_argument("--every", type=float, default=0.5, help="simulated seconds between frames")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="SimConfig overrides")
     parser.add_argument("--out", type=Path, default=Path("frames.png"))
-    parser.add_argument("--avoid-grasps-on", nargs="+", default=[], choices=HELD_PARTS,
-                        help="as sim_actions: pass over grasps that hold this part")
+    add_avoid_grasps_argument(parser)
     args = parser.parse_args(argv)
     if args.every <= 0:
         raise SystemExit(f"--every must be positive (got {args.every})")
