@@ -22,7 +22,10 @@ the run's seed and the range, through a thin wrapper around the backend's refere
 
 Outputs in the out folder: `table.md` (the paper's layout, our numbers with the paper's below),
 `table.csv` (one row per method x setting), `runs.csv` (one row per run, with its seed and bin
-sizes) and `table.png` (grouped bars of success rate and PPH, the paper's values marked).
+sizes), `table.png` (grouped bars of success rate and PPH, the paper's values marked) and
+`runs.jsonl`, every finished run as it finishes: a bench given the same out folder again takes the runs
+already there and runs only the rest (`cell.bench_records`), so the hours of a full bench can be spread
+over several sittings, and more seeds added later.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import os
 import sys
 import time
 import traceback
+from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +46,7 @@ from typing import Callable
 
 import numpy as np
 
+from cell import bench_records as records
 from cell.config import CellConfig, ConfigError
 from cell.experiment import configure, pooled, run_task
 from hal.interfaces import Backend, BinReferee
@@ -214,6 +219,10 @@ class Job:
     seed: int
     config: CellConfig  # the base config: backend, cell, policy model path
 
+    @property
+    def key(self) -> tuple[str, str, int]:
+        return self.method.label, self.setting.key, self.seed
+
 
 def method_config(base: CellConfig, method: Method, setting: Setting, objects: int,
                   model_path: str | None = None) -> CellConfig:
@@ -353,10 +362,22 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
         jobs += [Job(method, s, seed, config) for s in protocol.settings for seed in protocol.seeds]
     # the biggest bins first: fewer workers left idle behind one long run at the end
     jobs.sort(key=lambda j: (j.setting.kind != "randomized", -j.setting.objects_max))
+    fingerprints = {job.key: records.fingerprint(method_config(job.config, job.method, job.setting,
+                                                               job.setting.objects_min),
+                                                 job.setting, bool(job.method.model)) for job in jobs}
+    previous = records.read_records(out_dir)
+    taken = [r for r in (records.reusable(previous, job.key, fingerprints[job.key], out_dir) for job in jobs) if r]
+    for record in taken:
+        cells[(record["method"], record["setting"])].runs.append(record)
+    jobs = [job for job in jobs if job.key not in {records.run_key(r) for r in taken}]
     emit(f"bench: {base.backend.name} backend, {protocol.describe()}; {len(methods)} methods, "
-         f"{len(jobs)} runs on {min(workers, len(jobs))} worker process(es)")
+         f"{len(jobs)} runs on {min(workers, max(1, len(jobs)))} worker process(es)")
+    if taken:
+        emit(f"bench: {len(taken)} finished runs taken from {out_dir / records.RECORDS_FILE}")
     started = time.monotonic()
     for done, record in enumerate(_run_all(jobs, workers), 1):
+        record.update(fingerprint=fingerprints[records.run_key(record)], code=records.code_version())
+        records.append_record(out_dir, record)  # now, so that a stopped bench keeps every finished run
         cells[(record["method"], record["setting"])].runs.append(record)
         emit(f"[{done}/{len(jobs)}] {_run_line(record)}")
     wall_s = time.monotonic() - started
@@ -365,13 +386,15 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     result = BenchResult(protocol, base.backend.name, cells, skipped, wall_s, out_dir)
     if base.backend.name == "sim":
         result.notes.append(f"sim arm trajectory source: {base.backend.sim.trajectory_source}")
+    versions = Counter(r.get("code", "unknown") for cell in cells.values() for r in cell.runs)
+    result.notes.append("code version of the runs: " + ", ".join(f"{v} ({n} runs)" for v, n in versions.items()))
     write_outputs(result)
     emit(f"bench done in {wall_s:.0f} s wall; wrote {out_dir / 'table.md'}, table.csv, runs.csv, table.png")
     return result
 
 
 def _run_all(jobs: list[Job], workers: int):
-    if workers == 1 or len(jobs) == 1:
+    if workers == 1 or len(jobs) <= 1:
         for job in jobs:
             yield run_job(job)
         return
@@ -571,7 +594,8 @@ def add_bench_command(commands) -> None:
                        help=f"{QUICK_SEEDS} seed, consecutive runs stop after {QUICK_CONSECUTIVE_ATTEMPTS} "
                             f"attempts, randomized after {QUICK_RANDOMIZED_ATTEMPTS}")
     bench.add_argument("--seeds", type=int, help=f"seeds 0..N-1 (default {DEFAULT_SEEDS}; {QUICK_SEEDS} with --quick)")
-    bench.add_argument("--out", help="output folder (default runs/bench-<time>-<backend>[-quick])")
+    bench.add_argument("--out", help="output folder (default runs/bench-<time>-<backend>[-quick]); a folder "
+                       "that holds runs of this bench already goes on from them")
     bench.add_argument("--model-im", help=f"initial ASP checkpoint (default {_shown(DEFAULT_MODEL_IM)})")
     bench.add_argument("--model-fm", help=f"final ASP checkpoint (default {_shown(DEFAULT_MODEL_FM)})")
     bench.add_argument("--workers", type=int, help="parallel runs (default: the number of cores)")

@@ -306,3 +306,51 @@ def test_a_tiny_bench_on_the_sim_backend(tmp_path):
     assert float(row["cell_time_s"]) > 5.0  # approach, descend, lift, place: simulated seconds
     assert "sim arm trajectory source: cartesian" in (tmp_path / "table.md").read_text()
     assert result.cells[("DL", "consecutive-2")].summaries[0]["backend"] == "sim"
+
+
+def test_a_bench_into_the_same_folder_goes_on_from_the_runs_already_there(tmp_path, monkeypatch, checkpoints):
+    one_seed = Protocol("tiny", TINY_SETTINGS[:1], (0,), methods=(Method("DL", "dl"), Method("FM", "asp", "fm")))
+    first = bench.run_bench(one_seed, fake_config(), tmp_path, *checkpoints, workers=1, emit=lambda _: None)
+    assert len((tmp_path / "runs.jsonl").read_text().splitlines()) == 2
+
+    ran = []
+    real = bench.run_job
+    monkeypatch.setattr(bench, "run_job", lambda job: ran.append(job.key) or real(job))
+    lines = []
+    two_seeds = dataclasses.replace(one_seed, seeds=(0, 1))
+    second = bench.run_bench(two_seeds, fake_config(), tmp_path, *checkpoints, workers=1, emit=lines.append)
+    assert sorted(ran) == [("DL", "consecutive-2", 1), ("FM", "consecutive-2", 1)]  # seed 0 was not run again
+    assert any("2 finished runs taken from" in line for line in lines)
+    for key in (("DL", "consecutive-2"), ("FM", "consecutive-2")):
+        assert [r["seed"] for r in second.cells[key].runs] == [0, 1]
+        assert second.cells[key].runs[0]["summary"] == first.cells[key].runs[0]["summary"]
+    rows = read_csv(tmp_path / "table.csv")
+    assert {r["seeds"] for r in rows} == {"0 1"}
+    assert "code version of the runs: " in (tmp_path / "table.md").read_text()
+
+
+def test_a_folder_that_holds_another_experiment_is_refused_before_any_run(tmp_path, monkeypatch, checkpoints):
+    protocol = Protocol("tiny", TINY_SETTINGS[:1], (0,), methods=(Method("FM", "asp", "fm"),))
+    im, fm = checkpoints
+    bench.run_bench(protocol, fake_config(), tmp_path, im, fm, workers=1, emit=lambda _: None)
+    monkeypatch.setattr(bench, "run_job", lambda job: pytest.fail("a run started"))
+    with pytest.raises(ConfigError, match="FM consecutive-2 seed 0 run with another config"):
+        bench.run_bench(protocol, fake_config(), tmp_path, fm, im, workers=1, emit=lambda _: None)  # other model
+    other_p_thld = dataclasses.replace(fake_config(), policy=dataclasses.replace(fake_config().policy, p_thld=0.7))
+    with pytest.raises(ConfigError, match="give another --out"):
+        bench.run_bench(protocol, other_p_thld, tmp_path, im, fm, workers=1, emit=lambda _: None)
+
+
+def test_a_crashed_run_is_run_again_and_a_corrupt_record_file_is_an_error(tmp_path, monkeypatch):
+    protocol = Protocol("tiny", TINY_SETTINGS[:1], (0,), methods=(Method("DL", "dl"),))
+    real = bench.run_task
+    monkeypatch.setattr(bench, "run_task", lambda *a, **kw: (_ for _ in ()).throw(RuntimeError("simulated crash")))
+    bench.run_bench(protocol, fake_config(), tmp_path, workers=1, emit=lambda _: None)
+    monkeypatch.setattr(bench, "run_task", real)
+    result = bench.run_bench(protocol, fake_config(), tmp_path, workers=1, emit=lambda _: None)
+    assert result.cells[("DL", "consecutive-2")].errors == []
+    assert read_csv(tmp_path / "table.csv")[0]["crashed_runs"] == "0"
+    with open(tmp_path / "runs.jsonl", "a") as f:
+        f.write("{not json\n")
+    with pytest.raises(ConfigError, match="line 3 is not a bench run record"):
+        bench.run_bench(protocol, fake_config(), tmp_path, workers=1, emit=lambda _: None)
