@@ -374,9 +374,10 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
          f"{len(jobs)} runs on {min(workers, max(1, len(jobs)))} worker process(es)")
     if taken:
         emit(f"bench: {len(taken)} finished runs taken from {out_dir / records.RECORDS_FILE}")
+    code = records.code_version()  # now: the workers run the code as it is when they start
     started = time.monotonic()
     for done, record in enumerate(_run_all(jobs, workers), 1):
-        record.update(fingerprint=fingerprints[records.run_key(record)], code=records.code_version())
+        record.update(fingerprint=fingerprints[records.run_key(record)], code=code)
         records.append_record(out_dir, record)  # now, so that a stopped bench keeps every finished run
         cells[(record["method"], record["setting"])].runs.append(record)
         emit(f"[{done}/{len(jobs)}] {_run_line(record)}")

@@ -127,7 +127,10 @@ class SimConfig:
     # a rigid block (connector, clip tab) is clamped by its flat sides: held once the fingertips reach this far
     # below its top (the FGE inserts 9 mm; a round cable needs the tips under its centre line instead)
     block_grip_depth_m: float = 0.005
-    grip_force_limit_n: float = 8.0  # a pull above this (held for grip_slip_time_s) slips out of the fingers
+    # a pull above this (held for grip_slip_time_s) slips out of the fingers. A firmer grip frees more piles
+    # for every action: 20 N with friction_impratio 5 in the motions, on the 24 piles of the seed-10 baseline,
+    # gave dl 79, tfs 88 % (8 N: 62 / 83 %; dl gained 5 piles and lost 1)
+    grip_force_limit_n: float = 8.0
     grip_slip_time_s: float = 0.1
     gripper_mass_kg: float = 0.35  # hangs below the wrist sensor; set_bias removes its weight
 
