@@ -45,12 +45,13 @@ def fingerprint(config, setting, uses_model: bool) -> str:
 
 @lru_cache(maxsize=1)
 def code_version() -> str:
-    """The git commit the bench runs on, with "+changes" when the tree differs from it; "unknown" outside git."""
+    """The git commit the bench runs on, "+changes" when its code differs from it; "unknown" outside git."""
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT, capture_output=True,
                                 text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO_ROOT,
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        # code only: the bench's own records may be tracked files that it is appending to
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "*.py", "*.toml"],
+                               cwd=REPO_ROOT, capture_output=True, text=True, timeout=10, check=True).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return commit + ("+changes" if dirty else "")
