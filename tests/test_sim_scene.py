@@ -64,6 +64,25 @@ def test_segment_tree_is_connected_parents_first_with_a_connector_on_every_end()
     assert all(0.5 < s.length_m / config.segment_length_m < 1.5 for s in segments)
 
 
+def test_clip_heads_sit_across_the_outer_end_of_their_tabs_and_count_as_clips():
+    head = (0.016, 0.004, 0.008)
+    backend = make(2, clip_head_size_m=head)
+    model = backend.world.model
+    for h in backend.world.harnesses:
+        tabs = [g for g in h.clip_geoms if model.geom(g).name.endswith("p")]
+        heads = [g for g in h.clip_geoms if model.geom(g).name.endswith("q")]
+        assert len(tabs) == len(heads) == len(h.layout.clips) > 0
+        for tab, top in zip(tabs, heads):
+            np.testing.assert_allclose(2 * model.geom_size[top], head)
+            assert model.geom_bodyid[tab] == model.geom_bodyid[top]  # on the same segment
+            # in the segment's frame (x along it), the head's inner face is the tab's outer face: one T
+            tab_out, head_out = abs(model.geom_pos[tab][1]), abs(model.geom_pos[top][1])
+            assert head_out - head[1] / 2 == pytest.approx(tab_out + model.geom_size[tab][1], abs=1e-9)
+            assert model.geom_pos[top][0] == pytest.approx(model.geom_pos[tab][0])
+    plain = make(2).world
+    assert all(plain.model.geom(g).name.endswith("p") for h in plain.harnesses for g in h.clip_geoms)
+
+
 def test_model_gives_each_harness_its_own_contact_bit():
     backend = make(3)
     model = backend.world.model
@@ -193,6 +212,8 @@ def test_config_names_a_bad_value():
         SimConfig(trajectory_source="teleport")
     with pytest.raises(ValueError, match="shuffle_circle_share.*along the wall"):
         SimConfig(shuffle_circle_share=0.6)  # the rod's circle would leave the bin
+    with pytest.raises(ValueError, match="clip_head_size_m.*all 0"):
+        SimConfig(clip_head_size_m=(0.01, 0.0, 0.008))
     config = SimConfig(reach_min_m=[0.0, -0.5, 0.0])  # TOML arrays arrive as lists
     assert config.reach_min_m == (0.0, -0.5, 0.0)
     assert dataclasses.replace(config, harness_kind="long").kind.length_m == 1.15

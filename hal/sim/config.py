@@ -57,6 +57,9 @@ class SimConfig:
     connector_size_m: tuple[float, float, float] = (0.035, 0.025, 0.018)
     clips_per_harness: int = 2  # clip tabs along the main line (the real harness has them); without, fewer tangles
     clip_size_m: tuple[float, float, float] = (0.012, 0.012, 0.008)  # along, sticking out, high
+    # a head across the tab's outer end (along, out, high), as the real fir-tree clips have: a T whose
+    # undercuts can hook a cable; zeros: a plain tab
+    clip_head_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     clip_mass_kg: float = 0.0005
     connector_mass_kg: float = 0.002  # a harness then weighs 0.74-0.87 N, as the force check expects
     # sliding friction of cables and connectors on each other and on the bin; tuned on the Table I benchmark:
@@ -212,8 +215,10 @@ class SimConfig:
                 "side, so at 0.5 the rod would run along the wall")
         if self.clips_per_harness < 0:
             bad("clips_per_harness", "must be >= 0")
-        for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("helix_center_xy_m", 2), ("home_pose", 4),
-                        ("reach_min_m", 3), ("reach_max_m", 3), ("park_origin_m", 3)):
+        if any(v < 0 for v in self.clip_head_size_m) or (0 < sum(v > 0 for v in self.clip_head_size_m) < 3):
+            bad("clip_head_size_m", "must be three sizes > 0 (a head) or all 0 (none)")
+        for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("clip_head_size_m", 3), ("helix_center_xy_m", 2),
+                        ("home_pose", 4), ("reach_min_m", 3), ("reach_max_m", 3), ("park_origin_m", 3)):
             if len(getattr(self, name)) != n:
                 bad(name, f"must have {n} values")
         for kind in MOTION_KINDS:

@@ -29,6 +29,7 @@ class HarnessLayout:
     radius_m: float
     clips: tuple[tuple[int, float], ...] = ()  # (main-line point, side +-1): a clip tab on the segment leaving it
     clip_size_m: tuple[float, float, float] = (0.012, 0.012, 0.008)
+    clip_head_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # zeros: no head
 
     @property
     def cable_length_m(self) -> float:
@@ -63,13 +64,14 @@ class Segment:
 class Block:
     """A rigid box on a segment (connector or clip), in the segment's frame."""
 
-    name: str  # "k" connector, "p" clip
+    name: str  # "k" connector, "p" clip tab, "q" the tab's head
     pos: np.ndarray
     half_size: np.ndarray
 
 
 def blocks(segment: Segment, layout: HarnessLayout) -> list[Block]:
-    """The connector at the segment's end (the cable runs a little way into it) and its clip tab, if any."""
+    """The connector at the segment's end (the cable runs a little way into it) and its clip tab (with its
+    head, if clips have one), if any."""
     out = []
     if segment.connector is not None:
         size = np.asarray(segment.connector.size_m, float)
@@ -78,6 +80,10 @@ def blocks(segment: Segment, layout: HarnessLayout) -> list[Block]:
         size = np.asarray(layout.clip_size_m, float)
         offset = layout.radius_m + 0.3 * size[1]  # mostly outside the cable, a tab to one side
         out.append(Block("p", np.array([segment.length_m / 2, segment.clip_side * offset, 0.0]), size / 2))
+        head = np.asarray(layout.clip_head_size_m, float)
+        if head.all():
+            head_offset = offset + size[1] / 2 + head[1] / 2
+            out.append(Block("q", np.array([segment.length_m / 2, segment.clip_side * head_offset, 0.0]), head / 2))
     return out
 
 
@@ -120,7 +126,7 @@ def make_layout(rng: np.random.Generator, config: SimConfig) -> HarnessLayout:
     chosen = rng.choice(free, size=min(config.clips_per_harness, len(free)), replace=False) if free else []
     clips = tuple((int(i), float(rng.choice([-1.0, 1.0]))) for i in sorted(chosen))
     return HarnessLayout(tuple(line - centre for line in lines), tuple(starts), shape.connectors,
-                         shape.radius_m, clips, config.clip_size_m)
+                         shape.radius_m, clips, config.clip_size_m, config.clip_head_size_m)
 
 
 def segment_tree(layout: HarnessLayout) -> list[Segment]:

@@ -82,7 +82,8 @@ def build_scene(config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGe
         bodies = np.array([model.body(f"h{k}s{s.index}").id for s in segments])
         cable = np.array([model.geom(f"h{k}s{s.index}c").id for s in segments])
         connectors = np.array([model.geom(f"h{k}s{s.index}k").id for s in segments if s.connector is not None], int)
-        clips = np.array([model.geom(f"h{k}s{s.index}p").id for s in segments if s.clip_side], int)
+        clips = np.array([model.geom(f"h{k}s{s.index}{b.name}").id for s in segments
+                          for b in blocks(s, placement.layout) if b.name != "k"], int)
         welds = np.array([model.equality(f"h{k}s{s.index}w").id for s in segments])
         joint = model.body_jntadr[bodies[0]]
         tree_dofs = model.body_dofnum[bodies].sum()
