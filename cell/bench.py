@@ -305,6 +305,7 @@ class BenchResult:
     wall_s: float
     out_dir: Path
     notes: list[str] = field(default_factory=list)
+    taken: int = 0  # runs taken from the out folder's records instead of being run
 
     def ran(self) -> list[Method]:
         return [m for m in self.protocol.methods if m.label not in self.skipped]
@@ -362,11 +363,11 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
         jobs += [Job(method, s, seed, config) for s in protocol.settings for seed in protocol.seeds]
     # the biggest bins first: fewer workers left idle behind one long run at the end
     jobs.sort(key=lambda j: (j.setting.kind != "randomized", -j.setting.objects_max))
-    fingerprints = {job.key: records.fingerprint(method_config(job.config, job.method, job.setting,
-                                                               job.setting.objects_min),
-                                                 job.setting, bool(job.method.model)) for job in jobs}
+    conditions = {job.key: records.conditions(method_config(job.config, job.method, job.setting,
+                                                            job.setting.objects_min),
+                                              job.setting, bool(job.method.model)) for job in jobs}
     previous = records.read_records(out_dir)
-    taken = [r for r in (records.reusable(previous, job.key, fingerprints[job.key], out_dir) for job in jobs) if r]
+    taken = [r for r in (records.reusable(previous, job.key, conditions[job.key], out_dir) for job in jobs) if r]
     for record in taken:
         cells[(record["method"], record["setting"])].runs.append(record)
     jobs = [job for job in jobs if job.key not in {records.run_key(r) for r in taken}]
@@ -377,14 +378,14 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     code = records.code_version()  # now: the workers run the code as it is when they start
     started = time.monotonic()
     for done, record in enumerate(_run_all(jobs, workers), 1):
-        record.update(fingerprint=fingerprints[records.run_key(record)], code=code)
+        record.update(conditions=conditions[records.run_key(record)], code=code)
         records.append_record(out_dir, record)  # now, so that a stopped bench keeps every finished run
         cells[(record["method"], record["setting"])].runs.append(record)
         emit(f"[{done}/{len(jobs)}] {_run_line(record)}")
     wall_s = time.monotonic() - started
     for cell in cells.values():
         cell.runs.sort(key=lambda r: r["seed"])
-    result = BenchResult(protocol, base.backend.name, cells, skipped, wall_s, out_dir)
+    result = BenchResult(protocol, base.backend.name, cells, skipped, wall_s, out_dir, taken=len(taken))
     if base.backend.name == "sim":
         result.notes.append(f"sim arm trajectory source: {base.backend.sim.trajectory_source}")
     versions = Counter(r.get("code", "unknown") for cell in cells.values() for r in cell.runs)
@@ -533,7 +534,10 @@ def markdown(result: BenchResult, rows: list[dict]) -> str:
     if faults:
         w(f"- {len(faults)} run(s) stopped on a fault (their attempts count): "
           + ", ".join(f"{a} {b} {k}" for a, b, k in faults) + ".\n")
-    w(f"- Wall time {result.wall_s:.0f} s (table.csv's wall_time_s sums its runs' wall times).\n")
+    ran_now = sum(len(c.runs) for c in result.cells.values()) - result.taken
+    earlier = f"; {result.taken} runs taken from {records.RECORDS_FILE}, run earlier" if result.taken else ""
+    w(f"- Wall time {result.wall_s:.0f} s for the {ran_now} runs run now{earlier} (table.csv's wall_time_s sums "
+      f"its runs' wall times).\n")
     return out.getvalue()
 
 

@@ -1,12 +1,14 @@
 """The bench's record of finished runs (`runs.jsonl` in its out folder), so a long bench can stop and go on.
 
-Every run is appended as soon as it finishes, with a fingerprint of what decides its outcome: the cell
-config of its row and column (less the `run` section, which only says where output goes and how it is
-shown), the setting, and the contents of its ASP checkpoint (not its path, so a clone elsewhere resumes).
-A later `cell bench` into the same folder takes a finished run whose fingerprint matches instead of
-running it again; a crashed one is run again. A run of the same method, setting and seed with another
-fingerprint is an error: the folder holds another experiment, and mixing the two would be wrong. Each
-record also names the code version it ran on, which the table's notes list.
+Every run is appended as soon as it finishes, with the conditions that decide its outcome besides its
+seed: the cell config of its row and column (less the `run` section, which only says where output goes and
+how it is shown) as flat `section.field` values, the setting, and the contents of its ASP checkpoint (not
+its path, so a clone elsewhere resumes). A later `cell bench` into the same folder takes a finished run
+whose conditions match instead of running it again; a crashed one is run again. A config field added since
+matches while it has its default (that is what the older code did); one removed since is ignored. A run
+of the same method, setting and seed under other conditions is an error naming them: the folder holds
+another experiment, and mixing the two would be wrong. Each record also names the code version it ran on,
+which the table's notes list: a change of code that keeps the config is not caught, only shown.
 """
 
 from __future__ import annotations
@@ -33,14 +35,40 @@ def _file_sha256(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def fingerprint(config, setting, uses_model: bool) -> str:
-    """What decides a run's outcome besides its seed, as a short hash (see the module docstring)."""
+def conditions(config, setting, uses_model: bool) -> dict:
+    """What decides a run's outcome besides its seed, as flat JSON values (see the module docstring)."""
     described = dataclasses.asdict(dataclasses.replace(config, run=RunConfig()))
     model_path = described["policy"].pop("model_path", None)
     described["model_sha256"] = _file_sha256(str(model_path)) if uses_model and model_path else None
     described["setting"] = dataclasses.asdict(setting)
-    text = json.dumps(described, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return _flat(json.loads(json.dumps(described, default=str)))
+
+
+def _flat(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[prefix + key] = value
+    return out
+
+
+@lru_cache(maxsize=1)
+def _default_conditions() -> dict:
+    from cell.config import CellConfig
+    return _flat(json.loads(json.dumps(dataclasses.asdict(CellConfig()), default=str)))
+
+
+def differences(before: dict, now: dict) -> list[str]:
+    """The conditions in which `now` differs from a recorded run's (`before`), as "key: was -> now"."""
+    defaults = _default_conditions()
+    out = []
+    for key, value in now.items():
+        was = before[key] if key in before else defaults.get(key, value)  # a field added since: its default
+        if was != value:
+            out.append(f"{key}: {was!r} -> {value!r}")
+    return out
 
 
 @lru_cache(maxsize=1)
@@ -75,17 +103,19 @@ def read_records(out_dir: Path) -> dict[tuple[str, str, int], dict]:
     return records
 
 
-def reusable(previous: dict[tuple[str, str, int], dict], key: tuple[str, str, int], expected: str,
+def reusable(previous: dict[tuple[str, str, int], dict], key: tuple[str, str, int], expected: dict,
              out_dir: Path) -> dict | None:
     """The finished record of this run to take instead of running it, None to run it (absent or crashed)."""
     record = previous.get(key)
     if record is None:
         return None
-    if record.get("fingerprint") != expected:
+    changed = differences(record.get("conditions", {}), expected)
+    if changed:
         method, setting, seed = key
-        raise ConfigError(f"{Path(out_dir) / RECORDS_FILE} already holds {method} {setting} seed {seed} run with "
-                          f"another config, setting or checkpoint; give another --out (or remove that folder) "
-                          f"to bench this one")
+        shown = "; ".join(changed[:4]) + (f"; and {len(changed) - 4} more" if len(changed) > 4 else "")
+        raise ConfigError(f"{Path(out_dir) / RECORDS_FILE} already holds a {method} {setting} seed {seed} run "
+                          f"under other conditions ({shown}); give another --out (or remove that folder) to "
+                          f"bench these")
     return None if record.get("error") else record
 
 

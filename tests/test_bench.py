@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -326,7 +327,8 @@ def test_a_bench_into_the_same_folder_goes_on_from_the_runs_already_there(tmp_pa
         assert second.cells[key].runs[0]["summary"] == first.cells[key].runs[0]["summary"]
     rows = read_csv(tmp_path / "table.csv")
     assert {r["seeds"] for r in rows} == {"0 1"}
-    assert "code version of the runs: " in (tmp_path / "table.md").read_text()
+    text = (tmp_path / "table.md").read_text()
+    assert "code version of the runs: " in text and "for the 2 runs run now; 2 runs taken from runs.jsonl" in text
 
 
 def test_a_folder_that_holds_another_experiment_is_refused_before_any_run(tmp_path, monkeypatch, checkpoints):
@@ -334,11 +336,28 @@ def test_a_folder_that_holds_another_experiment_is_refused_before_any_run(tmp_pa
     im, fm = checkpoints
     bench.run_bench(protocol, fake_config(), tmp_path, im, fm, workers=1, emit=lambda _: None)
     monkeypatch.setattr(bench, "run_job", lambda job: pytest.fail("a run started"))
-    with pytest.raises(ConfigError, match="FM consecutive-2 seed 0 run with another config"):
+    with pytest.raises(ConfigError, match="FM consecutive-2 seed 0 run under other conditions .model_sha256"):
         bench.run_bench(protocol, fake_config(), tmp_path, fm, im, workers=1, emit=lambda _: None)  # other model
     other_p_thld = dataclasses.replace(fake_config(), policy=dataclasses.replace(fake_config().policy, p_thld=0.7))
-    with pytest.raises(ConfigError, match="give another --out"):
+    with pytest.raises(ConfigError, match=r"policy.p_thld: 'model' -> 0.7\); give another --out"):
         bench.run_bench(protocol, other_p_thld, tmp_path, im, fm, workers=1, emit=lambda _: None)
+
+
+def test_a_config_field_added_since_a_run_matches_it_while_the_field_has_its_default(tmp_path, monkeypatch):
+    protocol = Protocol("tiny", TINY_SETTINGS[:1], (0,), methods=(Method("DL", "dl"),))
+    bench.run_bench(protocol, fake_config(), tmp_path, workers=1, emit=lambda _: None)
+    path = tmp_path / "runs.jsonl"
+    record = json.loads(path.read_text())
+    del record["conditions"]["backend.sim.clip_head_size_m"]  # as a run from before that field existed
+    path.write_text(json.dumps(record) + "\n")
+    monkeypatch.setattr(bench, "run_job", lambda job: pytest.fail("a run started"))
+    result = bench.run_bench(protocol, fake_config(), tmp_path, workers=1, emit=lambda _: None)
+    assert result.cells[("DL", "consecutive-2")].runs[0]["summary"] == record["summary"]
+    config = fake_config()
+    headed = dataclasses.replace(config, backend=dataclasses.replace(config.backend, sim=dataclasses.replace(
+        config.backend.sim, clip_head_size_m=(0.01, 0.004, 0.008))))
+    with pytest.raises(ConfigError, match="backend.sim.clip_head_size_m"):
+        bench.run_bench(protocol, headed, tmp_path, workers=1, emit=lambda _: None)
 
 
 def test_a_crashed_run_is_run_again_and_a_corrupt_record_file_is_an_error(tmp_path, monkeypatch):
