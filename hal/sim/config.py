@@ -58,7 +58,11 @@ class SimConfig:
     clips_per_harness: int = 2  # clip tabs along the main line (the real harness has them); without, fewer tangles
     clip_size_m: tuple[float, float, float] = (0.012, 0.012, 0.008)  # along, sticking out, high
     # a head across the tab's outer end (along, out, high), as the real fir-tree clips have: a T whose
-    # undercuts can hook a cable; zeros: a plain tab
+    # undercuts can hook a cable; zeros: a plain tab. Probed with a 4 x 16 x 6 mm stem and a 16 x 4 x 8 mm
+    # head: every action gets harder, dl no more than the others. Seed 10: dl 33, h 46, hs 58, f 62, fs 67,
+    # tf 67, tfs 75 %; seed 12: dl 57, h 52, hs 65, f 61, fs 52, tf 65, tfs 70 %; the 47 piles together dl 45,
+    # tfs 72 % (plain tabs, 72 piles: 51 / 79 %). A 12 N grip on top (same piles as seed 10's) lifted dl to
+    # 54 % and left tfs at 75 %. Kept off
     clip_head_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     clip_mass_kg: float = 0.0005
     connector_mass_kg: float = 0.002  # a harness then weighs 0.74-0.87 N, as the force check expects
