@@ -370,7 +370,8 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     taken = [r for r in (records.reusable(previous, job.key, conditions[job.key], out_dir) for job in jobs) if r]
     for record in taken:
         cells[(record["method"], record["setting"])].runs.append(record)
-    jobs = [job for job in jobs if job.key not in {records.run_key(r) for r in taken}]
+    taken_keys = {records.run_key(r) for r in taken}
+    jobs = [job for job in jobs if job.key not in taken_keys]
     emit(f"bench: {base.backend.name} backend, {protocol.describe()}; {len(methods)} methods, "
          f"{len(jobs)} runs on {min(workers, max(1, len(jobs)))} worker process(es)")
     if taken:
