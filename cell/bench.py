@@ -53,7 +53,6 @@ from hal.interfaces import Backend, BinReferee
 from policy.shipped_models import shipped_model_path
 
 BENCH_BACKENDS = ("fake", "sim")
-REPO_ROOT = Path(__file__).resolve().parents[1]
 # the models shipped with the project (trained on `cell datagen` data from the simulated cell)
 DEFAULT_MODEL_IM = shipped_model_path("sim_im")
 DEFAULT_MODEL_FM = shipped_model_path("sim_fm")
@@ -613,7 +612,7 @@ def add_bench_command(commands) -> None:
 
 def _shown(path: Path) -> str:
     try:
-        return str(path.relative_to(REPO_ROOT))
+        return str(path.relative_to(records.REPO_ROOT))
     except ValueError:
         return str(path)
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from cell.config import ConfigError, RunConfig
 
 RECORDS_FILE = "runs.jsonl"
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[1]  # the pathspecs below are relative to it
 
 
 def run_key(record: dict) -> tuple[str, str, int]:
@@ -41,7 +41,12 @@ def conditions(config, setting, uses_model: bool) -> dict:
     model_path = described["policy"].pop("model_path", None)
     described["model_sha256"] = _file_sha256(str(model_path)) if uses_model and model_path else None
     described["setting"] = dataclasses.asdict(setting)
-    return _flat(json.loads(json.dumps(described, default=str)))
+    return _flat_json(described)
+
+
+def _flat_json(tree: dict) -> dict:
+    """`tree` as JSON would give it back (tuples as lists, paths as strings), flattened to dotted keys."""
+    return _flat(json.loads(json.dumps(tree, default=str)))
 
 
 def _flat(tree: dict, prefix: str = "") -> dict:
@@ -57,7 +62,7 @@ def _flat(tree: dict, prefix: str = "") -> dict:
 @lru_cache(maxsize=1)
 def _default_conditions() -> dict:
     from cell.config import CellConfig
-    return _flat(json.loads(json.dumps(dataclasses.asdict(CellConfig()), default=str)))
+    return _flat_json(dataclasses.asdict(CellConfig()))
 
 
 def differences(before: dict, now: dict) -> list[str]:
