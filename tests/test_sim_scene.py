@@ -117,6 +117,25 @@ def test_a_settled_bin_is_inside_the_walls_at_rest_and_deterministic_for_a_seed(
         assert points[:, 2].min() > -0.002  # nothing sank through the floor
 
 
+def test_a_filled_bin_rests_until_every_harness_sleeps_before_the_cell_looks_at_it():
+    """Settling cut short leaves a pile that still moves; the rest under the motions' options stops it, so a
+    grasp planned on the capture still finds its part."""
+    def midpoints_moved_m(world, seconds):
+        before = [np.add(*world.segment_ends(i)) / 2 for i in world.in_bin_indices()]
+        world.advance_to(world.data.time + seconds)
+        after = [np.add(*world.segment_ends(i)) / 2 for i in world.in_bin_indices()]
+        return max(np.linalg.norm(b - a, axis=1).max() for a, b in zip(before, after))
+
+    unrested = make(5, seed=6, shuffle_turns=0, settle_time_max_s=0.1, rest_time_max_s=0.0).world
+    assert not unrested.bin_is_asleep()
+    assert midpoints_moved_m(unrested, 1.0) > 0.005
+    rested = make(5, seed=6, shuffle_turns=0, settle_time_max_s=0.1).world
+    assert rested.bin_is_asleep()
+    assert 0.1 < rested.settle_time_s <= 0.1 + SimConfig().rest_time_max_s + 0.05
+    assert rested.data.time == 0.0  # filling is the operator's time, not the cell's
+    assert midpoints_moved_m(rested, 1.0) == 0.0
+
+
 def test_the_bin_settles_at_its_own_solver_tolerance_and_impratio():
     """A looser tolerance or firmer friction for motions leaves the settled pile as it was; settling under
     them changes it."""
@@ -214,6 +233,8 @@ def test_config_names_a_bad_value():
         SimConfig(shuffle_circle_share=0.6)  # the rod's circle would leave the bin
     with pytest.raises(ValueError, match="clip_head_size_m.*all 0"):
         SimConfig(clip_head_size_m=(0.01, 0.0, 0.008))
+    with pytest.raises(ValueError, match="rest_time_max_s.*>= 0"):
+        SimConfig(rest_time_max_s=-1.0)
     config = SimConfig(reach_min_m=[0.0, -0.5, 0.0])  # TOML arrays arrive as lists
     assert config.reach_min_m == (0.0, -0.5, 0.0)
     assert dataclasses.replace(config, harness_kind="long").kind.length_m == 1.15

@@ -88,6 +88,10 @@ class SimConfig:
     settle_time_max_s: float = 3.0  # simulated seconds a fresh bin may take to come to rest
     settle_speed_m_s: float = 0.01  # ... it is at rest when no point moves faster than this
     settle_speculative: bool = True  # speculative contacts while settling: falling cables do not tunnel
+    # then the bin rests under the motions' solver options until every harness sleeps, at most this long
+    # (simulated s), before the cell may look at it: a dense pile called settled above still creeps
+    # (23 objects: 4.7 mm on average over 5 s) and grasps planned on its capture closed on nothing. 0: no rest
+    rest_time_max_s: float = 8.0
     wall_margin_m: float = 0.005  # the initial packing keeps cables this clear of the inner walls
     # the paper's operators shuffle a reloaded bin by hand: a rod stirs the settled pile this many turns around
     # the bin centre near the floor, then the pile settles again (0: no shuffle). Table I on 72 piles
@@ -212,8 +216,9 @@ class SimConfig:
                 bad(name, "must be in (0, 1)")
         if not 0.0 <= self.drop_tilt_max_rad <= math.pi / 2:
             bad("drop_tilt_max_rad", "must be in [0, pi/2]")
-        if self.shuffle_turns < 0:
-            bad("shuffle_turns", "must be >= 0")
+        for name in ("shuffle_turns", "rest_time_max_s"):
+            if getattr(self, name) < 0:
+                bad(name, "must be >= 0")
         if not 0.0 < self.shuffle_circle_share < 0.5:
             bad("shuffle_circle_share", "must be in (0, 0.5): the circle's radius is this share of the bin's smaller "
                 "side, so at 0.5 the rod would run along the wall")

@@ -107,9 +107,11 @@ class SimWorld:
     def reload(self, n_objects: int) -> None:
         """A fresh bin of `n_objects` harnesses, dropped, settled and shuffled; the gripper lets go of anything."""
         layouts = [make_layout(self._rng, self.config) for _ in range(int(n_objects))]
-        self.load(pack(self._rng, layouts, self.config, self.bin_geometry))
+        self.load(pack(self._rng, layouts, self.config, self.bin_geometry), settle=False)
+        self.settle_time_s = self.settle()
         if self.config.shuffle_turns > 0:
             self.settle_time_s += self.shuffle()
+        self.settle_time_s += self.come_to_rest()
 
     def load(self, placements: list[Placement], settle: bool = True) -> None:
         """A bin holding exactly these harnesses where they are placed (hand-built scenes in tests)."""
@@ -124,7 +126,7 @@ class SimWorld:
         self.load_n = np.zeros(3)
         self.set_gripper_pose(self.tcp)
         mujoco.mj_forward(self.model, self.data)
-        self.settle_time_s = self.settle() if settle else 0.0
+        self.settle_time_s = self.settle() + self.come_to_rest() if settle else 0.0
 
     def settle(self) -> float:
         """Let the bin come to rest (speculative contacts on if configured, at the settle tolerance); returns the
@@ -146,6 +148,27 @@ class SimWorld:
                 else:
                     calm_since = None
         return self._rewind_to(start)
+
+    def come_to_rest(self) -> float:
+        """After filling: step under the motions' own solver options until every harness in the bin sleeps, or
+        for at most `rest_time_max_s`; returns the simulated time taken. Outside the cell's clock.
+
+        A dense pile that `settle` calls calm still creeps at a few mm/s, and it settles again once the filling
+        options are off. Captured then, it is stale by the time the fingers close (measured at 23 objects:
+        4.7 mm on average, up to 18 mm, over the next 5 s), and grasps close on nothing.
+        """
+        c, m, d = self.config, self.model, self.data
+        start = d.time
+        steps_per_check = max(1, int(round(0.05 / c.timestep_s)))
+        while d.time - start < c.rest_time_max_s and not self.bin_is_asleep():
+            for _ in range(steps_per_check):
+                mujoco.mj_step(m, d)
+        return self._rewind_to(start)
+
+    def bin_is_asleep(self) -> bool:
+        """Every harness in the bin asleep (MuJoCo's sleep: a tree at rest drops out of the pipeline)."""
+        trees = {self.model.body_treeid[self.harness(i).bodies[0]] for i in self.in_bin_indices()}
+        return all(self.data.tree_asleep[t] >= 0 for t in trees)
 
     def shuffle(self) -> float:
         """Stir the settled bin with the rod (`hal.sim.shuffle`) and let it settle again; returns the simulated
