@@ -5,7 +5,8 @@ seed: the cell config of its row and column (less the `run` section, which only 
 how it is shown) as flat `section.field` values, the setting, and the contents of its ASP checkpoint (not
 its path, so a clone elsewhere resumes). A later `cell bench` into the same folder takes a finished run
 whose conditions match instead of running it again; a crashed one is run again. A config field added since
-matches while it has its default (that is what the older code did); one removed since is ignored. A run
+matches while it has its default (that is what the older code did), unless `VALUE_BEFORE_IT_EXISTED` says
+the older code did something else; one removed since is ignored. A run
 of the same method, setting and seed under other conditions is an error naming them: the folder holds
 another experiment, and mixing the two would be wrong. Each record also names the code version it ran on,
 which the table's notes list: a change of code that keeps the config is not caught, only shown.
@@ -24,6 +25,13 @@ from cell.config import ConfigError, RunConfig
 
 RECORDS_FILE = "runs.jsonl"
 REPO_ROOT = Path(__file__).resolve().parents[1]  # the pathspecs below are relative to it
+
+
+# config fields whose default is not what the code did before they existed, with the value that was: a record
+# from then must not match the new default
+VALUE_BEFORE_IT_EXISTED = {
+    "backend.sim.rest_time_max_s": 0.0,  # fresh bins were captured right after settling
+}
 
 
 def run_key(record: dict) -> tuple[str, str, int]:
@@ -67,10 +75,10 @@ def _default_conditions() -> dict:
 
 def differences(before: dict, now: dict) -> list[str]:
     """The conditions in which `now` differs from a recorded run's (`before`), as "key: was -> now"."""
-    defaults = _default_conditions()
+    defaults = {**_default_conditions(), **VALUE_BEFORE_IT_EXISTED}
     out = []
     for key, value in now.items():
-        was = before[key] if key in before else defaults.get(key, value)  # a field added since: its default
+        was = before[key] if key in before else defaults.get(key, value)  # a field added since: as it was then
         if was != value:
             out.append(f"{key}: {was!r} -> {value!r}")
     return out

@@ -358,6 +358,11 @@ def test_a_config_field_added_since_a_run_matches_it_while_the_field_has_its_def
         config.backend.sim, clip_head_size_m=(0.01, 0.004, 0.008))))
     with pytest.raises(ConfigError, match="backend.sim.clip_head_size_m"):
         bench.run_bench(protocol, headed, tmp_path, workers=1, emit=lambda _: None)
+    # a field whose default changed what the code did (fresh bins now rest before they are looked at)
+    del record["conditions"]["backend.sim.rest_time_max_s"]
+    path.write_text(json.dumps(record) + "\n")
+    with pytest.raises(ConfigError, match=r"backend.sim.rest_time_max_s: 0.0 -> 8.0"):
+        bench.run_bench(protocol, fake_config(), tmp_path, workers=1, emit=lambda _: None)
 
 
 def test_a_crashed_run_is_run_again_and_a_corrupt_record_file_is_an_error(tmp_path, monkeypatch):
