@@ -90,7 +90,9 @@ class SimConfig:
     settle_speculative: bool = True  # speculative contacts while settling: falling cables do not tunnel
     # then the bin rests under the motions' solver options until every harness sleeps, at most this long
     # (simulated s), before the cell may look at it: a dense pile called settled above still creeps
-    # (23 objects: 4.7 mm on average over 5 s) and grasps planned on its capture closed on nothing. 0: no rest
+    # (23 objects: 4.7 mm on average over 5 s) and grasps planned on its capture closed on nothing. 0: no rest.
+    # Table I on the same 24 piles (seed 10) against no rest: dl 75, h 83, hs 88, f 83, fs 79, tf 75, tfs 79 %
+    # against 62, 67, 79, 75, 71, 79, 83 %: a grasp that finds its part helps the simple actions most
     rest_time_max_s: float = 8.0
     wall_margin_m: float = 0.005  # the initial packing keeps cables this clear of the inner walls
     # the paper's operators shuffle a reloaded bin by hand: a rod stirs the settled pile this many turns around
