@@ -49,6 +49,7 @@ import numpy as np
 from cell import bench_records as records
 from cell.config import CellConfig, ConfigError
 from cell.experiment import configure, pooled, run_task
+from cell.metrics import wilson_interval
 from hal.interfaces import Backend, BinReferee
 from policy.shipped_models import shipped_model_path
 
@@ -421,7 +422,8 @@ def _run_line(record: dict) -> str:
 # ---- outputs ------------------------------------------------------------------------------
 
 CSV_FIELDS = ("method", "setting", "task", "objects", "seeds", "runs", "crashed_runs", "fault_runs", "attempts",
-              "placing_attempts", "successes", "success_rate_pct", "pph", "avg_action_complexity", "cell_time_s",
+              "placing_attempts", "successes", "success_rate_pct", "success_rate_ci95_low_pct",
+              "success_rate_ci95_high_pct", "pph", "avg_action_complexity", "cell_time_s",
               "wall_time_s", "paper_success_rate_pct", "paper_pph", "paper_avg_action_complexity")
 RUN_FIELDS = ("method", "setting", "seed", "bin_sizes", "attempts", "placing_attempts", "successes", "pph",
               "cell_time_s", "wall_time_s", "stop_reason", "error")
@@ -436,12 +438,15 @@ def table_rows(result: BenchResult) -> list[dict]:
             p = cell.pooled()
             avg = p["avg_action_complexity"]
             paper = PAPER.get((method.label, setting.key))
+            placing = sum(s["placing_attempts"] for s in cell.summaries)
+            low, high = wilson_interval(p["successes"], placing)
             rows.append({
                 "method": method.label, "setting": setting.key, "task": setting.kind, "objects": setting.objects,
                 "seeds": " ".join(str(r["seed"]) for r in cell.runs), "runs": len(cell.runs),
                 "crashed_runs": len(cell.errors), "fault_runs": sum(1 for s in cell.summaries if s.get("fault")),
-                "attempts": p["attempts"], "placing_attempts": sum(s["placing_attempts"] for s in cell.summaries),
+                "attempts": p["attempts"], "placing_attempts": placing,
                 "successes": p["successes"], "success_rate_pct": round(100 * p["success_rate"], 1),
+                "success_rate_ci95_low_pct": round(100 * low, 1), "success_rate_ci95_high_pct": round(100 * high, 1),
                 "pph": round(p["pph"], 1),
                 "avg_action_complexity": "" if avg is None else round(avg, 2),
                 "cell_time_s": round(sum(s["sim_time_s"] for s in cell.summaries), 1),
@@ -507,14 +512,16 @@ def markdown(result: BenchResult, rows: list[dict]) -> str:
         w(f"| {method.label} (paper) | " + " | ".join(
             sr_pph(*PAPER[(method.label, s.key)][:2]) if (method.label, s.key) in PAPER else "-"
             for s in settings) + " |\n")
-    w("\nSuccesses / placing attempts (attempts), average action complexity A:\n\n")
+    w("\nSuccesses / placing attempts (attempts), the success rate's 95 % interval (Wilson), average action "
+      "complexity A:\n\n")
     w(header + "\n" + rule + "\n")
     for method in result.ran():
         cells = []
         for s in settings:
             r = by_cell[(method.label, s.key)]
             avg = "-" if r["avg_action_complexity"] == "" else f"{r['avg_action_complexity']:.1f}"
-            cells.append(f"{r['successes']}/{r['placing_attempts']} ({r['attempts']}), A {avg}")
+            interval = f"{r['success_rate_ci95_low_pct']:.0f}-{r['success_rate_ci95_high_pct']:.0f} %"
+            cells.append(f"{r['successes']}/{r['placing_attempts']} ({r['attempts']}), {interval}, A {avg}")
         w(f"| {method.label} | " + " | ".join(cells) + " |\n")
     w("\n## Notes\n\n")
     w(f"- {result.protocol.describe()}.\n")

@@ -7,10 +7,28 @@ per hour of cell time (the backend's clock: simulated on fake/sim, wall on the r
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 
 OUTCOMES = ("single", "multiple", "dropped", "empty_grasp", "recovered")
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a success rate (95 % at z = 1.96), as fractions; (0, 1) without trials.
+
+    A bench cell has 10-30 placing attempts: at that size the plain normal interval runs past 0 and 1 and
+    is too narrow near them; Wilson's keeps its coverage there.
+    """
+    if not 0 <= successes <= trials:
+        raise ValueError(f"successes must be in [0, trials] (got {successes} of {trials})")
+    if trials == 0:
+        return 0.0, 1.0
+    p = successes / trials
+    z2n = z * z / trials
+    centre = (p + z2n / 2) / (1 + z2n)
+    half = z * math.sqrt(p * (1 - p) / trials + z2n / (4 * trials)) / (1 + z2n)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 @dataclass

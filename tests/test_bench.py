@@ -15,6 +15,7 @@ from cell.bench import Method, Protocol, Setting
 from cell.cli import main
 from cell.config import CellConfig, ConfigError
 from cell.experiment import fake_cell_config
+from cell.metrics import wilson_interval
 
 TINY_SETTINGS = (Setting("consecutive", 2, 2, max_attempts=2), Setting("randomized", 3, 5, max_attempts=3))
 
@@ -79,6 +80,13 @@ def test_every_method_and_setting_is_in_the_csv_and_the_markdown_and_they_agree(
         assert int(row["runs"]) == 2 and row["crashed_runs"] == "0"
         successes, placing = int(row["successes"]), int(row["placing_attempts"])
         assert float(row["success_rate_pct"]) == pytest.approx(100 * successes / placing if placing else 0.0, abs=0.05)
+        low, high = (100 * v for v in wilson_interval(successes, placing))
+        assert (float(row["success_rate_ci95_low_pct"]), float(row["success_rate_ci95_high_pct"])) == pytest.approx(
+            (low, high), abs=0.05)
+        assert (float(row["success_rate_ci95_low_pct"]) <= float(row["success_rate_pct"])
+                <= float(row["success_rate_ci95_high_pct"]))
+        assert f"{successes}/{placing} ({row['attempts']}), {low:.0f}-{high:.0f} %, A " in (
+            result.out_dir / "table.md").read_text()
         assert 1 <= int(row["attempts"]) <= 2 * setting.max_attempts
     # the paper's rows sit under ours, with its numbers where it has them
     assert cells[("DL (paper)", "consecutive 2")] == "-"

@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from cell.metrics import TaskMetrics
+from cell.metrics import TaskMetrics, wilson_interval
 from cell.run_log import RunLog, read_attempts
 
 
@@ -18,6 +18,18 @@ def test_metrics_follow_the_paper_definitions():
     assert m.avg_action_complexity == pytest.approx(11 / 5)
     with pytest.raises(ValueError):
         m.add("teleported", 0)
+
+
+def test_the_success_rate_interval_is_wilsons_and_stays_within_0_and_1():
+    # reference values of the 95 % Wilson score interval (as statsmodels' proportion_confint method="wilson")
+    assert wilson_interval(6, 10) == pytest.approx((0.3127, 0.8318), abs=1e-4)
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert wilson_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)
+    assert wilson_interval(0, 0) == (0.0, 1.0)  # no attempt: nothing is known
+    low, high = wilson_interval(15, 28)
+    assert low < 15 / 28 < high and high - low < wilson_interval(3, 6)[1] - wilson_interval(3, 6)[0]
+    with pytest.raises(ValueError, match="successes must be in"):
+        wilson_interval(7, 6)
 
 
 def test_run_log_survives_a_torn_last_line(tmp_path):
