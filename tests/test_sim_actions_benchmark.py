@@ -45,7 +45,7 @@ def test_sim_render_draws_a_contact_sheet_of_one_action(tmp_path):
         pytest.skip(f"no offscreen GL here (MUJOCO_GL=egl): {probe.stderr.decode()[-200:]}")
     out = tmp_path / "frames.png"
     done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sim_render.py"), "--objects", "3", "--seed", "1",
-                           "--action", "dl", "--every", "1.0", "--out", str(out)],
+                           "--action", "dl", "--every", "0.5", "--out", str(out)],
                           env={**os.environ, "MUJOCO_GL": "egl"}, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     assert "dl, 3 objects, seed 1 trial 0:" in done.stdout
