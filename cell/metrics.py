@@ -17,7 +17,7 @@ OUTCOMES = ("single", "multiple", "dropped", "empty_grasp", "recovered")
 def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
     """Wilson score interval of a success rate (95 % at z = 1.96), as fractions; (0, 1) without trials.
 
-    A bench cell has 10-30 placing attempts: at that size the plain normal interval runs past 0 and 1 and
+    A bench cell has 10-50 placing attempts: at that size the plain normal interval runs past 0 and 1 and
     is too narrow near them; Wilson's keeps its coverage there.
     """
     if not 0 <= successes <= trials:
