@@ -438,13 +438,12 @@ def table_rows(result: BenchResult) -> list[dict]:
             p = cell.pooled()
             avg = p["avg_action_complexity"]
             paper = PAPER.get((method.label, setting.key))
-            placing = sum(s["placing_attempts"] for s in cell.summaries)
-            low, high = wilson_interval(p["successes"], placing)
+            low, high = wilson_interval(p["successes"], p["placing_attempts"])
             rows.append({
                 "method": method.label, "setting": setting.key, "task": setting.kind, "objects": setting.objects,
                 "seeds": " ".join(str(r["seed"]) for r in cell.runs), "runs": len(cell.runs),
                 "crashed_runs": len(cell.errors), "fault_runs": sum(1 for s in cell.summaries if s.get("fault")),
-                "attempts": p["attempts"], "placing_attempts": placing,
+                "attempts": p["attempts"], "placing_attempts": p["placing_attempts"],
                 "successes": p["successes"], "success_rate_pct": round(100 * p["success_rate"], 1),
                 "success_rate_ci95_low_pct": round(100 * low, 1), "success_rate_ci95_high_pct": round(100 * high, 1),
                 "pph": round(p["pph"], 1),

@@ -55,6 +55,6 @@ def pooled(summaries: list[dict]) -> dict:
     complexities = [(s["avg_action_complexity"], s["attempts"]) for s in summaries if s["avg_action_complexity"] is not None]
     n = sum(w for _, w in complexities)
     return {"runs": len(summaries), "attempts": sum(s["attempts"] for s in summaries), "successes": successes,
-            "success_rate": successes / placing if placing else 0.0,
+            "placing_attempts": placing, "success_rate": successes / placing if placing else 0.0,
             "pph": successes * 3600.0 / cell_time_s if cell_time_s else 0.0,
             "avg_action_complexity": sum(a * w for a, w in complexities) / n if n else None}
