@@ -27,6 +27,13 @@ Seed set, "approximately optimal" made computable. The paper picked it by hand. 
 4. actions balanced and the seed kept small: each action keeps at most
    min(median candidate count over actions, seed_fraction x N / 7) of its candidates, drawn at
    random (seeded); seed_fraction = 0.4 is the paper's share (282 of 722 samples).
+A fully labelled sample (`cell datagen`: every action tried on the same pile and grasp) needs no
+neighbourhood: in 3 its own a*(o) takes a*(n)'s place, the cheapest action that succeeded, or one
+beyond tfs when none did (then its every failure is consistent). On such data a clutter bucket's a*
+is wrong for most of its observations: where most lifts work it is dl and the seed holds no
+failure; with a higher seed_p_thld it is tfs and the seed holds no success below tfs (the initial
+model then scores everything below 0.5 and always chooses tfs, as the models trained before this
+rule did).
 Why this and not "low-complexity successes + high-complexity failures": that selection keeps
 exactly the evidence against Table I's premise (success grows with complexity) and trains an
 initial model that prefers dl. The rule above gives the initial model the clutter-level step
@@ -45,6 +52,7 @@ import torch
 from policy.actions import ACTIONS
 from policy.asp_model import resolve_device, save_checkpoint
 from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
+from policy.threshold import is_full_label
 from policy.training import (FitState, Fitter, Progress, TrainConfig, load_splits, load_state, new_model,
                              judging_p_thld, predicted_actions, round_metrics, save_state, score_all_actions,
                              stderr_progress, threshold_summary, write_report)
@@ -106,14 +114,27 @@ def neighbourhood_optimal_actions(label_actions, successes, hoods, p_thld: float
 SEED_FRACTION = 0.4  # the paper's initial training data: 282 of its 722 samples
 
 
+NO_ACTION_WORKS = max(a.complexity for a in ACTIONS) + 1  # a*(o) of a grasp that no action got out alone
+
+
+def observation_optimal_complexity(full_label: dict | None) -> int | None:
+    """A(a*(o)) of a fully labelled sample: its cheapest action that succeeded (NO_ACTION_WORKS if none);
+    None for a sample that tried one action."""
+    if not is_full_label(full_label):
+        return None
+    won = [a.complexity for a in ACTIONS if full_label[a.name]]
+    return min(won) if won else NO_ACTION_WORKS
+
+
 def select_seed(label_actions, successes, objects, p_thld: float = DEFAULT_P_THLD, seed: int = 0,
-                seed_fraction: float = SEED_FRACTION) -> tuple[list[int], dict]:
+                seed_fraction: float = SEED_FRACTION, full_labels=None) -> tuple[list[int], dict]:
     """Rows of the seed set (sorted) and how they were chosen (see the module docstring)."""
     label_actions = np.asarray(label_actions, dtype=int)
     successes = np.asarray(successes, dtype=bool)
     hoods = neighbourhoods(objects)
     optimal = neighbourhood_optimal_actions(label_actions, successes, hoods, p_thld)
-    target = np.array([ACTIONS[optimal[h]].complexity for h in hoods])
+    own = [observation_optimal_complexity(f) for f in (full_labels or [None] * len(label_actions))]
+    target = np.array([ACTIONS[optimal[h]].complexity if o is None else o for h, o in zip(hoods, own)])
     complexity = np.array([ACTIONS[a].complexity for a in label_actions])
     candidate = np.where(successes, complexity >= target, complexity < target)
     counts = [int((candidate & (label_actions == a)).sum()) for a in range(len(ACTIONS))]
@@ -126,6 +147,7 @@ def select_seed(label_actions, successes, objects, p_thld: float = DEFAULT_P_THL
             rows = rng.choice(rows, size=quota, replace=False)
         chosen.extend(int(r) for r in rows)
     info = {"neighbourhood_optimal": {str(h): ACTIONS[a].name for h, a in optimal.items()},
+            "observation_optimal_samples": sum(o is not None for o in own),
             "candidates_per_action": dict(zip([a.name for a in ACTIONS], counts)), "quota_per_action": quota}
     return sorted(chosen), info
 
@@ -161,12 +183,14 @@ def train_active_learning(data_dir: str | Path, out_dir: str | Path, config: Tra
                  f"{len(pool_rows)} pool)")
     else:
         seed_p_thld = next(p for p in (config.seed_p_thld, config.p_thld, DEFAULT_P_THLD) if p is not None)
-        train_rows, seed_info = select_seed(labels_action, labels_success, data.objects, seed_p_thld, config.seed)
+        train_rows, seed_info = select_seed(labels_action, labels_success, data.objects, seed_p_thld, config.seed,
+                                            full_labels=data.full_labels)
         chosen = set(train_rows)
         pool_rows = [i for i in range(len(data)) if i not in chosen]
         progress(f"seed set: {len(train_rows)} samples (optimal action per clutter bucket "
-                 f"{seed_info['neighbourhood_optimal']}; {seed_info['quota_per_action']} per action at most); "
-                 f"pool {len(pool_rows)}")
+                 f"{seed_info['neighbourhood_optimal']}, per observation for "
+                 f"{seed_info['observation_optimal_samples']} fully labelled samples; "
+                 f"{seed_info['quota_per_action']} per action at most); pool {len(pool_rows)}")
         history, rows, round_index = [], [], 0
         fit_state = FitState("IM", config.epochs, config.learning_rate)
         best = {"round": None, "val_loss": math.inf, "stale_rounds": 0}

@@ -118,3 +118,30 @@ def test_seed_keeps_samples_consistent_with_the_neighbourhood_optimum_balanced_o
     small, info = select_seed(actions, successes, objects, p_thld=0.5, seed=0)
     assert info["quota_per_action"] == 8 and np.bincount(actions[small], minlength=7).tolist() == [8] * 7
     assert all(consistent(r) for r in small)
+
+
+def test_seed_judges_a_fully_labelled_sample_by_its_own_cheapest_success():
+    # three scenes of 10 objects, every action tried on each: one where only f and above work, one where
+    # nothing works, and one where dl works but h does not (a sample that contradicts Table I's premise)
+    scenes = {"from_f": dict(zip(ACTION_NAMES, [0, 0, 0, 1, 1, 1, 1])),
+              "none": dict.fromkeys(ACTION_NAMES, 0),
+              "dl_not_h": dict(zip(ACTION_NAMES, [1, 0, 1, 1, 1, 1, 1]))}
+    actions, successes, full_labels, names = [], [], [], []
+    for name, outcome in scenes.items():
+        for action in ACTION_NAMES:
+            actions.append(A[action])
+            successes.append(bool(outcome[action]))
+            full_labels.append(outcome)
+            names.append(name)
+    rows, info = select_seed(actions, successes, [10] * len(actions), p_thld=0.5, seed=0, seed_fraction=1.0,
+                             full_labels=full_labels)
+    assert info["observation_optimal_samples"] == 21
+    chosen = {(names[r], ACTION_NAMES[actions[r]]) for r in rows}
+    # every action's candidates: from_f 1 each, none: 1 each, dl_not_h: all but h -> median 3, quota 3
+    assert chosen == ({("from_f", a) for a in ACTION_NAMES} | {("none", a) for a in ACTION_NAMES}
+                      | {("dl_not_h", a) for a in ACTION_NAMES if a != "h"})
+    # without the full labels the bucket's optimum (f: dl won 1 of 3) decides for all three scenes
+    rows, info = select_seed(actions, successes, [10] * len(actions), p_thld=0.5, seed=0, seed_fraction=1.0)
+    assert info["observation_optimal_samples"] == 0 and info["neighbourhood_optimal"] == {"3": "f"}
+    chosen = {(names[r], ACTION_NAMES[actions[r]]) for r in rows}
+    assert ("dl_not_h", "dl") not in chosen and not {("none", a) for a in ("f", "fs", "tf", "tfs")} & chosen
