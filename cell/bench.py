@@ -377,9 +377,10 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     if taken:
         emit(f"bench: {len(taken)} finished runs taken from {out_dir / records.RECORDS_FILE}")
     code = records.code_version()  # now: the workers run the code as it is when they start
+    platform = records.platform_description()
     started = time.monotonic()
     for done, record in enumerate(_run_all(jobs, workers), 1):
-        record.update(conditions=conditions[records.run_key(record)], code=code)
+        record.update(conditions=conditions[records.run_key(record)], code=code, platform=platform)
         records.append_record(out_dir, record)  # now, so that a stopped bench keeps every finished run
         cells[(record["method"], record["setting"])].runs.append(record)
         emit(f"[{done}/{len(jobs)}] {_run_line(record)}")
@@ -391,6 +392,9 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
         result.notes.append(f"sim arm trajectory source: {base.backend.sim.trajectory_source}")
     versions = Counter(r.get("code", "unknown") for cell in cells.values() for r in cell.runs)
     result.notes.append("code version of the runs: " + ", ".join(f"{v} ({n} runs)" for v, n in versions.items()))
+    platforms = Counter(r.get("platform", "not recorded") for cell in cells.values() for r in cell.runs)
+    result.notes.append("platform of the runs (the physics depends on it): "
+                        + ", ".join(f"{v} ({n} runs)" for v, n in platforms.items()))
     write_outputs(result)
     emit(f"bench done in {wall_s:.0f} s wall; wrote {out_dir / 'table.md'}, table.csv, runs.csv, table.png")
     return result

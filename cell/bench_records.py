@@ -98,6 +98,23 @@ def code_version() -> str:
     return commit + ("+changes" if dirty else "")
 
 
+def platform_description() -> str:
+    """What besides code and config decides a sim run's physics: the same seed on another MuJoCo release or
+    CPU gives other piles (floating point differs, and a pile of harnesses is chaotic)."""
+    import platform
+
+    import mujoco
+    import numpy
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return f"mujoco {mujoco.__version__}, numpy {numpy.__version__}, {cpu}"
+
+
 def read_records(out_dir: Path) -> dict[tuple[str, str, int], dict]:
     """The last record of every run in the folder's record file ({} when there is none)."""
     path = Path(out_dir) / RECORDS_FILE

@@ -336,6 +336,7 @@ def test_a_bench_into_the_same_folder_goes_on_from_the_runs_already_there(tmp_pa
     rows = read_csv(tmp_path / "table.csv")
     assert {r["seeds"] for r in rows} == {"0 1"}
     text = (tmp_path / "table.md").read_text()
+    assert "platform of the runs (the physics depends on it): mujoco " in text
     assert "code version of the runs: " in text and "for the 2 runs run now; 2 runs taken from runs.jsonl" in text
 
 

@@ -36,7 +36,9 @@ def test_the_tree_picks_from_a_simulated_bin(on_sim):
     outcomes = [r["outcome"] for r in result.records]
     assert set(outcomes) <= {"single", "multiple", "dropped", "empty_grasp", "recovered"}
     delivered = sum(r["placed_count"] or 0 for r in result.records)
-    assert summary["objects_left"] == backend.referee.objects_in_bin() == 3 - delivered
+    assert summary["objects_left"] == backend.referee.objects_in_bin()
+    # a harness that slipped out of the fingers on the way is neither placed nor, if it fell outside, in the bin
+    assert 3 - delivered - outcomes.count("dropped") <= summary["objects_left"] <= 3 - delivered
     motions = [kind for _, kind in backend.arm.motion_log]
     assert motions[:6] == ["approach", "descend", "lift", "helix", "spin", "place"]
     assert summary["sim_time_s"] > 15.0  # capture, approach, an 8.7 s tfs, place: simulated time
