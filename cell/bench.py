@@ -390,14 +390,18 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     result = BenchResult(protocol, base.backend.name, cells, skipped, wall_s, out_dir, taken=len(taken))
     if base.backend.name == "sim":
         result.notes.append(f"sim arm trajectory source: {base.backend.sim.trajectory_source}")
-    versions = Counter(r.get("code", "unknown") for cell in cells.values() for r in cell.runs)
-    result.notes.append("code version of the runs: " + ", ".join(f"{v} ({n} runs)" for v, n in versions.items()))
-    platforms = Counter(r.get("platform", "not recorded") for cell in cells.values() for r in cell.runs)
+    result.notes.append("code version of the runs: " + _runs_per_value(cells, "code", "unknown"))
     result.notes.append("platform of the runs (the physics depends on it): "
-                        + ", ".join(f"{v} ({n} runs)" for v, n in platforms.items()))
+                        + _runs_per_value(cells, "platform", "not recorded"))
     write_outputs(result)
     emit(f"bench done in {wall_s:.0f} s wall; wrote {out_dir / 'table.md'}, table.csv, runs.csv, table.png")
     return result
+
+
+def _runs_per_value(cells: dict, key: str, missing: str) -> str:
+    """"value (n runs), ..." of one record field over every run of the table."""
+    counts = Counter(r.get(key, missing) for cell in cells.values() for r in cell.runs)
+    return ", ".join(f"{v} ({n} runs)" for v, n in counts.items())
 
 
 def _run_all(jobs: list[Job], workers: int):
