@@ -136,7 +136,7 @@ def test_a_filled_bin_rests_until_every_harness_sleeps_before_the_cell_looks_at_
     assert midpoints_moved_m(rested, 1.0) == 0.0
 
 
-def test_the_bin_settles_at_its_own_solver_tolerance_and_impratio():
+def test_the_bin_settles_at_its_own_solver_tolerance_impratio_and_friction():
     """A looser tolerance or firmer friction for motions leaves the settled pile as it was; settling under
     them changes it."""
     default = make(4, seed=3)
@@ -150,6 +150,11 @@ def test_the_bin_settles_at_its_own_solver_tolerance_and_impratio():
     np.testing.assert_array_equal(default.world.data.qpos, firm_motions.world.data.qpos)
     assert not np.array_equal(default.world.data.qpos, firm_settle.world.data.qpos)
     assert firm_motions.world.model.opt.impratio == 5.0
+    rough_motions = make(4, seed=3, friction=0.8)
+    rough_settle = make(4, seed=3, friction=0.8, settle_friction=0.8)
+    np.testing.assert_array_equal(default.world.data.qpos, rough_motions.world.data.qpos)
+    assert not np.array_equal(default.world.data.qpos, rough_settle.world.data.qpos)
+    assert np.all(rough_motions.world.model.geom_friction[default.world.scene.geom_harness >= 0, 0] == 0.8)
 
 
 def test_the_shuffle_rod_stirs_near_the_floor_inside_the_walls_at_its_speed():

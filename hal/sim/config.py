@@ -66,8 +66,9 @@ class SimConfig:
     clip_head_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     clip_mass_kg: float = 0.0005
     connector_mass_kg: float = 0.002  # a harness then weighs 0.74-0.87 N, as the force check expects
-    # sliding friction of cables and connectors on each other and on the bin; tuned on the Table I benchmark:
-    # at 0.5 most direct lifts succeed, at 0.7 tangles lock until the grip slips, whatever the action
+    # sliding friction of cables and connectors on each other and on the bin during motions (and grasps);
+    # tuned on the Table I benchmark (piles filled at the same value): at 0.5 most direct lifts succeed, at
+    # 0.7 tangles lock until the grip slips, whatever the action
     friction: float = 0.6
     # MuJoCo's impratio: frictional over normal impedance of the elliptic cones. At 1 a loaded contact creeps
     # (hooked cables slowly slide off each other under any steady pull); larger values hold a static hook.
@@ -114,6 +115,7 @@ class SimConfig:
     # impratio while a bin is filled (dropped, settled, shuffled): apart from friction_impratio, so that a probe
     # of how hooks hold under a pull runs on the very same piles
     settle_friction_impratio: float = 1.0
+    settle_friction: float = 0.6  # sliding friction while a bin is filled, apart from `friction` for the same reason
     contact_timeconst_s: float = 0.008  # geom solref; at least two timesteps
     speculative: bool = False  # speculative contacts during motions (settling has its own switch)
     sleep: bool = True  # resting harnesses drop out of the pipeline (the main speed-up in big piles)
@@ -205,7 +207,8 @@ class SimConfig:
                      "connector_mass_kg", "timestep_s", "solver_iterations", "contact_timeconst_s",
                      "capture_time_s", "gripper_close_time_s", "grip_force_limit_n", "ft_sample_rate_hz",
                      "settle_time_max_s", "park_spacing_m", "friction_impratio", "block_grip_depth_m",
-                     "solver_tolerance", "settle_solver_tolerance", "settle_friction_impratio", "shuffle_rod_radius_m",
+                     "solver_tolerance", "settle_solver_tolerance", "settle_friction_impratio", "settle_friction",
+                     "shuffle_rod_radius_m",
                      "shuffle_speed_m_s"):
             if getattr(self, name) <= 0:
                 bad(name, "must be positive")

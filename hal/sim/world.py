@@ -195,11 +195,14 @@ class SimWorld:
 
     @contextlib.contextmanager
     def _filling_options(self, sleep: bool = True):
-        """The solver options a bin is filled under (settle tolerance and impratio, speculative contacts if
-        configured)."""
+        """The solver options a bin is filled under (settle tolerance, impratio and sliding friction,
+        speculative contacts if configured)."""
         c, m = self.config, self.model
         flags, tolerance, impratio = m.opt.enableflags, m.opt.tolerance, m.opt.impratio
+        sliding = m.geom_friction[:, 0].copy()
         m.opt.tolerance, m.opt.impratio = c.settle_solver_tolerance, c.settle_friction_impratio
+        if c.settle_friction != c.friction:
+            m.geom_friction[sliding == c.friction, 0] = c.settle_friction  # every geom `_contact` made
         if c.settle_speculative:
             m.opt.enableflags |= _SPECULATIVE
         if not sleep:
@@ -208,6 +211,7 @@ class SimWorld:
             yield
         finally:
             m.opt.enableflags, m.opt.tolerance, m.opt.impratio = flags, tolerance, impratio
+            m.geom_friction[:, 0] = sliding
 
     def max_speed_m_s(self, harnesses: list[int] | None = None) -> float:
         """Fastest dof of the given harnesses (all in the bin by default), rotations scaled by their lever."""
