@@ -233,7 +233,9 @@ def test_the_settled_judgement_agrees_with_the_place_on_a_hooked_and_a_free_ring
     record = run_action(backend, backend.world.tcp, "dl", judge="place", measure=True)
     assert record["success"] is (not linked)
     assert record["settled_success"] is record["success"]
-    assert record["settled_at"] is not None  # it was settled before the place ended: the early stop saves time
+    if not linked:  # settled before the place ended: the early stop saves time. A hooked ring carried along
+        # on the held one crosses the walls only as the place reaches the output bin, so it may not be
+        assert record["settled_at"] is not None
 
 
 def test_the_same_job_runs_as_ray_tasks_on_a_local_instance(generated, tmp_path):

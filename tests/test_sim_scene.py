@@ -150,11 +150,12 @@ def test_the_bin_settles_at_its_own_solver_tolerance_impratio_and_friction():
     np.testing.assert_array_equal(default.world.data.qpos, firm_motions.world.data.qpos)
     assert not np.array_equal(default.world.data.qpos, firm_settle.world.data.qpos)
     assert firm_motions.world.model.opt.impratio == 5.0
-    rough_motions = make(4, seed=3, friction=0.8)
-    rough_settle = make(4, seed=3, friction=0.8, settle_friction=0.8)
+    rough = SimConfig().friction + 0.3
+    rough_motions = make(4, seed=3, friction=rough)
+    rough_settle = make(4, seed=3, friction=rough, settle_friction=rough)
     np.testing.assert_array_equal(default.world.data.qpos, rough_motions.world.data.qpos)
     assert not np.array_equal(default.world.data.qpos, rough_settle.world.data.qpos)
-    assert np.all(rough_motions.world.model.geom_friction[default.world.scene.geom_harness >= 0, 0] == 0.8)
+    assert np.all(rough_motions.world.model.geom_friction[default.world.scene.geom_harness >= 0, 0] == rough)
 
 
 def test_the_shuffle_rod_stirs_near_the_floor_inside_the_walls_at_its_speed():
