@@ -215,8 +215,7 @@ class SimConfig:
                      "capture_time_s", "gripper_close_time_s", "grip_force_limit_n", "ft_sample_rate_hz",
                      "settle_time_max_s", "park_spacing_m", "friction_impratio", "block_grip_depth_m",
                      "solver_tolerance", "settle_solver_tolerance", "settle_friction_impratio", "settle_friction",
-                     "shuffle_rod_radius_m",
-                     "shuffle_speed_m_s"):
+                     "shuffle_rod_radius_m", "shuffle_speed_m_s"):
             if getattr(self, name) <= 0:
                 bad(name, "must be positive")
         if self.contact_timeconst_s < 2 * self.timestep_s:

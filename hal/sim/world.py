@@ -201,8 +201,7 @@ class SimWorld:
         flags, tolerance, impratio = m.opt.enableflags, m.opt.tolerance, m.opt.impratio
         sliding = m.geom_friction[:, 0].copy()
         m.opt.tolerance, m.opt.impratio = c.settle_solver_tolerance, c.settle_friction_impratio
-        if c.settle_friction != c.friction:
-            m.geom_friction[sliding == c.friction, 0] = c.settle_friction  # every geom `_contact` made
+        m.geom_friction[:, 0] = c.settle_friction  # all but the fingers, which never collide, are `_contact`'s
         if c.settle_speculative:
             m.opt.enableflags |= _SPECULATIVE
         if not sleep:
