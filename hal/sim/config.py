@@ -151,7 +151,8 @@ class SimConfig:
     # a pull above this (held for grip_slip_time_s) slips out of the fingers (the pull a two-finger grip of
     # some 30 N on a taped bundle holds). At 8 N most failures were the held harness slipping out during the
     # place, whatever the action; at 20 N with friction 0.6 and friction_impratio 5, on 24 piles, dl 79, tfs
-    # 88 % (8 N: 62 / 83 %). See `friction` for the pair chosen
+    # 88 % (8 N: 62 / 83 %). See `friction` for the pair chosen. It equals the cell's protective stop
+    # (cell/safety.py max_force_n), which acts at once: a hard hook can now stop the arm before it slips
     grip_force_limit_n: float = 30.0
     grip_slip_time_s: float = 0.1
     gripper_mass_kg: float = 0.35  # hangs below the wrist sensor; set_bias removes its weight
