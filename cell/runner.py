@@ -161,7 +161,10 @@ class CellRunner:
                 return keys.Fault(self._running_leaf(), "AttemptTimeout",
                                   f"attempt ran {clock.now() - started_s:.0f} s (limit "
                                   f"{self.config.task.attempt_timeout_s:.0f} s)"), Status.FAILURE
-            clock.sleep(tick_s)
+            try:  # on the sim, the physics steps here: a diverged state belongs to the running behaviour
+                clock.sleep(tick_s)
+            except HalError as error:
+                return keys.Fault(self._running_leaf(), type(error).__name__, str(error)), Status.FAILURE
             if paced:
                 time.sleep(max(0.0, tick_s / self.config.run.sim_speed - (time.monotonic() - wall_tick)))
 

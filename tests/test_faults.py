@@ -109,3 +109,26 @@ def test_unreachable_place_stops_before_moving_there():
     result, backend = run_cell(config, seed=5)
     assert_stopped(result, "Unreachable", "place waypoint")
     assert "place" not in motion_kinds(backend)
+
+
+def test_a_device_error_while_the_clock_advances_names_the_running_step():
+    # on the sim the physics steps inside clock.sleep (a diverged state raises there): the fault belongs to
+    # the behaviour that was running, and the arm is stopped, as for any other fault
+    from hal.errors import DeviceFault
+
+    def prepare(backend):
+        original, calls = backend.clock.sleep, []
+
+        def sleep(duration_s):
+            calls.append(duration_s)
+            if len(calls) == 40:
+                raise DeviceFault("sim", "physics diverged at t = 1.000 s")
+            original(duration_s)
+        backend.clock.sleep = sleep
+        stops.append(spy_stops(backend))
+
+    stops = []
+    result, backend = run_cell(small_config(objects=5), seed=5, prepare=prepare)
+    assert_stopped(result, "DeviceFault", "physics diverged")
+    assert result.fault.phase != "setup" and result.fault.phase in result.summary["stop_reason"]
+    assert stops[0], "the arm was not stopped"
