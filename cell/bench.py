@@ -334,8 +334,11 @@ def resolve_models(model_im: str | Path | None, model_fm: str | Path | None) -> 
 
 def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_im: str | Path | None = None,
               model_fm: str | Path | None = None, workers: int | None = None,
-              emit: Callable[[str], None] = print) -> BenchResult:
-    """Run every (method, setting, seed) of the protocol, write table.md / table.csv / runs.csv / table.png."""
+              emit: Callable[[str], None] = print, run_missing: bool = True) -> BenchResult:
+    """Run every (method, setting, seed) of the protocol, write table.md / table.csv / runs.csv / table.png.
+
+    With `run_missing` off, nothing is run: the table is written from the finished runs in `out_dir` that
+    fit the protocol (a cell with fewer seeds pools the ones it has; the notes list what is missing)."""
     if base.backend.name not in BENCH_BACKENDS:
         raise ConfigError(f"bench backend {base.backend.name!r}: the bench runs on {', '.join(BENCH_BACKENDS)}")
     if not protocol.seeds:
@@ -372,6 +375,10 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
         cells[(record["method"], record["setting"])].runs.append(record)
     taken_keys = {records.run_key(r) for r in taken}
     jobs = [job for job in jobs if job.key not in taken_keys]
+    missing = [job.key for job in sorted(jobs, key=lambda j: (methods.index(j.method),
+                                                             protocol.settings.index(j.setting), j.seed))]
+    if not run_missing:
+        jobs = []
     emit(f"bench: {base.backend.name} backend, {protocol.describe()}; {len(methods)} methods, "
          f"{len(jobs)} runs on {min(workers, max(1, len(jobs)))} worker process(es)")
     if taken:
@@ -388,6 +395,12 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     for cell in cells.values():
         cell.runs.sort(key=lambda r: r["seed"])
     result = BenchResult(protocol, base.backend.name, cells, skipped, wall_s, out_dir, taken=len(taken))
+    if not run_missing and missing:
+        seeds_left: dict[tuple[str, str], list[str]] = {}
+        for label, key, seed in missing:
+            seeds_left.setdefault((label, key), []).append(str(seed))
+        result.notes.append("not run (table only), so these cells pool fewer seeds: " + ", ".join(
+            f"{label} {key} (seeds {' '.join(seeds)})" for (label, key), seeds in seeds_left.items()))
     if base.backend.name == "sim":
         result.notes.append(f"sim arm trajectory source: {base.backend.sim.trajectory_source}")
     result.notes.append("code version of the runs: " + _runs_per_value(cells, "code", "unknown"))
@@ -622,6 +635,9 @@ def add_bench_command(commands) -> None:
                        help=f"only these rows ({' '.join(m.label for m in METHODS)}; default all)")
     bench.add_argument("--settings", nargs="+", metavar="S",
                        help=f"only these columns ({' '.join(s.key for s in TABLE_V_SETTINGS)}; default all)")
+    bench.add_argument("--table-only", action="store_true",
+                       help="run nothing: write the table from the finished runs in --out (cells pool the seeds "
+                            "they have; the notes list the missing runs)")
 
 
 def _shown(path: Path) -> str:
@@ -648,8 +664,10 @@ def run_bench_command(args) -> int:
     protocol = part_of(protocol, args.methods, args.settings)
     out = args.out or Path(config.run.runs_dir) / (f"bench-{time.strftime('%Y%m%d-%H%M%S')}-{backend}"
                                                     f"{'-quick' if args.quick else ''}")
+    if args.table_only and not args.out:
+        raise ConfigError("--table-only writes the table of the runs in a folder: name it with --out")
     result = run_bench(protocol, config, out, args.model_im, args.model_fm, args.workers,
-                       emit=lambda line: print(line, flush=True))
+                       emit=lambda line: print(line, flush=True), run_missing=not args.table_only)
     print((result.out_dir / "table.md").read_text())
     return 0 if not any(c.errors for c in result.cells.values()) else 1
 

@@ -387,3 +387,22 @@ def test_a_crashed_run_is_run_again_and_a_corrupt_record_file_is_an_error(tmp_pa
         f.write("{not json\n")
     with pytest.raises(ConfigError, match="line 3 is not a bench run record"):
         bench.run_bench(protocol, fake_config(), tmp_path, workers=1, emit=lambda _: None)
+
+
+def test_table_only_writes_the_table_of_the_runs_there_and_runs_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
+    out = tmp_path / "out"
+    dl_column, rand_column = TINY_SETTINGS[0].key, TINY_SETTINGS[1].key
+    assert main(["bench", "--backend", "fake", "--quick", "--seeds", "2", "--workers", "1", "--out", str(out),
+                 "--methods", "DL", "--settings", dl_column]) == 0
+    monkeypatch.setattr(bench, "run_job", lambda job: pytest.fail(f"--table-only ran {job.key}"))
+    assert main(["bench", "--backend", "fake", "--quick", "--seeds", "3", "--out", str(out),
+                 "--methods", "DL", "RAND", "--table-only"]) == 0
+    rows = {(r["method"], r["setting"]): r for r in read_csv(out / "table.csv")}
+    assert rows[("DL", dl_column)]["seeds"] == "0 1" and rows[("RAND", rand_column)]["runs"] == "0"
+    text = (out / "table.md").read_text()
+    assert markdown_cells(text)[("RAND", "randomized 3-5")] == "no run"
+    assert (f"not run (table only), so these cells pool fewer seeds: DL {dl_column} (seeds 2), "
+            f"DL {rand_column} (seeds 0 1 2), RAND {dl_column} (seeds 0 1 2)") in text
+    assert main(["bench", "--backend", "fake", "--table-only"]) == 2
+    assert "name it with --out" in capsys.readouterr().err
