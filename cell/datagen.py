@@ -84,6 +84,7 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     from hal.errors import HalError
     from hal.sim import build_sim_backend
     from hal.sim.protocol import BIN, CAMERA, HAND, capture_grasps, full_label, grasp_in_order, run_actions
+    from hal.sim.held_features import held_harness_features
     from policy.plan import NoGraspFound
 
     started, cpu = time.perf_counter(), time.process_time()
@@ -116,12 +117,13 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     if found is None:
         return done("no_single_grasp", skipped=skipped)
     rank, pose = found
+    held = held_harness_features(backend.world)  # sim-only, before any action (hal.sim.held_features)
     records = run_actions(backend, pose, judge=job.judge, measure=job.judge == "place")
     diverged = [r["action"] for r in records if r["outcome"] == "diverged"]
     if diverged:  # not a failure of the action: a scene with a hole in its label is left out whole
         return done("diverged", error=f"physics diverged in {', '.join(diverged)}")
     g = grasps[rank]
-    return done("ok", frame=frame, label=full_label(records), records=records, skipped=skipped,
+    return done("ok", frame=frame, label=full_label(records), records=records, skipped=skipped, held=held,
                 grasp={"u_px": g.u_px, "v_px": g.v_px, "angle_image_rad": g.angle_image_rad, "score": g.score,
                        "rank": rank + 1, "candidates": len(grasps)})
 
@@ -199,7 +201,7 @@ def write_scene(writer: DatasetWriter, result: dict, already: set[str]) -> int:
                  "grasp_rank": g["rank"], "grasp_candidates": g["candidates"], "seed": result["seed"],
                  "kind": result["kind"], "judge": r.get("judge"), "placed": r.get("placed"),
                  "hold_n": r.get("hold_n"), "peak_n": r.get("peak_n"), "action_sim_s": r.get("action_sim_s"),
-                 "slipped_in": r.get("slipped_in")}
+                 "slipped_in": r.get("slipped_in"), "held": result.get("held")}
         for key in ("settled_success", "settled_outcome", "settled_at"):
             if key in r:
                 extra[key] = r[key]

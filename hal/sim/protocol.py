@@ -118,11 +118,7 @@ def grasp_pile(backend, skipped: list | None = None, avoid_parts: tuple[str, ...
 
 def touching(world, index: int) -> int:
     """Contacts between harness `index` and any other harness now."""
-    d, geom_harness = world.data, world.scene.geom_harness
-    if d.ncon == 0:
-        return 0
-    a, b = geom_harness[d.contact.geom1[:d.ncon]], geom_harness[d.contact.geom2[:d.ncon]]
-    return int((((a == index) & (b >= 0) & (b != index)) | ((b == index) & (a >= 0) & (a != index))).sum())
+    return len(world.contact_partners(index))
 
 
 class PlaceWatch:

@@ -235,13 +235,19 @@ class SimWorld:
     def objects_in_bin(self) -> int:
         return len(self.scene.harnesses) - len(self.parked)
 
-    def segment_ends(self, index: int) -> tuple[np.ndarray, np.ndarray]:
-        """(S, 3) start and end of every segment's axis, cell frame."""
-        h, d = self.harness(index), self.data
+    def segment_ends(self, index: int, data: mujoco.MjData | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(S, 3) start and end of every segment's axis, cell frame (in `data`, a copy, if given)."""
+        h, d = self.harness(index), self.data if data is None else data
         starts = d.xpos[h.bodies]
         x_axes = d.xmat[h.bodies].reshape(-1, 3, 3)[:, :, 0]
         lengths = np.array([s.length_m for s in h.segments])
         return starts, starts + x_axes * lengths[:, None]
+
+    def contact_partners(self, index: int, data: mujoco.MjData | None = None) -> np.ndarray:
+        """The other harness of every contact between harness `index` and another one (in `data`, if given)."""
+        d, owner = self.data if data is None else data, self.scene.geom_harness
+        a, b = owner[d.contact.geom1[:d.ncon]], owner[d.contact.geom2[:d.ncon]]
+        return np.concatenate([b[(a == index) & (b >= 0) & (b != index)], a[(b == index) & (a >= 0) & (a != index)]])
 
     def park(self, index: int) -> None:
         """Take a harness out to the output bin: its rest shape laid on the table far from the cell."""

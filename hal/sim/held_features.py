@@ -1,0 +1,59 @@
+"""What the physics knows about the harness just grasped, and the camera does not: sim-only features.
+
+Measured once the fingers have closed, before any action. They are not inputs of the policy (a real cell
+has none of them); `cell datagen` records them with every sample so that what decides an outcome in the sim
+can be studied, and used as extra training targets. On 26 piles of 6-18 harnesses, the held harness's
+contacts with others separated direct-lift failures from successes with an ROC AUC of 0.85, and its covered
+share with 0.76. No feature of the depth image around the grasp that we tried came above 0.56.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from hal.sim.world import SimWorld
+
+_POINTS_PER_SEGMENT = (0.25, 0.5, 0.75)  # where along each segment the covered test looks up
+_UP = np.array([0.0, 0.0, 1.0])
+
+
+def held_harness_features(world: SimWorld) -> dict | None:
+    """Features of the one harness the gripper holds, None unless it holds exactly one.
+
+    - contacts: contact points between it and other harnesses now;
+    - touching_harnesses: how many other harnesses it touches;
+    - covered_share: share of points along its axis with another harness straight above them (what lies
+      on it, whether or not it shows in the depth image).
+    """
+    held = world.held_indices()
+    if len(held) != 1:
+        return None
+    index = held[0]
+    m = world.model
+    d = mujoco.MjData(m)  # a copy: the world's own state (and which trees sleep) must not change
+    mujoco.mj_copyData(d, m, world.data)
+    flags = m.opt.enableflags
+    m.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)  # contacts of sleeping pairs as well
+    try:
+        mujoco.mj_forward(m, d)
+    finally:
+        m.opt.enableflags = flags
+    partners = world.contact_partners(index, d)
+    return {"contacts": len(partners), "touching_harnesses": len(set(partners.tolist())),
+            "covered_share": round(_covered_share(world, d, index), 4)}
+
+
+def _covered_share(world: SimWorld, d: mujoco.MjData, index: int) -> float:
+    m, owner = world.model, world.scene.geom_harness
+    starts, ends = world.segment_ends(index, d)
+    lift = world.harness(index).radius_m + 0.001  # start the ray just above the cable's own top
+    hit = np.array([-1], np.int32)
+    covered = total = 0
+    for start, end in zip(starts, ends):
+        for t in _POINTS_PER_SEGMENT:
+            point = start + t * (end - start) + lift * _UP
+            total += 1
+            if mujoco.mj_ray(m, d, point, _UP, None, 1, -1, hit) >= 0 and owner[hit[0]] not in (-1, index):
+                covered += 1
+    return covered / total if total else 0.0
