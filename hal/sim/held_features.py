@@ -2,9 +2,10 @@
 
 Measured once the fingers have closed, before any action. They are not inputs of the policy (a real cell
 has none of them); `cell datagen` records them with every sample so that what decides an outcome in the sim
-can be studied, and used as extra training targets. On 26 piles of 6-18 harnesses, the held harness's
-contacts with others separated direct-lift failures from successes with an ROC AUC of 0.85, and its covered
-share with 0.76. No feature of the depth image around the grasp that we tried came above 0.56.
+can be studied, and used as extra training targets. On 198 piles of 6-18 harnesses (a direct lift failed
+on 58), they separated direct-lift failures from successes only a little, as ROC AUC: contacts 0.64, covered
+share 0.62, harnesses touched 0.60. What decides an outcome lies deeper in how the harnesses interlock.
+Features of the depth image around the grasp did worse: none that we tried came above 0.56.
 """
 
 from __future__ import annotations
