@@ -539,6 +539,9 @@ def markdown(result: BenchResult, rows: list[dict]) -> str:
         cells = []
         for s in settings:
             r = by_cell[(method.label, s.key)]
+            if r["runs"] == 0:
+                cells.append("no run")
+                continue
             avg = "-" if r["avg_action_complexity"] == "" else f"{r['avg_action_complexity']:.1f}"
             interval = f"{r['success_rate_ci95_low_pct']:.0f}-{r['success_rate_ci95_high_pct']:.0f} %"
             cells.append(f"{r['successes']}/{r['placing_attempts']} ({r['attempts']}), {interval}, A {avg}")

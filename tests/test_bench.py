@@ -402,6 +402,7 @@ def test_table_only_writes_the_table_of_the_runs_there_and_runs_nothing(tmp_path
     assert rows[("DL", dl_column)]["seeds"] == "0 1" and rows[("RAND", rand_column)]["runs"] == "0"
     text = (out / "table.md").read_text()
     assert markdown_cells(text)[("RAND", "randomized 3-5")] == "no run"
+    assert "| RAND | no run | no run |" in text.split("average action complexity A:")[1]
     assert (f"not run (table only), so these cells pool fewer seeds: DL {dl_column} (seeds 2), "
             f"DL {rand_column} (seeds 0 1 2), RAND {dl_column} (seeds 0 1 2)") in text
     assert main(["bench", "--backend", "fake", "--table-only"]) == 2
