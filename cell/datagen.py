@@ -83,8 +83,8 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     """Compute scene `number` of the job: a result dict (status "ok" with frame and records, or why not)."""
     from hal.errors import HalError
     from hal.sim import build_sim_backend
-    from hal.sim.protocol import BIN, CAMERA, HAND, capture_grasps, full_label, grasp_in_order, run_actions
     from hal.sim.held_features import held_harness_features
+    from hal.sim.protocol import BIN, CAMERA, HAND, capture_grasps, full_label, grasp_in_order, run_actions
     from policy.plan import NoGraspFound
 
     started, cpu = time.perf_counter(), time.process_time()

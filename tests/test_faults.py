@@ -115,6 +115,7 @@ def test_a_device_error_while_the_clock_advances_names_the_running_step():
     # on the sim the physics steps inside clock.sleep (a diverged state raises there): the fault belongs to
     # the behaviour that was running, and the arm is stopped, as for any other fault
     from hal.errors import DeviceFault
+    stops = []
 
     def prepare(backend):
         original, calls = backend.clock.sleep, []
@@ -127,7 +128,6 @@ def test_a_device_error_while_the_clock_advances_names_the_running_step():
         backend.clock.sleep = sleep
         stops.append(spy_stops(backend))
 
-    stops = []
     result, backend = run_cell(small_config(objects=5), seed=5, prepare=prepare)
     assert_stopped(result, "DeviceFault", "physics diverged")
     assert result.fault.phase != "setup" and result.fault.phase in result.summary["stop_reason"]

@@ -40,12 +40,9 @@ def test_measuring_leaves_the_world_state_as_it_was():
     mujoco.mj_copyData(before, world.model, world.data)
     flags = world.model.opt.enableflags
     held_harness_features(world)
-    assert world.model.opt.enableflags == flags
-    for field in ("qpos", "qvel", "qacc_warmstart", "tree_asleep", "contact"):
-        if field == "contact":
-            assert world.data.ncon == before.ncon
-        else:
-            assert np.array_equal(getattr(world.data, field), getattr(before, field))
+    assert world.model.opt.enableflags == flags and world.data.ncon == before.ncon
+    for field in ("qpos", "qvel", "qacc_warmstart", "tree_asleep"):
+        assert np.array_equal(getattr(world.data, field), getattr(before, field)), field
 
 
 def test_nothing_held_gives_no_features():
