@@ -87,3 +87,16 @@ def test_two_runs_are_compared_on_the_piles_they_share(tmp_path):
     assert lines[0] == "3 piles in both runs"  # pile 3 had no grasp in the second run
     assert lines[2].split() == ["dl", "67%", "33%", "1", "0"]
     assert lines[3].split() == ["tfs", "33%", "100%", "0", "2"]
+
+
+def test_label_repeatability_compares_shifted_grasps_with_the_nominal_one():
+    import sim_label_repeatability as rep
+    pile = rep.run_pile(seed=3, objects=3, shift_m=0.002, actions=["dl"])
+    assert len(pile["outcomes"]) == 5 and pile["outcomes"][0] in ([0], [1])
+    # the same outcomes as a hand count of the pile's shifted grasps against its nominal one
+    shifted = [o for o in pile["outcomes"][1:] if isinstance(o, list)]
+    row, = rep.agreement([pile], ["dl"])
+    assert row["compared"] == len(shifted) and row["agree"] == sum(o == pile["outcomes"][0] for o in shifted)
+    made_up = [{"outcomes": [[1], [1], [0], None, [1]]}, {"outcomes": [None, [0], [0], [0], [0]]}]
+    row, = rep.agreement(made_up, ["dl"])
+    assert (row["agree"], row["compared"]) == (2, 3) and row["success_rate"] == 3 / 8
