@@ -251,3 +251,19 @@ def test_the_same_job_runs_as_ray_tasks_on_a_local_instance(generated, tmp_path)
     assert rows(tmp_path) == [row for row in rows(root) if row[0] == f"sim-training-s{SEED}"]
     pids = {json.loads(line)["pid"] for line in (tmp_path / LOG_NAME).read_text().splitlines()}
     assert os.getpid() not in pids  # computed in a Ray worker, written here
+
+
+def test_the_held_features_benchmark_reads_one_row_per_scene_and_scores_by_rank(generated, capsys):
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import held_features
+    root, summary = generated
+    rows = held_features.scene_table(Dataset(root))
+    assert len(rows) == summary.scenes_done and all(len(r["successes"]) == 7 for r in rows)
+    assert held_features.main(["--data", str(root)]) == 0
+    assert "scenes with held-harness features" in capsys.readouterr().out
+    # the AUC is the share of (failure, success) pairs ordered the failure's way, ties half
+    assert held_features.failure_auc([3, 2, 1, 0], [True, True, False, False]) == 1.0
+    assert held_features.failure_auc([1, 1, 0], [True, False, False]) == 0.75
+    assert held_features.failure_auc([1, 2], [False, False]) is None
