@@ -46,13 +46,13 @@ def scene_table(data: Dataset) -> list[dict]:
     return list(rows.values())
 
 
-def auc_table(rows: list[dict]) -> dict[str, dict[str, tuple[float | None, int]]]:
-    """{action: {feature: (AUC, failures)}} over the scenes that tried the action."""
+def auc_table(rows: list[dict]) -> dict[str, tuple[int, dict[str, float | None]]]:
+    """{action: (failures, {feature: AUC})} over the scenes that tried the action."""
     table = {}
     for action in ACTION_NAMES:
         tried = [r for r in rows if action in r["successes"]]
         failed = [not r["successes"][action] for r in tried]
-        table[action] = {f: (failure_auc([r[f] for r in tried], failed), sum(failed)) for f in FEATURES}
+        table[action] = sum(failed), {f: failure_auc([r[f] for r in tried], failed) for f in FEATURES}
     return table
 
 
@@ -67,9 +67,8 @@ def main(argv=None) -> int:
         return 1
     print(f"{len(rows)} scenes with held-harness features; ROC AUC of a larger value marking a failure:")
     print(f"{'action':8s}{'failures':>9s}" + "".join(f"{f:>20s}" for f in FEATURES))
-    for action, by_feature in auc_table(rows).items():
-        failures = next(iter(by_feature.values()))[1]
-        cells = "".join(f"{'-' if auc is None else f'{auc:.3f}':>20s}" for auc, _ in by_feature.values())
+    for action, (failures, by_feature) in auc_table(rows).items():
+        cells = "".join(f"{'-' if auc is None else f'{auc:.3f}':>20s}" for auc in by_feature.values())
         print(f"{action:8s}{failures:>9d}{cells}")
     return 0
 
