@@ -146,7 +146,11 @@ class CompactEncoder(nn.Module):
 
 
 def _resnet50(imagenet_weights: str | Path | None) -> tuple[nn.Module, int]:
-    import torchvision
+    try:
+        import torchvision
+    except (ImportError, RuntimeError) as err:  # RuntimeError: a torchvision built for another torch
+        raise ImportError(f"the resnet50 backbone needs torchvision ({err}); the default install leaves it out "
+                          "(it brings a 5.5 GB CUDA build of torch): pip install -e '.[resnet50]'") from err
     net = torchvision.models.resnet50(weights=None)
     if imagenet_weights:
         path = Path(imagenet_weights)

@@ -68,7 +68,18 @@ def test_workspace_crop_is_a_square_around_the_bin(fake):
 
 # ---------------------------------------------------------------------------- shapes and batch scoring
 
-@pytest.mark.parametrize("backbone", ["compact", "resnet50"])
+def _has_torchvision() -> bool:
+    try:
+        import torchvision  # noqa: F401
+    except (ImportError, RuntimeError):
+        return False
+    return True
+
+
+needs_torchvision = pytest.mark.skipif(not _has_torchvision(), reason="resnet50 needs the [resnet50] extra")
+
+
+@pytest.mark.parametrize("backbone", ["compact", pytest.param("resnet50", marks=needs_torchvision)])
 def test_shapes_and_batch_scoring_equals_pair_by_pair(backbone):
     torch.manual_seed(0)
     model = AspNet(backbone).eval()
@@ -94,6 +105,12 @@ def test_actions_change_the_score():
     with torch.inference_mode():
         table = model.pair_logits(torch.rand(IMAGE_SIZE_PX, IMAGE_SIZE_PX), torch.rand(2, 2))
     assert table.std(dim=1).min() > 0  # the action branch reaches the output
+
+
+@pytest.mark.skipif(_has_torchvision(), reason="torchvision is installed")
+def test_resnet50_without_torchvision_says_how_to_install_it():
+    with pytest.raises(ImportError, match=r"pip install -e '\.\[resnet50\]'"):
+        AspNet("resnet50")
 
 
 def test_unknown_backbone_is_an_error():
