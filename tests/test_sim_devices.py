@@ -12,7 +12,7 @@ from hal.errors import DeviceFault, DeviceTimeout, SafetyStop, Unreachable
 from hal.fake.harness import ConnectorSpec
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import NextageSource, SimConfig, build_sim_backend
-from hal.sim.handmade import as_placements, straight
+from hal.sim.handmade import as_placements, polyline_layout, straight
 from hal.sim.protocol import grasp_in_order
 from hal.sim.harness import HarnessLayout
 from hal.types import Motion, MotionState, TcpPose
@@ -143,6 +143,39 @@ def test_the_grasp_holds_what_the_fingers_closed_on_and_nothing_else():
     backend.restore(start)
     close_at(backend, TcpPose(0.52, 0.13, R + 0.01, across))  # tips above the cable: they close over it
     assert not backend.gripper.is_holding()
+
+
+def torquescales(backend):
+    """The held welds' torque shares, per harness index."""
+    world, out = backend.world, {}
+    for index, h in enumerate(world.harnesses):
+        held = [eq for eq in h.welds if eq in world.held_welds]
+        if held:
+            out[index] = sorted(float(world.model.eq_data[eq, 10]) for eq in held)
+    return out
+
+
+def test_two_stretches_of_one_harness_are_held_by_one_full_weld_and_the_rest_by_position():
+    hairpin = polyline_layout(np.array([(0.40, 0.050, R), (0.62, 0.050, R), (0.62, 0.075, R), (0.40, 0.075, R)]))
+    backend = backend_with(hairpin, *cables_along_x(0.13))
+    start = backend.snapshot()
+    across = math.pi / 2
+    close_at(backend, TcpPose(0.50, 0.0625, R, across))  # both legs of the hairpin between the fingers
+    held = torquescales(backend)[0]
+    assert held.count(0.0) >= 1 and held.count(1.0) >= 1  # one leg in full, the other by position
+    lift(backend)
+    backend.clock.sleep(2.0)  # carried still: two full welds on one chain made such a load shake
+    assert highest_z(backend, 0) > 0.25 and backend.gripper.is_holding()
+    assert float(np.abs(backend.world.data.qvel).max()) < 0.5
+
+    backend.restore(start)
+    close_at(backend, TcpPose(0.50, 0.0625, R, across))
+    assert torquescales(backend) == {0: held}  # the same after a restore
+
+    two = backend_with(*cables_along_x(0.0, 0.025))
+    close_at(two, TcpPose(0.52, 0.0125, R, across))
+    scales = torquescales(two)  # one stretch of each of two harnesses: both in full
+    assert set(scales) == {0, 1} and all(v == 1.0 for held in scales.values() for v in held)
 
 
 def test_a_connector_is_clamped_by_its_sides_once_the_fingertips_reach_far_enough_down():

@@ -155,6 +155,10 @@ class SimConfig:
     # (cell/safety.py max_force_n), which acts at once: a hard hook can now stop the arm before it slips
     grip_force_limit_n: float = 30.0
     grip_slip_time_s: float = 0.1
+    # a second segment caught on the same harness is held at its position, with this share of the weld's
+    # torque (1: a full weld). Full welds on two segments of one chain diverged once (consecutive 5, seed
+    # 4, at 30 N); position-only ones ran that run to the end
+    extra_weld_torquescale: float = 0.0
     gripper_mass_kg: float = 0.35  # hangs below the wrist sensor; set_bias removes its weight
 
     # --- arm ---
@@ -226,6 +230,8 @@ class SimConfig:
         for name in ("out_of_bin_share", "dragged_share"):
             if not 0.0 < getattr(self, name) < 1.0:
                 bad(name, "must be in (0, 1)")
+        if not 0.0 <= self.extra_weld_torquescale <= 1.0:
+            bad("extra_weld_torquescale", "must be in [0, 1]")
         if not 0.0 <= self.drop_tilt_max_rad <= math.pi / 2:
             bad("drop_tilt_max_rad", "must be in [0, pi/2]")
         for name in ("shuffle_turns", "rest_time_max_s"):

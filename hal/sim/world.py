@@ -310,7 +310,12 @@ class SimWorld:
         self.data.mocap_quat[k] = (math.cos(pose.yaw_rad / 2), 0.0, 0.0, math.sin(pose.yaw_rad / 2))
 
     def weld(self, segments: list[tuple[int, int]]) -> None:
-        """Hold (harness index, segment) pairs where they are now, relative to the gripper."""
+        """Hold (harness index, segment) pairs where they are now, relative to the gripper.
+
+        On each harness, the stretch of caught segments joined to the one nearest the gripper is held in
+        full. Another stretch of the same harness (the fingers closed across two parts of one cable) holds
+        with `extra_weld_torquescale`: two fully held stretches with free joints between them over-constrain
+        the chain, and one such grasp made a carried harness shake until the state turned to NaN."""
         m, d = self.model, self.data
         mujoco.mj_kinematics(m, d)  # body poses of the current state (the mocap may have moved since)
         g = self.scene.gripper_body
@@ -318,19 +323,34 @@ class SimWorld:
         q1_inv = np.zeros(4)
         mujoco.mju_negQuat(q1_inv, d.xquat[g])
         welds = []
-        for index, segment in segments:
+        for index in sorted({i for i, _ in segments}):
             h = self.harness(index)
-            body, eq = h.bodies[segment], h.welds[segment]
-            rel_quat = np.zeros(4)
-            mujoco.mju_mulQuat(rel_quat, q1_inv, d.xquat[body])
-            m.eq_data[eq, 0:3] = 0.0  # anchor at the segment's origin
-            m.eq_data[eq, 3:6] = R1.T @ (d.xpos[body] - p1)  # ... which sits here in the gripper frame
-            m.eq_data[eq, 6:10] = rel_quat
-            m.eq_data[eq, 10] = 1.0  # torquescale
-            d.eq_active[eq] = 1
-            welds.append(int(eq))
+            caught = {int(h.bodies[k]): k for i, k in segments if i == index}
+            in_full = self._stretch_around(min(caught, key=lambda b: np.linalg.norm(d.xpos[b] - p1)), set(caught))
+            for body, segment in caught.items():
+                eq = h.welds[segment]
+                rel_quat = np.zeros(4)
+                mujoco.mju_mulQuat(rel_quat, q1_inv, d.xquat[body])
+                m.eq_data[eq, 0:3] = 0.0  # anchor at the segment's origin
+                m.eq_data[eq, 3:6] = R1.T @ (d.xpos[body] - p1)  # ... which sits here in the gripper frame
+                m.eq_data[eq, 6:10] = rel_quat
+                m.eq_data[eq, 10] = 1.0 if body in in_full else self.config.extra_weld_torquescale
+                d.eq_active[eq] = 1
+                welds.append(int(eq))
         self.held_welds = tuple(sorted(set(self.held_welds) | set(welds)))
         self._over_limit_s = 0.0
+
+    def _stretch_around(self, body: int, bodies: set[int]) -> set[int]:
+        """The bodies of `bodies` joined to `body` through parent links that stay inside `bodies`."""
+        parent = self.model.body_parentid
+        stretch, frontier = {body}, [body]
+        while frontier:
+            b = frontier.pop()
+            for other in bodies - stretch:
+                if parent[other] == b or parent[b] == other:
+                    stretch.add(other)
+                    frontier.append(other)
+        return stretch
 
     def release(self) -> None:
         for eq in self.held_welds:
