@@ -101,11 +101,13 @@ def code_version() -> str:
 
 def platform_description() -> str:
     """What besides code and config decides a sim run's physics: the same seed on another MuJoCo release or
-    CPU gives other piles (floating point differs, and a pile of harnesses is chaotic)."""
+    CPU gives other piles (floating point differs, and a pile of harnesses is chaotic). The torch release
+    can move a learned policy's near-tied scores, and so its choices."""
     import platform
 
     import mujoco
     import numpy
+    import torch
 
     cpu = platform.processor() or platform.machine()
     try:
@@ -113,7 +115,7 @@ def platform_description() -> str:
             cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
     except OSError:
         pass
-    return f"mujoco {mujoco.__version__}, numpy {numpy.__version__}, {cpu}"
+    return f"mujoco {mujoco.__version__}, numpy {numpy.__version__}, torch {torch.__version__}, {cpu}"
 
 
 def read_records(out_dir: Path) -> dict[tuple[str, str, int], dict]:
