@@ -5,12 +5,14 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from cell import bench
+from cell import bench, bench_records
 from cell.bench import Method, Protocol, Setting
 from cell.cli import main
 from cell.config import CellConfig, ConfigError
@@ -407,3 +409,27 @@ def test_table_only_writes_the_table_of_the_runs_there_and_runs_nothing(tmp_path
             f"DL {rand_column} (seeds 0 1 2), RAND {dl_column} (seeds 0 1 2)") in text
     assert main(["bench", "--backend", "fake", "--table-only"]) == 2
     assert "name it with --out" in capsys.readouterr().err
+
+
+def test_bench_compare_tells_the_runs_that_came_out_the_same_from_the_others(tmp_path, monkeypatch):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_compare import compare
+
+    monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
+    first, column = tmp_path / "first", TINY_SETTINGS[0].key
+    assert main(["bench", "--backend", "fake", "--quick", "--seeds", "2", "--workers", "1", "--out", str(first),
+                 "--methods", "DL", "--settings", column]) == 0
+    records = [json.loads(line) for line in (first / "runs.jsonl").read_text().splitlines()]
+    changed = next(r for r in records if r["seed"] == 1)
+    before = f"{changed['summary']['successes']}/{changed['summary']['attempts']}"
+    changed["summary"]["successes"] += 1
+    changed["fault"] = {"phase": "helix", "kind": "SafetyStop", "message": "protective stop"}
+    after = f"{changed['summary']['successes']}/{changed['summary']['attempts']} (SafetyStop in helix)"
+    second = tmp_path / "second"
+    second.mkdir()
+    (second / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    report = compare(bench_records.read_records(first), bench_records.read_records(second)).splitlines()
+    assert report[0] == "2 runs in both folders: 1 came out the same, 1 did not"
+    assert report[1].split() == f"{column} DL seed 1: {before} -> {after}".split()
+    with pytest.raises(SystemExit, match="share no run"):
+        compare(bench_records.read_records(first), {})

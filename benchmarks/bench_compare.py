@@ -1,0 +1,67 @@
+"""Two `cell bench --out` folders compared run by run (same method, setting and seed).
+
+    .venv/bin/python benchmarks/bench_compare.py benchmarks/results/table_v_sim_grip30 benchmarks/results/table_v_sim_weld
+
+After a change that should leave most runs alone (a physics fix that only acts in rare grasps, another torch
+release under a learned policy), this tells which runs came out the same (the same attempts, outcomes and
+fault) and lists the others with both results: a run's outcome is chaotic in its bins, so one changed grasp
+changes every later attempt of that run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cell.bench_records import read_records  # noqa: E402
+
+
+def result(record: dict) -> tuple:
+    """What a run came out as: attempts, successes, outcome counts and the fault's kind and phase."""
+    summary, fault = record.get("summary") or {}, record.get("fault") or {}
+    return (summary.get("attempts"), summary.get("successes"), tuple(sorted((summary.get("outcomes") or {}).items())),
+            fault.get("kind"), fault.get("phase"), record.get("error"))
+
+
+def describe(record: dict) -> str:
+    summary, fault = record.get("summary") or {}, record.get("fault")
+    text = f"{summary.get('successes', '?')}/{summary.get('attempts', '?')}"
+    if fault:
+        text += f" ({fault['kind']} in {fault['phase']})"
+    if record.get("error"):
+        text += " (crashed)"
+    return text
+
+
+def compare(first: dict, second: dict) -> str:
+    shared = sorted(set(first) & set(second), key=lambda k: (k[1], k[0], k[2]))
+    if not shared:
+        raise SystemExit("the two folders share no run (same method, setting and seed): nothing to compare")
+    changed = [k for k in shared if result(first[k]) != result(second[k])]
+    lines = [f"{len(shared)} runs in both folders: {len(shared) - len(changed)} came out the same, "
+             f"{len(changed)} did not"]
+    for method, setting, seed in changed:
+        key = (method, setting, seed)
+        lines.append(f"  {setting:<17} {method:<5} seed {seed}: {describe(first[key])} -> {describe(second[key])}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("first", type=Path)
+    parser.add_argument("second", type=Path)
+    args = parser.parse_args(argv)
+    records = []
+    for folder in (args.first, args.second):
+        found = read_records(folder)
+        if not found:
+            raise SystemExit(f"{folder} holds no bench runs (no runs.jsonl): give a `cell bench --out` folder")
+        records.append(found)
+    print(compare(*records))
+
+
+if __name__ == "__main__":
+    main()
