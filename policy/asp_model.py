@@ -145,12 +145,18 @@ class CompactEncoder(nn.Module):
         return torch.cat([x.mean(dim=(2, 3)), self.to_map(x).flatten(1)], dim=1)
 
 
-def _resnet50(imagenet_weights: str | Path | None) -> tuple[nn.Module, int]:
+def require_torchvision():
+    """torchvision, or a RuntimeError that says how to install it (the default install leaves it out)."""
     try:
         import torchvision
     except (ImportError, RuntimeError) as err:  # RuntimeError: a torchvision built for another torch
-        raise ImportError(f"the resnet50 backbone needs torchvision ({err}); the default install leaves it out "
-                          "(it brings a 5.5 GB CUDA build of torch): pip install -e '.[resnet50]'") from err
+        raise RuntimeError(f"the resnet50 backbone needs torchvision ({err}); the default install leaves it out "
+                           "(it brings a 5.5 GB CUDA build of torch): pip install -e '.[resnet50]'") from err
+    return torchvision
+
+
+def _resnet50(imagenet_weights: str | Path | None) -> tuple[nn.Module, int]:
+    torchvision = require_torchvision()
     net = torchvision.models.resnet50(weights=None)
     if imagenet_weights:
         path = Path(imagenet_weights)

@@ -28,7 +28,8 @@ import torch
 from torch import nn
 
 from policy.actions import ACTION_NAMES, ACTIONS
-from policy.asp_model import AspNet, grasp_features, observation_image, resolve_device, save_checkpoint
+from policy.asp_model import (AspNet, grasp_features, observation_image, require_torchvision, resolve_device,
+                              save_checkpoint)
 from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
 from policy.dataset import Dataset, SampleRecord, split_by_scene
 from policy.threshold import (DEFAULT_TOLERANCE, THRESHOLD_GRID, full_label_matrix, is_full_label, recorded_p_thld,
@@ -76,6 +77,8 @@ class TrainConfig:
             raise ValueError(f"p_thld must be in [0, 1], got {self.p_thld}")
         if not 0.0 < self.validation_fraction < 1.0:
             raise ValueError(f"validation_fraction must be in (0, 1), got {self.validation_fraction}")
+        if self.backbone == "resnet50":
+            require_torchvision()  # before the data is read, not after
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)

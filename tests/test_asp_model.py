@@ -12,6 +12,7 @@ from policy.asp_model import (HEIGHT_RANGE_M, IMAGE_SIZE_PX, AspNet, CheckpointE
                               load_model, observation_image, resolve_device, save_checkpoint)
 from policy.asp_policy import AspPolicy, AspScorer
 from policy.observation import CameraModel, DepthFrame
+from policy.training import TrainConfig
 
 
 @pytest.fixture(autouse=True)
@@ -109,8 +110,9 @@ def test_actions_change_the_score():
 
 @pytest.mark.skipif(_has_torchvision(), reason="torchvision is installed")
 def test_resnet50_without_torchvision_says_how_to_install_it():
-    with pytest.raises(ImportError, match=r"pip install -e '\.\[resnet50\]'"):
-        AspNet("resnet50")
+    for build in (lambda: AspNet("resnet50"), lambda: TrainConfig(backbone="resnet50")):  # training: before the data
+        with pytest.raises(RuntimeError, match=r"pip install -e '\.\[resnet50\]'"):
+            build()
 
 
 def test_unknown_backbone_is_an_error():
