@@ -155,9 +155,9 @@ class SimConfig:
     # (cell/safety.py max_force_n), which acts at once: a hard hook can now stop the arm before it slips
     grip_force_limit_n: float = 30.0
     grip_slip_time_s: float = 0.1
-    # a second segment caught on the same harness is held at its position, with this share of the weld's
-    # torque (1: a full weld). Full welds on two segments of one chain diverged once (consecutive 5, seed
-    # 4, at 30 N); position-only ones ran that run to the end
+    # fingers closed across two stretches of one harness: the stretch nearest the TCP is welded in full, the
+    # other held at its position with this share of a weld's torque (1: in full, as before it existed). Two
+    # full welds on one chain diverged a run (consecutive 5, seed 4); position-only ran it to the end
     extra_weld_torquescale: float = 0.0
     gripper_mass_kg: float = 0.35  # hangs below the wrist sensor; set_bias removes its weight
 
