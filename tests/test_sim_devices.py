@@ -155,16 +155,16 @@ def torquescales(backend):
     return out
 
 
-def test_two_stretches_of_one_harness_are_held_by_one_full_weld_and_the_rest_by_position():
+def test_one_caught_segment_per_harness_is_held_in_full_and_the_others_by_position():
     hairpin = polyline_layout(np.array([(0.40, 0.050, R), (0.62, 0.050, R), (0.62, 0.075, R), (0.40, 0.075, R)]))
     backend = backend_with(hairpin, *cables_along_x(0.13))
     start = backend.snapshot()
     across = math.pi / 2
     close_at(backend, TcpPose(0.50, 0.0625, R, across))  # both legs of the hairpin between the fingers
     held = torquescales(backend)[0]
-    assert held.count(0.0) >= 1 and held.count(1.0) >= 1  # one leg in full, the other by position
+    assert len(held) >= 2 and held.count(1.0) == 1 and set(held) == {0.0, 1.0}
     lift(backend)
-    backend.clock.sleep(2.0)  # carried still: two full welds on one chain made such a load shake
+    backend.clock.sleep(2.0)  # carried still (full welds on two segments of one harness once diverged)
     assert highest_z(backend, 0) > 0.25 and backend.gripper.is_holding()
     assert float(np.abs(backend.world.data.qvel).max()) < 0.5
 
@@ -174,8 +174,8 @@ def test_two_stretches_of_one_harness_are_held_by_one_full_weld_and_the_rest_by_
 
     two = backend_with(*cables_along_x(0.0, 0.025))
     close_at(two, TcpPose(0.52, 0.0125, R, across))
-    scales = torquescales(two)  # one stretch of each of two harnesses: both in full
-    assert set(scales) == {0, 1} and all(v == 1.0 for held in scales.values() for v in held)
+    scales = torquescales(two)  # each of two harnesses has its own segment held in full
+    assert set(scales) == {0, 1} and all(held.count(1.0) == 1 for held in scales.values())
 
 
 def test_a_connector_is_clamped_by_its_sides_once_the_fingertips_reach_far_enough_down():

@@ -155,9 +155,9 @@ class SimConfig:
     # (cell/safety.py max_force_n), which acts at once: a hard hook can now stop the arm before it slips
     grip_force_limit_n: float = 30.0
     grip_slip_time_s: float = 0.1
-    # fingers closed across two stretches of one harness: the stretch nearest the TCP is welded in full, the
-    # other held at its position with this share of a weld's torque (1: in full, as before it existed). Two
-    # full welds on one chain diverged a run (consecutive 5, seed 4); position-only ran it to the end
+    # the fingers caught more than one segment of a harness: the one nearest the TCP is welded in full, the
+    # others held at their position with this share of a weld's torque (1: in full, as before it existed).
+    # Full welds on a main line and its branch at their junction diverged a run (consecutive 5, seed 4)
     extra_weld_torquescale: float = 0.0
     gripper_mass_kg: float = 0.35  # hangs below the wrist sensor; set_bias removes its weight
 

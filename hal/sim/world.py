@@ -312,10 +312,10 @@ class SimWorld:
     def weld(self, segments: list[tuple[int, int]]) -> None:
         """Hold (harness index, segment) pairs where they are now, relative to the gripper.
 
-        On each harness, the stretch of caught segments joined to the one nearest the gripper is held in
-        full. Another stretch of the same harness (the fingers closed across two parts of one cable) holds
-        with `extra_weld_torquescale`: two fully held stretches with free joints between them over-constrain
-        the chain, and one such grasp made a carried harness shake until the state turned to NaN."""
+        On each harness only the caught segment nearest the TCP is held in full; the others (the next segment
+        across a joint, a branch at a junction, a second stretch of the same cable) hold by position with
+        `extra_weld_torquescale`. Two full welds on one harness, its main line and a branch at their
+        junction, once made a carried harness shake until the state turned to NaN."""
         m, d = self.model, self.data
         mujoco.mj_kinematics(m, d)  # body poses of the current state (the mocap may have moved since)
         g = self.scene.gripper_body
@@ -325,32 +325,20 @@ class SimWorld:
         welds = []
         for index in sorted({i for i, _ in segments}):
             h = self.harness(index)
-            caught = {int(h.bodies[k]): k for i, k in segments if i == index}
-            in_full = self._stretch_around(min(caught, key=lambda b: np.linalg.norm(d.xpos[b] - p1)), set(caught))
-            for body, segment in caught.items():
-                eq = h.welds[segment]
+            caught = [k for i, k in segments if i == index]
+            nearest = min(caught, key=lambda k: np.linalg.norm(d.geom_xpos[h.cable_geoms[k]] - p1))
+            for segment in caught:
+                body, eq = h.bodies[segment], h.welds[segment]
                 rel_quat = np.zeros(4)
                 mujoco.mju_mulQuat(rel_quat, q1_inv, d.xquat[body])
                 m.eq_data[eq, 0:3] = 0.0  # anchor at the segment's origin
                 m.eq_data[eq, 3:6] = R1.T @ (d.xpos[body] - p1)  # ... which sits here in the gripper frame
                 m.eq_data[eq, 6:10] = rel_quat
-                m.eq_data[eq, 10] = 1.0 if body in in_full else self.config.extra_weld_torquescale
+                m.eq_data[eq, 10] = 1.0 if segment == nearest else self.config.extra_weld_torquescale
                 d.eq_active[eq] = 1
                 welds.append(int(eq))
         self.held_welds = tuple(sorted(set(self.held_welds) | set(welds)))
         self._over_limit_s = 0.0
-
-    def _stretch_around(self, body: int, bodies: set[int]) -> set[int]:
-        """The bodies of `bodies` joined to `body` through parent links that stay inside `bodies`."""
-        parent = self.model.body_parentid
-        stretch, frontier = {body}, [body]
-        while frontier:
-            b = frontier.pop()
-            for other in bodies - stretch:
-                if parent[other] == b or parent[b] == other:
-                    stretch.add(other)
-                    frontier.append(other)
-        return stretch
 
     def release(self) -> None:
         for eq in self.held_welds:
