@@ -43,8 +43,8 @@ def compare(first: dict, second: dict) -> str:
     changed = [k for k in shared if result(first[k]) != result(second[k])]
     lines = [f"{len(shared)} runs in both folders: {len(shared) - len(changed)} came out the same, "
              f"{len(changed)} did not"]
-    for method, setting, seed in changed:
-        key = (method, setting, seed)
+    for key in changed:
+        method, setting, seed = key
         lines.append(f"  {setting:<17} {method:<5} seed {seed}: {describe(first[key])} -> {describe(second[key])}")
     return "\n".join(lines)
 

@@ -9,7 +9,8 @@ import torch
 from cell.experiment import configure
 from cell.factory import bin_workspace, make_backend
 from policy.asp_model import (HEIGHT_RANGE_M, IMAGE_SIZE_PX, AspNet, CheckpointError, grasp_features, image_crop,
-                              load_model, observation_image, resolve_device, save_checkpoint)
+                              load_model, observation_image, require_torchvision, resolve_device,
+                              save_checkpoint)
 from policy.asp_policy import AspPolicy, AspScorer
 from policy.observation import CameraModel, DepthFrame
 from policy.training import TrainConfig
@@ -71,8 +72,8 @@ def test_workspace_crop_is_a_square_around_the_bin(fake):
 
 def _has_torchvision() -> bool:
     try:
-        import torchvision  # noqa: F401
-    except (ImportError, RuntimeError):
+        require_torchvision()
+    except RuntimeError:
         return False
     return True
 
