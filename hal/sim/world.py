@@ -374,8 +374,10 @@ class SimWorld:
         if not self.held_welds:
             return np.zeros(3)
         d = self.data
-        # equality rows come first among the constraint rows (MuJoCo orders them so), d.ne of them
-        rows = np.nonzero(np.isin(d.efc_id[:d.ne], self.held_welds))[0]
+        # equality rows come first among the constraint rows (MuJoCo orders them so), d.ne of them. A plain
+        # loop: this runs on every step, and np.isin on a few dozen ids costs several times as much
+        held = self.held_welds
+        rows = [row for row, eq in enumerate(d.efc_id[:d.ne].tolist()) if eq in held]
         force = np.zeros(3)
         # a weld's rows come 3 translational (cell axes) then 3 rotational, per active weld in order; the
         # constraint is body1 (gripper) minus body2 (segment), so its force is what pulls on the gripper
@@ -390,7 +392,7 @@ class SimWorld:
         c = self.config
         alpha = min(1.0, self.model.opt.timestep / max(c.ft_filter_time_s, 1e-9))
         self.load_n = (1 - alpha) * self.load_n + alpha * self.weld_force_n()
-        magnitude = float(np.linalg.norm(self.load_n))
+        magnitude = math.sqrt(self.load_n.dot(self.load_n))  # np.linalg.norm's own sum, without its overhead
         if self.attempt is not None:
             self.attempt.peak_pull_n = max(self.attempt.peak_pull_n, magnitude)
         self._over_limit_s = self._over_limit_s + self.model.opt.timestep if magnitude > c.grip_force_limit_n else 0.0
