@@ -9,8 +9,8 @@ at that grasp and at four grasps shifted by `--shift-mm` along +x, -x, +y and -y
 that held exactly one harness. The script prints, per action, how often a shifted grasp gave the nominal
 grasp's outcome, beside the agreement that chance would give at the same success rate.
 
-Measured on mujoco 4.2.0 (24 piles of 10, 2 mm): dl agreed 92 of 96 times (chance at its 79 % success rate:
-67 %), tfs 86 of 96 (chance at 90 %: 82 %).
+Measured on mujoco 4.2.0 with the defaults (24 piles of 10, 2 mm; one pile gave no grasp that held one
+harness): dl agreed 88 of 92 times (chance at its 78 % success rate: 66 %), tfs 83 of 92 (chance at 90 %: 83 %).
 """
 
 from __future__ import annotations
