@@ -100,3 +100,20 @@ def test_label_repeatability_compares_shifted_grasps_with_the_nominal_one():
     made_up = [{"outcomes": [[1], [1], [0], None, [1]]}, {"outcomes": [None, [0], [0], [0], [0]]}]
     row, = rep.agreement(made_up, ["dl"])
     assert (row["agree"], row["compared"]) == (2, 3) and row["success_rate"] == 3 / 8
+
+
+def test_grasp_contrast_counts_within_pile_pairs_by_height():
+    import sim_grasp_contrast as gc
+    pile = gc.run_pile(seed=3, objects=3, n_grasps=2, actions=["dl"])
+    assert [r["k"] for r in pile["rows"]] == list(range(len(pile["rows"]))) and 1 <= len(pile["rows"]) <= 2
+    assert all(r["outcomes"][0] in (0, 1) and "z_m" in r for r in pile["rows"] if r.get("held") == 1)
+
+    def grasp(z, *outcomes):
+        return {"held": 1, "z_m": z, "outcomes": list(outcomes)}
+    made_up = [{"rows": [grasp(0.05, 1, 1), grasp(0.02, 0, 1), grasp(0.04, 0, 1), {"held": 2}]},
+               {"rows": [grasp(0.01, 1, 0), grasp(0.03, 0, 1)]},
+               {"rows": [grasp(0.03, 1, 1)]}]  # one grasp: counted in the rate, not in the pairs
+    dl, tfs = gc.contrast(made_up, ["dl", "tfs"])
+    assert (dl["wins"], dl["tried"], dl["mixed"], dl["piles"]) == (3, 6, 2, 2)
+    assert (dl["pairs"], dl["higher_wins"]) == (3, 2)  # 0.05 over 0.02 and 0.04; 0.03 lost to 0.01
+    assert (tfs["wins"], tfs["pairs"], tfs["higher_wins"]) == (5, 1, 1)
