@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import sys
 from pathlib import Path
 
@@ -27,20 +26,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hal import primitives  # noqa: E402
 from hal.errors import HalError  # noqa: E402
-from hal.sim import SimConfig, build_sim_backend  # noqa: E402
-from hal.sim.protocol import BIN, CAMERA, HAND, capture_grasps, close_on, run_actions  # noqa: E402
+from hal.sim.protocol import close_on, run_actions  # noqa: E402
 from policy.actions import ACTION_NAMES  # noqa: E402
 from policy.plan import NoGraspFound  # noqa: E402
+from sim_label_repeatability import run_and_keep, settled_pile  # noqa: E402
 
 
 def run_pile(seed: int, objects: int, n_grasps: int, actions: list[str]) -> dict:
     """One row per tried grasp (FGE order): its rank k, harnesses held, and for a single-harness grasp its
     height z_m, FGE score and 0/1 per action (or the error where the physics diverged)."""
-    backend = build_sim_backend(SimConfig(), CAMERA, BIN, HAND, objects, seed)
-    backend.connect()
-    backend.wrist.set_bias()
     try:
-        _, grasps = capture_grasps(backend)
+        backend, grasps = settled_pile(seed, objects)
     except NoGraspFound as error:
         return {"seed": seed, "objects": objects, "skipped": str(error)}
     start = backend.snapshot()
@@ -94,14 +90,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.piles < 1 or args.objects < 1 or args.grasps < 2:
         parser.error("--piles and --objects must be >= 1 and --grasps >= 2")
-    piles = []
-    for seed in range(args.seed, args.seed + args.piles):
-        pile = run_pile(seed, args.objects, args.grasps, args.actions)
-        piles.append(pile)
-        print(json.dumps(pile), flush=True)
-        if args.out:
-            with args.out.open("a") as f:
-                f.write(json.dumps(pile) + "\n")
+    piles = run_and_keep(lambda seed: run_pile(seed, args.objects, args.grasps, args.actions),
+                         range(args.seed, args.seed + args.piles), args.out)
     print(f"\n{args.piles} piles of {args.objects}, top {args.grasps} FGE grasps each:")
     for row in contrast(piles, args.actions):
         share = row["higher_wins"] / row["pairs"] if row["pairs"] else float("nan")

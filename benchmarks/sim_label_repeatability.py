@@ -35,14 +35,34 @@ def shifts_m(shift_m: float) -> list[tuple[float, float]]:
     return [(0.0, 0.0), (shift_m, 0.0), (-shift_m, 0.0), (0.0, shift_m), (0.0, -shift_m)]
 
 
-def run_pile(seed: int, objects: int, shift_m: float, actions: list[str]) -> dict:
-    """Outcomes per grasp (nominal first): a list of 0/1 per action, None where the grasp did not hold one
-    harness, the error where the physics diverged."""
+def settled_pile(seed: int, objects: int):
+    """A fresh settled pile (connected, the wrist biased) and its FGE grasps, best first; raises NoGraspFound.
+    Also used by sim_grasp_contrast.py."""
     backend = build_sim_backend(SimConfig(), CAMERA, BIN, HAND, objects, seed)
     backend.connect()
     backend.wrist.set_bias()
+    _, grasps = capture_grasps(backend)
+    return backend, grasps
+
+
+def run_and_keep(run_pile, seeds, out: Path | None) -> list[dict]:
+    """`run_pile(seed)` for every seed, each pile printed and appended to `out` (JSON lines) as it ends."""
+    piles = []
+    for seed in seeds:
+        pile = run_pile(seed)
+        piles.append(pile)
+        print(json.dumps(pile), flush=True)
+        if out:
+            with out.open("a") as f:
+                f.write(json.dumps(pile) + "\n")
+    return piles
+
+
+def run_pile(seed: int, objects: int, shift_m: float, actions: list[str]) -> dict:
+    """Outcomes per grasp (nominal first): a list of 0/1 per action, None where the grasp did not hold one
+    harness, the error where the physics diverged."""
     try:
-        _, grasps = capture_grasps(backend)
+        backend, grasps = settled_pile(seed, objects)
     except NoGraspFound as error:
         return {"seed": seed, "objects": objects, "skipped": str(error)}
     start = backend.snapshot()
@@ -94,14 +114,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.piles < 1 or args.objects < 1 or args.shift_mm <= 0:
         parser.error("--piles and --objects must be >= 1 and --shift-mm > 0")
-    piles = []
-    for seed in range(args.seed, args.seed + args.piles):
-        pile = run_pile(seed, args.objects, args.shift_mm / 1000.0, args.actions)
-        piles.append(pile)
-        print(json.dumps(pile), flush=True)
-        if args.out:
-            with args.out.open("a") as f:
-                f.write(json.dumps(pile) + "\n")
+    piles = run_and_keep(lambda seed: run_pile(seed, args.objects, args.shift_mm / 1000.0, args.actions),
+                         range(args.seed, args.seed + args.piles), args.out)
     print(f"\n{args.piles} piles of {args.objects}, grasps shifted by {args.shift_mm:g} mm:")
     for row in agreement(piles, args.actions):
         share = row["agree"] / row["compared"] if row["compared"] else float("nan")
