@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hal.errors import HalError  # noqa: E402
 from hal.sim import SimConfig, build_sim_backend  # noqa: E402
-from hal.sim.protocol import BIN, CAMERA, HAND, JUDGES, grasp_pile, run_action, run_actions  # noqa: E402
+from hal.sim.protocol import BIN, CAMERA, HAND, JUDGES, grasp_pile, ready_pile, run_action, run_actions  # noqa: E402
 from hal.sim.world import HELD_PARTS  # noqa: E402
 from policy.actions import ACTIONS  # noqa: E402
 
@@ -50,11 +50,9 @@ def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: s
     physics_seed = pile_seed(seed, n, trial)
     pile = {"objects": n, "trial": trial, "pile_seed": physics_seed, "skipped_grasps": [], "records": []}
     try:
-        backend = build_sim_backend(config, CAMERA, BIN, HAND, n, physics_seed)
+        backend = ready_pile(config, n, physics_seed)
     except HalError as error:
         return {**pile, "skipped": f"the pile did not settle ({error})"}
-    backend.connect()
-    backend.wrist.set_bias()
     grasp = grasp_pile(backend, pile["skipped_grasps"], avoid_parts)
     if grasp is None:
         return {**pile, "skipped": "no grasp held one harness"}

@@ -25,8 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hal import primitives  # noqa: E402
 from hal.errors import HalError  # noqa: E402
-from hal.sim import SimConfig, build_sim_backend  # noqa: E402
-from hal.sim.protocol import BIN, CAMERA, HAND, capture_grasps, close_on, run_actions  # noqa: E402
+from hal.sim import SimConfig  # noqa: E402
+from hal.sim.protocol import capture_grasps, close_on, ready_pile, run_actions  # noqa: E402
 from policy.actions import ACTION_NAMES  # noqa: E402
 from policy.plan import NoGraspFound  # noqa: E402
 
@@ -38,9 +38,7 @@ def shifts_m(shift_m: float) -> list[tuple[float, float]]:
 def settled_pile(seed: int, objects: int):
     """A fresh settled pile (connected, the wrist biased) and its FGE grasps, best first; raises NoGraspFound.
     Also used by sim_grasp_contrast.py."""
-    backend = build_sim_backend(SimConfig(), CAMERA, BIN, HAND, objects, seed)
-    backend.connect()
-    backend.wrist.set_bias()
+    backend = ready_pile(SimConfig(), objects, seed)
     _, grasps = capture_grasps(backend)
     return backend, grasps
 

@@ -28,8 +28,8 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.sim_actions import add_avoid_grasps_argument, parse_overrides, pile_seed  # noqa: E402
-from hal.sim import SimConfig, build_sim_backend  # noqa: E402
-from hal.sim.protocol import BIN, CAMERA, HAND, grasp_pile, run_action  # noqa: E402
+from hal.sim import SimConfig  # noqa: E402
+from hal.sim.protocol import BIN, grasp_pile, ready_pile, run_action  # noqa: E402
 from policy.actions import ACTION_NAMES  # noqa: E402
 
 HELD_RGBA = (0.9, 0.1, 0.1, 1.0)
@@ -105,9 +105,7 @@ def main(argv=None) -> None:
     if args.every <= 0:
         raise SystemExit(f"--every must be positive (got {args.every})")
     config = dataclasses.replace(SimConfig(harness_kind=args.kind), **parse_overrides(args.set))
-    backend = build_sim_backend(config, CAMERA, BIN, HAND, args.objects, pile_seed(args.seed, args.objects, args.trial))
-    backend.connect()
-    backend.wrist.set_bias()
+    backend = ready_pile(config, args.objects, pile_seed(args.seed, args.objects, args.trial))
     grasp = grasp_pile(backend, avoid_parts=tuple(args.avoid_grasps_on))
     if grasp is None:
         raise SystemExit("no grasp held exactly one harness in this pile: sim_actions skips it too")

@@ -82,9 +82,8 @@ class JobSpec:
 def generate_scene(job: JobSpec, number: int) -> dict:
     """Compute scene `number` of the job: a result dict (status "ok" with frame and records, or why not)."""
     from hal.errors import HalError
-    from hal.sim import build_sim_backend
     from hal.sim.held_features import held_harness_features
-    from hal.sim.protocol import BIN, CAMERA, HAND, capture_grasps, full_label, grasp_in_order, run_actions
+    from hal.sim.protocol import capture_grasps, full_label, grasp_in_order, ready_pile, run_actions
     from policy.plan import NoGraspFound
 
     started, cpu = time.perf_counter(), time.process_time()
@@ -97,11 +96,9 @@ def generate_scene(job: JobSpec, number: int) -> dict:
         return result
 
     try:
-        backend = build_sim_backend(job.sim, CAMERA, BIN, HAND, n_objects, seed)
+        backend = ready_pile(job.sim, n_objects, seed)
     except HalError as error:
         return done("settle_failed", error=str(error))
-    backend.connect()
-    backend.wrist.set_bias()
     try:
         frame, grasps = capture_grasps(backend, job.fge)
     except NoGraspFound as error:

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from hal import primitives
 from hal.errors import HalError
 from hal.geometry import BinGeometry, GripperGeometry
+from hal.sim import SimConfig, build_sim_backend
 from hal.sim.delivery import share_outside_bin
 from hal.types import Motion, MotionState, TcpPose
 from policy.actions import ACTIONS, DIRECT_LIFT, Action, action_by_name, nominal_phase_durations_s
@@ -45,6 +46,15 @@ from policy.plan import GraspCandidate, NoGraspFound
 CAMERA = CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0))
 BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
 HAND = GripperGeometry()
+
+
+def ready_pile(config: SimConfig, n_objects: int, seed: int):
+    """A fresh settled pile in the protocol's cell: the sim backend connected, its wrist biased (the gripper
+    is empty and still, so this load is zero). Raises HalError when the pile does not settle."""
+    backend = build_sim_backend(config, CAMERA, BIN, HAND, n_objects, seed)
+    backend.connect()
+    backend.wrist.set_bias()
+    return backend
 PICK = primitives.PickGeometry()
 HELIX = primitives.HelixParams()
 HOLD_S = 0.5  # the force check's still window
