@@ -33,7 +33,7 @@ class ConfigError(ValueError):
 TASK_KINDS = ("consecutive", "randomized")
 POLICIES = ("dl", "rand", "tfs", "asp")
 DEVICES = ("auto", "cpu", "cuda")
-ASP_BACKBONES = ("auto", "compact", "resnet50")  # auto: whatever the checkpoint holds
+ASP_BACKBONES = ("auto", "compact", "compact-local", "resnet50")  # auto: whatever the checkpoint holds
 BACKENDS = ("fake", "sim", "nextage")
 
 

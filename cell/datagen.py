@@ -7,6 +7,12 @@ Each (scene, grasp, action) becomes one data set sample (source "sim", the frame
 grasp, success 0/1); its `extra` holds the scene's full label (the cheapest action that succeeded, or
 None), every action's success and the action's own outcome.
 
+With `contrast_grasps` K > 0 a scene also closes, from the same pre-grasp state, on up to K other top FGE
+candidates that hold one harness and runs `contrast_actions` (default dl) from each: samples of the same pile
+(same scene id, same frame) whose grasps differ, so a model can learn which grasp of a pile works, not only
+which piles are easy (`benchmarks/sim_grasp_contrast.py` measured that grasps of one pile differ). Their
+`extra` has "contrast": true, the actions run in "successes" and no full "label".
+
 Scenes run in parallel over local processes, or as Ray tasks (`ray_address`). Workers only compute; the
 one writer is this process, which appends a scene's samples to the data set and then one line to
 `datagen.jsonl` (what became of every scene, written last). Resumable: a rerun into the same folder skips
@@ -32,6 +38,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from hal.sim.config import HARNESS_KINDS, SimConfig
+from policy.actions import ACTION_NAMES
 from policy.dataset import INDEX_NAME, Dataset, DatasetWriter, GraspLabel, Sample
 from policy.fge import FgeParams
 
@@ -54,6 +61,8 @@ class JobSpec:
     judge: str = DEFAULT_JUDGE
     top_k: int = 10  # the grasp is drawn among this many best FGE candidates
     max_grasp_tries: int = 4  # ... trying at most this many of them (each from the same state)
+    contrast_grasps: int = 0  # other grasps of the pile labelled with `contrast_actions` (module docstring)
+    contrast_actions: tuple[str, ...] = ("dl",)
 
     def __post_init__(self):
         from hal.sim.protocol import JUDGES
@@ -65,6 +74,12 @@ class JobSpec:
             raise ValueError(f"judge must be one of {', '.join(JUDGES)}, got {self.judge!r}")
         if self.top_k < 1 or self.max_grasp_tries < 1:
             raise ValueError("top_k and max_grasp_tries must be >= 1")
+        if self.contrast_grasps < 0:
+            raise ValueError(f"contrast grasps must be >= 0, got {self.contrast_grasps}")
+        unknown = sorted(set(self.contrast_actions) - set(ACTION_NAMES))
+        if unknown or not self.contrast_actions:
+            raise ValueError(f"contrast actions must be some of {', '.join(ACTION_NAMES)}, got "
+                             f"{', '.join(self.contrast_actions) or 'none'}")
 
     def scene_seed(self, number: int) -> int:
         return self.seed + number
@@ -107,6 +122,7 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     rng = np.random.default_rng([seed, 29])
     order = rng.permutation(min(job.top_k, len(grasps)))[:job.max_grasp_tries]
     skipped: list[str] = []
+    before_grasp = backend.snapshot()
     try:
         found = grasp_in_order(backend, grasps, [int(i) for i in order], skipped)
     except HalError as error:
@@ -119,10 +135,40 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     diverged = [r["action"] for r in records if r["outcome"] == "diverged"]
     if diverged:  # not a failure of the action: a scene with a hole in its label is left out whole
         return done("diverged", error=f"physics diverged in {', '.join(diverged)}")
-    g = grasps[rank]
+    contrast = contrast_grasps(backend, before_grasp, grasps, rank, job) if job.contrast_grasps else []
     return done("ok", frame=frame, label=full_label(records), records=records, skipped=skipped, held=held,
-                grasp={"u_px": g.u_px, "v_px": g.v_px, "angle_image_rad": g.angle_image_rad, "score": g.score,
-                       "rank": rank + 1, "candidates": len(grasps)})
+                grasp=grasp_entry(grasps, rank), contrast=contrast)
+
+
+def grasp_entry(grasps, rank: int) -> dict:
+    g = grasps[rank]
+    return {"u_px": g.u_px, "v_px": g.v_px, "angle_image_rad": g.angle_image_rad, "score": g.score,
+            "rank": rank + 1, "candidates": len(grasps)}
+
+
+def contrast_grasps(backend, before_grasp, grasps, main_rank: int, job: JobSpec) -> list[dict]:
+    """`job.contrast_actions` from up to `job.contrast_grasps` other top-FGE grasps that hold one harness, best
+    FGE first, each from the pile's pre-grasp state; a grasp whose physics diverged is left out."""
+    from hal import primitives
+    from hal.errors import HalError
+    from hal.sim.held_features import held_harness_features
+    from hal.sim.protocol import close_on, run_actions
+
+    out = []
+    for i in [k for k in range(min(job.top_k, len(grasps))) if k != main_rank]:
+        if len(out) == job.contrast_grasps:
+            break
+        backend.restore(before_grasp)
+        try:
+            if close_on(backend, grasps[i]) != 1:
+                continue
+            held = held_harness_features(backend.world)
+            records = run_actions(backend, primitives.pose_of(grasps[i]), names=job.contrast_actions, judge=job.judge)
+        except HalError:
+            continue
+        if all(r["outcome"] != "diverged" for r in records):
+            out.append({"grasp": grasp_entry(grasps, i), "records": records, "held": held})
+    return out
 
 
 def _scene_task(args) -> dict:  # a module-level function for the process pool
@@ -176,29 +222,38 @@ class SceneLog:
         self._file.close()
 
 
-def existing_samples(root: Path) -> dict[str, set[str]]:
-    """Actions already in the data set, per scene id (what a resumed scene must not write again)."""
+def existing_samples(root: Path) -> dict[str, set[tuple[int, str]]]:
+    """(grasp rank, action) of the samples already in the data set, per scene id (what a resumed scene must not
+    write again)."""
     if not (root / INDEX_NAME).exists():
         return {}
-    have: dict[str, set[str]] = {}
+    have: dict[str, set[tuple[int, str]]] = {}
     for record in Dataset(root):
-        have.setdefault(record.scene_id, set()).add(record.action)
+        have.setdefault(record.scene_id, set()).add((record.extra.get("grasp_rank"), record.action))
     return have
 
 
-def write_scene(writer: DatasetWriter, result: dict, already: set[str]) -> int:
+def write_scene(writer: DatasetWriter, result: dict, already: set[tuple[int, str]]) -> int:
     """Append the scene's samples that are not in the data set yet; returns how many were written."""
-    successes = {r["action"]: int(bool(r["success"])) for r in result["records"]}
-    g = result["grasp"]
+    written = _write_grasp(writer, result, result["grasp"], result["records"], result.get("held"), already,
+                           {"label": result["label"]})
+    for other in result.get("contrast", []):
+        written += _write_grasp(writer, result, other["grasp"], other["records"], other["held"], already,
+                                {"contrast": True})
+    return written
+
+
+def _write_grasp(writer: DatasetWriter, result: dict, g: dict, records: list[dict], held, already, tag: dict) -> int:
+    successes = _successes(records)
     written = 0
-    for r in result["records"]:
-        if r["action"] in already:
+    for r in records:
+        if (g["rank"], r["action"]) in already:
             continue
-        extra = {"label": result["label"], "outcome": r["outcome"], "successes": successes,
-                 "grasp_rank": g["rank"], "grasp_candidates": g["candidates"], "seed": result["seed"],
-                 "kind": result["kind"], "judge": r.get("judge"), "placed": r.get("placed"),
-                 "hold_n": r.get("hold_n"), "peak_n": r.get("peak_n"), "action_sim_s": r.get("action_sim_s"),
-                 "slipped_in": r.get("slipped_in"), "held": result.get("held")}
+        extra = tag | {"outcome": r["outcome"], "successes": successes,
+                       "grasp_rank": g["rank"], "grasp_candidates": g["candidates"], "seed": result["seed"],
+                       "kind": result["kind"], "judge": r.get("judge"), "placed": r.get("placed"),
+                       "hold_n": r.get("hold_n"), "peak_n": r.get("peak_n"), "action_sim_s": r.get("action_sim_s"),
+                       "slipped_in": r.get("slipped_in"), "held": held}
         for key in ("settled_success", "settled_outcome", "settled_at"):
             if key in r:
                 extra[key] = r[key]
@@ -311,8 +366,10 @@ def run_datagen(job: JobSpec, out_dir: str | Path, workers: int | None = None, r
                     _count_agreement(summary.agreement, result["records"])
                 else:
                     summary.scenes_skipped += 1
-                log.append({k: v for k, v in result.items() if k not in ("frame", "records", "workspace")}
-                           | {"successes": {r["action"]: int(bool(r["success"])) for r in result.get("records", [])}})
+                log.append({k: v for k, v in result.items() if k not in ("frame", "records", "workspace", "contrast")}
+                           | {"successes": _successes(result.get("records", []))}
+                           | ({"contrast": [{"rank": c["grasp"]["rank"], "successes": _successes(c["records"])}
+                                            for c in result["contrast"]]} if result.get("contrast") else {}))
                 summary.wall_s = time.perf_counter() - started
                 progress(_progress_line(i, len(todo), result, summary))
     except KeyboardInterrupt:
@@ -351,9 +408,16 @@ def _count_agreement(agreement: Counter, records: list[dict]) -> None:
                 agreement["early_" + ("success" if r["settled_success"] else "failure")] += 1
 
 
+def _successes(records: list[dict]) -> dict[str, int]:
+    return {r["action"]: int(bool(r["success"])) for r in records}
+
+
 def _progress_line(i: int, total: int, result: dict, s: DatagenSummary) -> str:
+    def bits(records):
+        return "".join(str(int(bool(r["success"]))) for r in records)
     what = (f"grasp #{result['grasp']['rank']}/{result['grasp']['candidates']}, label "
-            f"{result['label'] or 'none'}, " + "".join(str(int(bool(r['success']))) for r in result["records"])
+            f"{result['label'] or 'none'}, " + bits(result["records"])
+            + "".join(f", #{c['grasp']['rank']}: {bits(c['records'])}" for c in result.get("contrast", []))
             if result["status"] == "ok" else result["status"])
     rate = s.scenes_done / max(s.wall_s, 1e-9)
     eta = (total - i) * s.wall_s / max(i, 1)
@@ -432,6 +496,11 @@ def add_datagen_command(commands) -> None:
     p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     p.add_argument("--ray-address", metavar="ADDR",
                    help="run the scenes as Ray tasks: a cluster address, auto (the running cluster) or local")
+    p.add_argument("--contrast-grasps", type=int, default=0, metavar="K",
+                   help="also label up to K other top FGE grasps of each pile with --contrast-actions, from the same "
+                        "state (default 0: one grasp per pile)")
+    p.add_argument("--contrast-actions", nargs="+", default=["dl"], choices=list(ACTION_NAMES), metavar="ACTION",
+                   help="the actions tried at the contrast grasps (default: dl)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"seed of scene 0 (default {DEFAULT_SEED})")
     p.add_argument("--config", help="cell TOML config: its [backend.sim] and [fge] settings")
 
@@ -442,7 +511,8 @@ def run_datagen_command(args) -> int:
     sim = config.backend.sim if args.kind is None else dataclasses.replace(config.backend.sim, harness_kind=args.kind)
     try:
         job = JobSpec(scenes=args.scenes, objects_min=args.objects[0], objects_max=args.objects[1], seed=args.seed,
-                      sim=sim, fge=config.fge_params(), judge=args.judge)
+                      sim=sim, fge=config.fge_params(), judge=args.judge, contrast_grasps=args.contrast_grasps,
+                      contrast_actions=tuple(args.contrast_actions))
         with _stop_on_sigterm():
             summary = run_datagen(job, args.out, workers=args.workers, ray_address=args.ray_address)
     except (ValueError, RuntimeError) as bad:

@@ -5,13 +5,18 @@
     a: one-hot over the seven actions of Table I                        -> FC 14
     [encoder(o), FC(g), FC(a)] -> FC 256 -> 1 logit -> sigmoid = success probability
 
-Two image encoders (`backbone`):
+Three image encoders (`backbone`):
 - `resnet50`: torchvision's ResNet-50, globally pooled to 2048 features, as in the paper;
   random init, or ImageNet weights from a local file the user names (never downloaded).
 - `compact`: a narrow CIFAR-style residual network (a 4x4 patch stem, then 3 stride-2 residual
   stages of 32..96 channels, ~25 M multiply-adds) that trains on a CPU in minutes. Besides its global average it keeps a
   coarse 7x7 map (16 channels) of the image, so the head can relate the grasp location to
   what lies around it; a global pool alone says how full the bin is but not where.
+- `compact-local`: the compact network whose head also gets the feature maps of its 28x28 and 14x14 stages
+  sampled at the grasp (bilinear): what lies at and around the grasped point, a cable's width to a few
+  centimetres, in the same features wherever the grasp is. Grasps of one pile differ in outcome
+  (`benchmarks/sim_grasp_contrast.py`); with a global image and two coordinates the head would have to learn
+  the relation of every position to the 7x7 map from few piles.
 
 The image is encoded once per observation; `score_pairs` then scores every (grasp, action)
 pair of that observation in one batch.
@@ -37,7 +42,7 @@ IMAGE_SIZE_PX = 224
 # and anything above 10 cm saturate, which is harmless: nothing is grasped there.
 HEIGHT_RANGE_M = 0.10
 N_ACTIONS = len(ACTIONS)
-BACKBONES = ("compact", "resnet50")
+BACKBONES = ("compact", "compact-local", "resnet50")
 
 
 # ---------------------------------------------------------------------------- normalisation
@@ -145,6 +150,42 @@ class CompactEncoder(nn.Module):
         return torch.cat([x.mean(dim=(2, 3)), self.to_map(x).flatten(1)], dim=1)
 
 
+class LocalCompactEncoder(CompactEncoder):
+    """The compact encoder's features, then its 28x28 and 14x14 stage maps flattened behind them, for
+    `local_features` to sample at a grasp. One flat (B, F) tensor, so an observation is still encoded once and
+    its features expand over the grasps as the other encoders' do."""
+
+    local_shapes = ((CompactEncoder.widths[1], 28), (CompactEncoder.widths[2], 14))  # (channels, side)
+    local_channels = sum(c for c, _ in local_shapes)
+
+    def __init__(self):
+        super().__init__()
+        self.global_features = self.out_features
+        self.out_features += sum(c * n * n for c, n in self.local_shapes)
+
+    def forward(self, x):
+        x = self.stem(x)
+        maps = []
+        for stage in self.stages:
+            x = stage(x)
+            if x.shape[-1] in (n for _, n in self.local_shapes):
+                maps.append(x.flatten(1))
+        return torch.cat([x.mean(dim=(2, 3)), self.to_map(x).flatten(1), *maps], dim=1)
+
+    def local_features(self, features: torch.Tensor, grasps_unit: torch.Tensor) -> torch.Tensor:
+        """(B, F) features, (B, 2) grasps in [0, 1] -> (B, local_channels): each map sampled at its row's grasp."""
+        # grid_sample's (-1, 1) spans the image's outer pixel edges (align_corners=False), as grasp_unit's [0, 1]
+        grid = (grasps_unit * 2.0 - 1.0).reshape(-1, 1, 1, 2).to(features.dtype)
+        out, start = [], self.global_features
+        for channels, side in self.local_shapes:
+            size = channels * side * side
+            fmap = features[:, start:start + size].reshape(-1, channels, side, side)
+            out.append(nn.functional.grid_sample(fmap, grid, mode="bilinear", padding_mode="border",
+                                                 align_corners=False).flatten(1))
+            start += size
+        return torch.cat(out, dim=1)
+
+
 def require_torchvision():
     """torchvision, or a RuntimeError that says how to install it (the default install leaves it out)."""
     try:
@@ -179,9 +220,14 @@ class AspNet(nn.Module):
         if backbone not in BACKBONES:
             raise ValueError(f"unknown ASP backbone {backbone!r}; expected one of {', '.join(BACKBONES)}")
         self.backbone = backbone
+        self.local_fc = None
         if backbone == "compact":
             self.encoder = CompactEncoder()
             n_image = self.encoder.out_features
+        elif backbone == "compact-local":
+            self.encoder = LocalCompactEncoder()
+            n_image = self.encoder.global_features + 128
+            self.local_fc = nn.Sequential(nn.Linear(self.encoder.local_channels, 128), nn.ReLU())
         else:
             self.encoder, n_image = _resnet50(imagenet_weights)
         self.grasp_fc = nn.Sequential(nn.Linear(2, 256), nn.ReLU())
@@ -200,6 +246,9 @@ class AspNet(nn.Module):
                              action_index: torch.Tensor) -> torch.Tensor:
         """(B, F), (B, 2), (B,) int64 -> (B,) logits."""
         one_hot = nn.functional.one_hot(action_index, N_ACTIONS).to(features.dtype)
+        if self.local_fc is not None:
+            local = self.local_fc(self.encoder.local_features(features, grasps_unit))
+            features = torch.cat([features[:, :self.encoder.global_features], local], dim=1)
         joined = torch.cat([features, self.grasp_fc(grasps_unit), self.action_fc(one_hot)], dim=1)
         return self.head(joined).squeeze(1)
 

@@ -81,14 +81,14 @@ def _has_torchvision() -> bool:
 needs_torchvision = pytest.mark.skipif(not _has_torchvision(), reason="resnet50 needs the [resnet50] extra")
 
 
-@pytest.mark.parametrize("backbone", ["compact", pytest.param("resnet50", marks=needs_torchvision)])
+@pytest.mark.parametrize("backbone", ["compact", "compact-local", pytest.param("resnet50", marks=needs_torchvision)])
 def test_shapes_and_batch_scoring_equals_pair_by_pair(backbone):
     torch.manual_seed(0)
     model = AspNet(backbone).eval()
     image = torch.rand(IMAGE_SIZE_PX, IMAGE_SIZE_PX)
     grasps = torch.rand(3, 2)
-    # every pair for the compact model; ResNet-50 forward passes are slow on a CPU, so two pairs
-    pairs = [(g, a) for g in range(3) for a in range(7)] if backbone == "compact" else [(0, 0), (2, 6)]
+    # every pair for the compact models; ResNet-50 forward passes are slow on a CPU, so two pairs
+    pairs = [(g, a) for g in range(3) for a in range(7)] if backbone != "resnet50" else [(0, 0), (2, 6)]
     with torch.inference_mode():
         table = model.pair_logits(image, grasps)
         assert table.shape == (3, 7)
@@ -99,6 +99,31 @@ def test_shapes_and_batch_scoring_equals_pair_by_pair(backbone):
         # a batch of different images: one logit per row
         batch = model(torch.rand(2, 3, IMAGE_SIZE_PX, IMAGE_SIZE_PX), torch.rand(2, 2), torch.tensor([1, 5]))
         assert batch.shape == (2,)
+
+
+def test_local_backbone_reads_the_maps_at_the_grasp():
+    """compact-local: the sampled features are the stage maps' values at the grasp's cell, and a grasp moved
+    to another place of the same image changes the score (the plain compact model only sees the coordinates)."""
+    torch.manual_seed(2)
+    model = AspNet("compact-local").eval()
+    encoder = model.encoder
+    with torch.inference_mode():
+        features = model.encode(torch.rand(1, IMAGE_SIZE_PX, IMAGE_SIZE_PX))
+        (c28, n28), (c14, n14) = encoder.local_shapes
+        start = encoder.global_features
+        map28 = features[0, start:start + c28 * n28 * n28].reshape(c28, n28, n28)
+        map14 = features[0, start + c28 * n28 * n28:].reshape(c14, n14, n14)
+        row, col = 5, 20  # the centre of cell (5, 20) of the 28x28 map is (col + 0.5) / 28 across
+        grasp = torch.tensor([[(col + 0.5) / n28, (row + 0.5) / n28]])
+        local = encoder.local_features(features, grasp)[0]
+        assert torch.allclose(local[:c28], map28[:, row, col], atol=1e-5)
+        # on the 14x14 map that point lies between cells: bilinear of its four neighbours
+        v, u = (row + 0.5) / 2 - 0.5, (col + 0.5) / 2 - 0.5
+        v0, u0 = int(np.floor(v)), int(np.floor(u))
+        fv, fu = v - v0, u - u0
+        expected = ((1 - fv) * (1 - fu) * map14[:, v0, u0] + (1 - fv) * fu * map14[:, v0, u0 + 1]
+                    + fv * (1 - fu) * map14[:, v0 + 1, u0] + fv * fu * map14[:, v0 + 1, u0 + 1])
+        assert torch.allclose(local[c28:], expected, atol=1e-5)
 
 
 def test_actions_change_the_score():

@@ -36,3 +36,37 @@ def test_a_data_set_without_full_labels_is_refused(tmp_path):
     (tmp_path / "index.jsonl").write_text("")
     with pytest.raises(SystemExit, match="no held-out scene"):
         offline_policy.main(["--data", str(tmp_path)])
+
+
+def test_grasp_choice_scores_count_right():
+    import offline_grasp_choice as g
+    assert g.roc_auc([0.9, 0.8, 0.1], [1, 0, 0]) == 1.0
+    assert g.roc_auc([0.1, 0.8, 0.9], [1, 0, 0]) == 0.0
+    assert g.roc_auc([0.5, 0.5], [1, 0]) == 0.5
+    assert g.roc_auc([0.5, 0.4], [1, 1]) != g.roc_auc([0.5, 0.4], [1, 1])  # NaN: one class only
+    # pile 1: the success scored above both failures; pile 2: below its failure; pile 3: no pair
+    share, pairs = g.within_pile_pairs([[0.9, 0.2, 0.3], [0.1, 0.7], [0.4, 0.6]], [[1, 0, 0], [1, 0], [1, 1]])
+    assert (share, pairs) == (2 / 3, 3)
+    assert g.chosen_success([[0.9, 0.2], [0.1, 0.7]], [[True, False], [True, False]]) == 0.5
+
+
+def test_grasp_choice_runs_on_contrast_piles(tmp_path, capsys):
+    import offline_grasp_choice
+    from policy.asp_model import AspNet, save_checkpoint
+    run_datagen(JobSpec(scenes=2, objects_min=3, objects_max=3, seed=515, contrast_grasps=2), tmp_path / "data",
+                workers=1, progress=lambda line: None)
+    torch.manual_seed(0)
+    model = save_checkpoint(tmp_path / "m.pt", AspNet("compact-local"))  # untrained: its choices mean nothing
+    offline_grasp_choice.main(["--data", str(tmp_path / "data"), "--model", f"m={model}",
+                               "--validation-fraction", "0.99"])
+    out = capsys.readouterr().out
+    piles = int(re.match(r"(\d+) held-out piles", out).group(1))
+    assert piles >= 1
+    rates = {name: float(rate) for name, rate in re.findall(r"^(\w+) +([\d.]+) %", out, re.M)}
+    assert set(rates) == {"mean", "oracle", "fge", "highest", "m"}
+    assert all(rate <= rates["oracle"] for rate in rates.values())
+    # without contrast grasps there is nothing to choose between
+    (tmp_path / "none").mkdir()
+    (tmp_path / "none" / "index.jsonl").write_text("")
+    with pytest.raises(SystemExit, match="two or more grasps"):
+        offline_grasp_choice.main(["--data", str(tmp_path / "none"), "--validation-fraction", "0.99"])

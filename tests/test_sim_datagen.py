@@ -105,6 +105,38 @@ def test_a_seed_gives_the_same_data_in_other_processes_with_two_workers(generate
     assert os.getpid() not in pids
 
 
+def test_contrast_grasps_label_other_grasps_of_the_same_pile_and_resume_by_grasp(tmp_path):
+    job = small_job(scenes=1, contrast_grasps=2, contrast_actions=("dl", "tfs"))
+    summary = run_datagen(job, tmp_path, workers=1, progress=quiet)
+    assert summary.scenes_done == 1
+    data = Dataset(tmp_path)
+    main = [r for r in data if not r.extra.get("contrast")]
+    others = [r for r in data if r.extra.get("contrast")]
+    assert sorted(r.action for r in main) == sorted(ACTION_NAMES) and "label" in main[0].extra
+    assert others and len(others) % 2 == 0 and summary.samples == len(data) == 7 + len(others)
+    ranks = {r.extra["grasp_rank"] for r in others}
+    assert main[0].extra["grasp_rank"] not in ranks and len(ranks) == len(others) // 2 <= 2
+    frame = data.frame(main[0]).depth_m
+    for rank in ranks:
+        rows_of = [r for r in others if r.extra["grasp_rank"] == rank]
+        assert sorted(r.action for r in rows_of) == ["dl", "tfs"] and "label" not in rows_of[0].extra
+        assert rows_of[0].extra["successes"] == {r.action: int(r.success) for r in rows_of}
+        assert (rows_of[0].grasp.u_px, rows_of[0].grasp.v_px) != (main[0].grasp.u_px, main[0].grasp.v_px)
+        assert {r.scene_id for r in rows_of} == {main[0].scene_id}  # one pile: one side of the split
+        assert np.array_equal(data.frame(rows_of[0]).depth_m, frame, equal_nan=True)
+    log = json.loads((tmp_path / LOG_NAME).read_text())
+    assert sorted(c["rank"] for c in log["contrast"]) == sorted(ranks)
+    again = run_datagen(job, tmp_path, workers=1, progress=quiet)
+    assert (again.scenes_done, again.samples, len(Dataset(tmp_path))) == (0, 0, len(data))
+
+
+def test_contrast_actions_must_be_actions():
+    with pytest.raises(ValueError, match="contrast actions must be some of"):
+        small_job(contrast_grasps=1, contrast_actions=("pull",))
+    with pytest.raises(ValueError, match="contrast grasps must be >= 0"):
+        small_job(contrast_grasps=-1)
+
+
 def test_a_killed_run_stops_as_ctrl_c_does_and_a_rerun_goes_on(tmp_path):
     import signal
     import subprocess
