@@ -16,6 +16,11 @@ takes one grasp and scores the action's outcome there:
 
 Printed also, per model, the ROC AUC of its score for the action over all held-out grasps (0.5: no skill)
 and within piles (the share of a pile's (success, failure) grasp pairs it orders right).
+
+Measured on 127 piles of 4-18 (`benchmarks/results/offline_grasp_choice_contrast.txt`): any of a pile's 4
+labelled grasps would have done for dl in 98 % of piles, the best FGE one in 75 %, the highest in 79 %
+(within-pile 0.45 and 0.57 of 244 pairs). Models trained on 107 of those piles (compact and compact-local)
+ordered the grasps of the 20 held-out piles no better than chance (0.33, 0.30 of 33 pairs).
 """
 
 from __future__ import annotations
