@@ -49,21 +49,16 @@ def labelled_piles(data: Dataset, action: str, validation_fraction: float) -> di
     return {scene: list(rows.values()) for scene, rows in sorted(piles.items()) if len(rows) >= 2}
 
 
-def grasp_height_m(frame, record) -> float:
-    heights = frame.heights_cell()
+def grasp_height_m(heights, record) -> float:
+    """Median height (cell frame) of the window around the record's grasp pixel in a `heights_cell()` map."""
     u, v = int(round(record.grasp.u_px)), int(round(record.grasp.v_px))
     window = heights[max(0, v - WINDOW_PX):v + WINDOW_PX + 1, max(0, u - WINDOW_PX):u + WINDOW_PX + 1]
     return float(np.nanmedian(window)) if np.isfinite(window).any() else float("-inf")
 
 
 def roc_auc(scores, labels) -> float:
-    """P(score of a success > score of a failure), ties half; NaN without both classes."""
-    scores, labels = np.asarray(scores, float), np.asarray(labels, bool)
-    wins, losses = scores[labels], scores[~labels]
-    if not len(wins) or not len(losses):
-        return float("nan")
-    diff = wins[:, None] - losses[None, :]
-    return float(((diff > 0).sum() + 0.5 * (diff == 0).sum()) / diff.size)
+    """P(score of a success > score of a failure), ties half; NaN without both classes: all grasps as one pile."""
+    return within_pile_pairs([scores], [labels])[0]
 
 
 def within_pile_pairs(piles_scores, piles_labels) -> tuple[float, int]:
@@ -101,7 +96,8 @@ def main(argv=None) -> None:
     frames = {scene: data.frame(rows[0]) for scene, rows in piles.items()}
     choosers = {
         "fge": [[r.grasp.fge_score for r in rows] for rows in piles.values()],
-        "highest": [[grasp_height_m(frames[s], r) for r in rows] for s, rows in piles.items()],
+        "highest": [[grasp_height_m(heights, r) for r in rows]
+                    for heights, rows in ((frames[s].heights_cell(), rows) for s, rows in piles.items())],
     }
     for spec in args.model:
         name, _, path = spec.partition("=")

@@ -245,11 +245,19 @@ class AspNet(nn.Module):
     def logits_from_features(self, features: torch.Tensor, grasps_unit: torch.Tensor,
                              action_index: torch.Tensor) -> torch.Tensor:
         """(B, F), (B, 2), (B,) int64 -> (B,) logits."""
-        one_hot = nn.functional.one_hot(action_index, N_ACTIONS).to(features.dtype)
-        if self.local_fc is not None:
-            local = self.local_fc(self.encoder.local_features(features, grasps_unit))
-            features = torch.cat([features[:, :self.encoder.global_features], local], dim=1)
-        joined = torch.cat([features, self.grasp_fc(grasps_unit), self.action_fc(one_hot)], dim=1)
+        return self._head(self._image_part(features, grasps_unit), grasps_unit, action_index)
+
+    def _image_part(self, features: torch.Tensor, grasps_unit: torch.Tensor) -> torch.Tensor:
+        """The image's share of the head's input for each row's grasp: the features as they are, or for
+        compact-local the global ones and the stage maps read at the grasp."""
+        if self.local_fc is None:
+            return features
+        local = self.local_fc(self.encoder.local_features(features, grasps_unit))
+        return torch.cat([features[:, :self.encoder.global_features], local], dim=1)
+
+    def _head(self, image_part: torch.Tensor, grasps_unit: torch.Tensor, action_index: torch.Tensor) -> torch.Tensor:
+        one_hot = nn.functional.one_hot(action_index, N_ACTIONS).to(image_part.dtype)
+        joined = torch.cat([image_part, self.grasp_fc(grasps_unit), self.action_fc(one_hot)], dim=1)
         return self.head(joined).squeeze(1)
 
     def forward(self, images, grasps_unit, action_index):
@@ -259,12 +267,13 @@ class AspNet(nn.Module):
     def pair_logits(self, image: torch.Tensor, grasps_unit: torch.Tensor) -> torch.Tensor:
         """One image ((224, 224) or a (1, 3, 224, 224) batch) and G grasps (G, 2) -> (G, 7) logits.
 
-        The image is encoded once; the head scores the G x 7 pairs in one batch."""
+        The image is encoded once, and read at each grasp once; the head scores the G x 7 pairs in one batch."""
         features = self.encode(image.unsqueeze(0) if image.dim() == 2 else image)
         g = grasps_unit.shape[0]
         actions = torch.arange(N_ACTIONS, device=features.device).repeat(g)
-        rows = self.logits_from_features(features.expand(g * N_ACTIONS, -1),
-                                         grasps_unit.repeat_interleave(N_ACTIONS, dim=0), actions)
+        per_grasp = self._image_part(features.expand(g, -1), grasps_unit)
+        rows = self._head(per_grasp.repeat_interleave(N_ACTIONS, dim=0),
+                          grasps_unit.repeat_interleave(N_ACTIONS, dim=0), actions)
         return rows.view(g, N_ACTIONS)
 
 
