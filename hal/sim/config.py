@@ -103,7 +103,8 @@ class SimConfig:
     # the bin centre near the floor, then the pile settles again (0: no shuffle). Table I on 72 piles
     # (sim_actions --seed 10 --trials 6 and --seed 12 --trials 12) went from dl 70, h 71, hs 74, f 71, fs 74,
     # tf 87, tfs 84 % unshuffled to dl 51, h 65, hs 65, f 65, fs 67, tf 71, tfs 79 % at 2 turns: in the
-    # paper's order, a straight lift now fails as often as it succeeds
+    # paper's order, a straight lift now fails as often as it succeeds. 4 turns at the current physics (seed 10,
+    # 47 of the 48 piles): dl 74, tfs 85 % against 66 / 91 % at 2 turns: more stirring does not tighten a pile
     shuffle_turns: float = 2.0
     shuffle_rod_radius_m: float = 0.012
     shuffle_circle_share: float = 0.3  # circle radius as a share of the bin's smaller inner side
@@ -120,7 +121,9 @@ class SimConfig:
     settle_friction_impratio: float = 1.0
     # sliding friction while a bin is filled (dropped, stirred, settled), apart from `friction` for the same
     # reason. Lower than in the motions: a bin is filled by shaking, and cables shaken slide into each other.
-    # Filled at 1.0 too, the piles come out looser: dl 83, tfs 88 % (48 other piles, 1.0 / 30 N)
+    # Filled at 1.0 too, the piles come out looser: dl 83, tfs 88 % (48 other piles, 1.0 / 30 N). Filled at
+    # 0.4 they come out tighter, and the helix no longer frees them: dl 56, tfs 75 % against 65 / 90 % at 0.6
+    # (sim_actions --seed 10 --trials 12 --actions dl tfs, the same 48 piles' seeds; tfs lost 9, gained 2)
     settle_friction: float = 0.6
     contact_timeconst_s: float = 0.008  # geom solref; at least two timesteps
     speculative: bool = False  # speculative contacts during motions (settling has its own switch)
