@@ -239,8 +239,7 @@ _policy_cache: dict = {}
 def _learned_policy(config: CellConfig):
     """One loaded checkpoint per process and model: the ASP policy keeps no state between plans."""
     from cell.factory import make_asp_policy
-    p = config.policy
-    key = (p.model_path, p.p_thld, p.device, p.backbone)
+    key = config.policy  # frozen: one entry per checkpoint and setting of the policy
     if key not in _policy_cache:
         import torch
         torch.set_num_threads(1)  # one run per core; more threads only fight over it

@@ -22,7 +22,7 @@ from hal.sim.config import SimConfig
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.nextage.model import NextageConfig, chest_assisted_config
 from hal.primitives import HelixParams, PickGeometry
-from policy.asp_policy import P_THLD_FROM_MODEL
+from policy.asp_policy import P_THLD_FROM_MODEL, TIE_BREAKS
 from policy.fge import FgeParams
 
 
@@ -62,6 +62,9 @@ class PolicyConfig:
     # a number in [0, 1], or "model": the threshold `cell train` chose for the checkpoint on its fully
     # labelled validation scenes (policy/threshold.py), the paper's 0.5 where it records none
     p_thld: float | str = P_THLD_FROM_MODEL
+    # which grasp Module III takes among those that qualify for its action: "fge", the paper's (the highest
+    # FGE score), or "asp" (the highest predicted success of that action)
+    tie_break: str = "fge"
     device: str = "auto"
     backbone: str = "auto"
 
@@ -151,6 +154,7 @@ class CellConfig:
     def validate(self) -> "CellConfig":
         _choice("task.kind", self.task.kind, TASK_KINDS)
         _choice("policy.name", self.policy.name, POLICIES)
+        _choice("policy.tie_break", self.policy.tie_break, TIE_BREAKS)
         _choice("policy.device", self.policy.device, DEVICES)
         _choice("policy.backbone", self.policy.backbone, ASP_BACKBONES)
         p_thld = self.policy.p_thld

@@ -66,7 +66,8 @@ def make_asp_policy(config: CellConfig) -> Policy:
             raise ConfigError(f"policy.model_path: {bad}") from None
         raise ConfigError(f"policy.model_path is empty, so the shipped model is used, and it cannot be loaded: "
                           f"{bad}; restore policy/models/ from the repository or give --model PATH") from None
-    return AspPolicy(scorer, config.fge_params(), bin_workspace(config), p_thld=scorer.p_thld_for(p.p_thld))
+    return AspPolicy(scorer, config.fge_params(), bin_workspace(config), p_thld=scorer.p_thld_for(p.p_thld),
+                     tie_break=p.tie_break)
 
 
 def bin_workspace(config: CellConfig) -> tuple[float, float, float, float]:

@@ -3,7 +3,8 @@
 The decision rule (`choose_pair`) is plain numpy, testable without torch: score every
 (grasp, action) pair; if all are below p_thld take the best-FGE grasp with `tfs`; otherwise
 take the lowest action complexity among the pairs at or above p_thld, ties to the grasp with
-the highest FGE score. torch is imported only when a model is loaded.
+the highest FGE score (the paper's rule; `tie_break="asp"`: to the grasp where the model predicts that
+action's success highest). torch is imported only when a model is loaded.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ DEFAULT_P_THLD = 0.5  # the paper's
 P_THLD_FROM_MODEL = "model"  # policy.p_thld: the threshold `cell train` recorded in the checkpoint
 COMPLEXITIES = np.array([a.complexity for a in ACTIONS])
 FALLBACK_INDEX = ACTIONS.index(MOST_COMPLEX)
+# policy.tie_break: which grasp Module III takes among those that qualify for the chosen action
+TIE_BREAKS = ("fge", "asp")
+TIE_BREAK_WORDS = {"fge": "ties to the highest FGE", "asp": "ties to the highest p"}
 
 
 @dataclass(frozen=True)
@@ -33,12 +37,15 @@ class PairChoice:
     reason: str
 
 
-def choose_pair(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD) -> PairChoice:
-    """The paper's Module III on a (n_grasps, n_actions) score table and the grasps' FGE scores.
+def _preference(scores, fge, tie_break: str):
+    """Sort key of a grasp for an action, smaller first: `fge`, the paper's (the highest FGE score); `asp`,
+    the highest predicted success of that action there (then the highest FGE score)."""
+    if tie_break == "asp":
+        return lambda g, a: (-scores[g, a], -fge[g], g)
+    return lambda g, a: (-fge[g], g)
 
-    Ties: among the passing pairs of the lowest complexity, the highest FGE score wins; equal
-    FGE scores go to the grasp listed first.
-    """
+
+def _checked(pair_scores, fge_scores, p_thld: float, tie_break: str) -> tuple[np.ndarray, np.ndarray]:
     scores = np.asarray(pair_scores, dtype=float)
     fge = np.asarray(fge_scores, dtype=float)
     if scores.ndim != 2 or scores.shape[1] != len(ACTIONS) or scores.shape[0] == 0:
@@ -49,37 +56,48 @@ def choose_pair(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD) -> Pair
         raise ValueError("pair scores and FGE scores must be finite")
     if not 0.0 <= p_thld <= 1.0:
         raise ValueError(f"p_thld must be in [0, 1], got {p_thld}")
+    if tie_break not in TIE_BREAKS:
+        raise ValueError(f"tie_break must be one of {', '.join(TIE_BREAKS)}, got {tie_break!r}")
+    return scores, fge
 
+
+def choose_pair(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD, tie_break: str = "fge") -> PairChoice:
+    """The paper's Module III on a (n_grasps, n_actions) score table and the grasps' FGE scores.
+
+    Ties (`tie_break`): among the grasps whose pair of the lowest passing complexity reaches p_thld, and for
+    the fallback, `fge` (the paper's) takes the highest FGE score, `asp` the highest score of that action;
+    then the highest FGE score, then the grasp listed first.
+    """
+    scores, fge = _checked(pair_scores, fge_scores, p_thld, tie_break)
+    key = _preference(scores, fge, tie_break)
+    grasps = range(scores.shape[0])
     passing = scores >= p_thld
     if not passing.any():
-        best = int(np.argmax(fge))  # argmax: first of equal maxima
+        best = min(grasps, key=lambda g: key(g, FALLBACK_INDEX))
         return PairChoice(best, FALLBACK_INDEX, True,
                           f"ASP: all {scores.size} pairs < {p_thld:.2f} (best {scores.max():.2f}): "
-                          f"{MOST_COMPLEX.name} at the best FGE grasp")
-    complexity = np.broadcast_to(COMPLEXITIES, scores.shape)
-    lowest = complexity[passing].min()
-    at_lowest = passing & (complexity == lowest)
-    grasp_ok = at_lowest.any(axis=1)
-    grasp = int(np.argmax(np.where(grasp_ok, fge, -np.inf)))
-    action = int(np.argmax(at_lowest[grasp]))
+                          f"{MOST_COMPLEX.name} at grasp #{best + 1} ({TIE_BREAK_WORDS[tie_break]})")
+    action = min((a for a in range(len(ACTIONS)) if passing[:, a].any()), key=lambda a: COMPLEXITIES[a])
+    grasp = min((g for g in grasps if passing[g, action]), key=lambda g: key(g, action))
     return PairChoice(grasp, action, False,
-                      f"ASP: lowest complexity with p >= {p_thld:.2f}: {ACTIONS[action].name} (A={lowest}) "
-                      f"p={scores[grasp, action]:.2f} at grasp #{grasp + 1} (FGE {fge[grasp]:.2f}); "
+                      f"ASP: lowest complexity with p >= {p_thld:.2f}: {ACTIONS[action].name} "
+                      f"(A={COMPLEXITIES[action]}) p={scores[grasp, action]:.2f} at grasp #{grasp + 1} "
+                      f"(FGE {fge[grasp]:.2f}; {TIE_BREAK_WORDS[tie_break]}); "
                       f"{int(passing.sum())} of {scores.size} pairs pass")
 
 
-def ranked_pairs(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD) -> list[tuple[int, int]]:
+def ranked_pairs(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD,
+                 tie_break: str = "fge") -> list[tuple[int, int]]:
     """Every (grasp index, action index) in Module III's order of preference; `choose_pair` is the first.
 
-    The pairs that reach p_thld, lowest complexity first (then highest FGE, then the grasp listed
-    first); after them the fallback, the most complex action at each grasp from the best FGE down.
+    The pairs that reach p_thld, lowest complexity first (then as `choose_pair` breaks ties); after them
+    the fallback, the most complex action at each grasp in the same order of grasps.
     A cell whose arm cannot plan the first pair takes the next one.
     """
-    scores = np.asarray(pair_scores, dtype=float)
-    fge = np.asarray(fge_scores, dtype=float)
-    choose_pair(scores, fge, p_thld)  # the same checks of the inputs
-    passing = sorted(zip(*np.nonzero(scores >= p_thld)), key=lambda ga: (COMPLEXITIES[ga[1]], -fge[ga[0]], ga[0]))
-    fallback = [(g, FALLBACK_INDEX) for g in sorted(range(len(fge)), key=lambda g: (-fge[g], g))]
+    scores, fge = _checked(pair_scores, fge_scores, p_thld, tie_break)
+    key = _preference(scores, fge, tie_break)
+    passing = sorted(zip(*np.nonzero(scores >= p_thld)), key=lambda ga: (COMPLEXITIES[ga[1]], key(*ga)))
+    fallback = [(g, FALLBACK_INDEX) for g in sorted(range(len(fge)), key=lambda g: key(g, FALLBACK_INDEX))]
     seen = set()
     return [(int(g), int(a)) for g, a in passing + fallback if (g, a) not in seen and not seen.add((g, a))]
 
@@ -154,9 +172,13 @@ class AspPolicy(Policy):
 
     name = "asp"
 
-    def __init__(self, scorer: AspScorer, fge: FgeParams, workspace_xy_m=None, p_thld: float = DEFAULT_P_THLD):
+    def __init__(self, scorer: AspScorer, fge: FgeParams, workspace_xy_m=None, p_thld: float = DEFAULT_P_THLD,
+                 tie_break: str = "fge"):
         if not 0.0 <= p_thld <= 1.0:
             raise ValueError(f"p_thld must be in [0, 1], got {p_thld}")
+        if tie_break not in TIE_BREAKS:
+            raise ValueError(f"tie_break must be one of {', '.join(TIE_BREAKS)}, got {tie_break!r}")
+        self.tie_break = tie_break
         self.scorer = scorer
         self.fge = fge
         self.workspace_xy_m = workspace_xy_m
@@ -166,8 +188,8 @@ class AspPolicy(Policy):
         grasps: tuple[GraspCandidate, ...] = tuple(detect_grasps_in(frame, self.fge, self.workspace_xy_m))
         scores = self.scorer.score_pairs(frame, self.workspace_xy_m, [(g.u_px, g.v_px) for g in grasps])
         fge = [g.score for g in grasps]
-        choice = choose_pair(scores, fge, self.p_thld)
-        preference = ranked_pairs(scores, fge, self.p_thld)  # its first pair is `choice`
+        choice = choose_pair(scores, fge, self.p_thld, self.tie_break)
+        preference = ranked_pairs(scores, fge, self.p_thld, self.tie_break)  # its first pair is `choice`
         index, action, unreachable = first_reachable(((g, ACTIONS[a]) for g, a in preference), grasps, reach)
         reason = choice.reason
         if unreachable:

@@ -9,7 +9,7 @@ import pytest
 from cell.experiment import configure
 from cell.factory import bin_workspace, make_backend
 from policy.actions import ACTION_NAMES, ACTIONS
-from policy.asp_policy import AspPolicy, choose_pair, predicted_action_index
+from policy.asp_policy import AspPolicy, choose_pair, predicted_action_index, ranked_pairs
 from policy.plan import Plan
 
 TFS = ACTION_NAMES.index("tfs")
@@ -42,6 +42,34 @@ def test_tie_in_complexity_goes_to_the_highest_fge_score_not_the_highest_probabi
     scores[0, 1], scores[1, 1], scores[2, 1] = 0.95, 0.6, 0.7
     choice = choose_pair(scores, [0.3, 0.8, 0.5])  # grasp 1 has the best FGE score
     assert (choice.grasp_index, choice.action_index) == (1, 1)
+
+
+def test_asp_tie_break_takes_the_highest_probability_of_the_chosen_action():
+    scores = np.zeros((3, 7))
+    scores[0, 1], scores[1, 1], scores[2, 1] = 0.95, 0.6, 0.7
+    scores[1, 6] = 0.99  # a more complex action scoring higher elsewhere does not count
+    choice = choose_pair(scores, [0.3, 0.8, 0.5], tie_break="asp")
+    assert (choice.grasp_index, choice.action_index) == (0, 1)
+    assert "highest p" in choice.reason
+
+
+def test_asp_tie_break_ranks_the_fallback_by_the_fallback_action_and_equal_scores_by_fge():
+    scores = np.full((3, 7), 0.1)
+    scores[:, -1] = [0.2, 0.4, 0.3]
+    choice = choose_pair(scores, [0.9, 0.1, 0.5], p_thld=0.5, tie_break="asp")
+    assert choice.fallback and choice.grasp_index == 1
+    scores[:, 2] = 0.7  # equal probabilities: the best FGE grasp, then the one listed first
+    assert choose_pair(scores, [0.2, 0.9, 0.9], tie_break="asp").grasp_index == 1
+
+
+def test_ranked_pairs_follow_the_tie_break():
+    scores = np.zeros((3, 7))
+    scores[:, 0] = [0.6, 0.9, 0.7]
+    fge = [0.9, 0.1, 0.5]
+    assert ranked_pairs(scores, fge, tie_break="fge")[:3] == [(0, 0), (2, 0), (1, 0)]
+    assert ranked_pairs(scores, fge, tie_break="asp")[:3] == [(1, 0), (2, 0), (0, 0)]
+    with pytest.raises(ValueError, match="tie_break"):
+        choose_pair(scores, fge, tie_break="height")
 
 
 def test_equal_fge_scores_go_to_the_grasp_listed_first():

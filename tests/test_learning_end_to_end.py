@@ -146,6 +146,7 @@ def test_p_thld_is_the_checkpoints_own_unless_a_number_is_given(tmp_path):
     ("[policy]\np_thld = true\n", "'policy.p_thld' must be a finite number or a string"),
     ("[policy]\ndevice = 'tpu'\n", "policy.device"),
     ("[policy]\nbackbone = 'vgg'\n", "policy.backbone"),
+    ("[policy]\ntie_break = 'height'\n", "policy.tie_break"),
 ])
 def test_learned_policy_settings_are_checked(tmp_path, text, message):
     from cell.config import ConfigError, load_config
