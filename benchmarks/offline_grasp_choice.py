@@ -20,7 +20,9 @@ and within piles (the share of a pile's (success, failure) grasp pairs it orders
 Measured on 127 piles of 4-18 (`benchmarks/results/offline_grasp_choice_contrast.txt`): any of a pile's 4
 labelled grasps would have done for dl in 98 % of piles, the best FGE one in 75 %, the highest in 79 %
 (within-pile 0.45 and 0.57 of 244 pairs). Models trained on 107 of those piles (compact and compact-local)
-ordered the grasps of the 20 held-out piles no better than chance (0.33, 0.30 of 33 pairs).
+ordered the grasps of the 20 held-out piles no better than chance (0.33, 0.30 of 33 pairs). The shipped
+`sim_fm.pt`, which saw none of the 126 piles, ordered them well: its top grasp's dl worked in 87 % of piles
+(0.69 of 244 pairs); the shipped `sim_plain.pt` the other way round (72 %, 0.39).
 """
 
 from __future__ import annotations
