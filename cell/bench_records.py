@@ -32,6 +32,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]  # the pathspecs below are relat
 VALUE_BEFORE_IT_EXISTED = {
     "backend.sim.rest_time_max_s": 0.0,  # fresh bins were captured right after settling
     "backend.sim.extra_weld_torquescale": 1.0,  # every caught segment was welded in full
+    "policy.tie_break": "fge",  # Module III took the best FGE grasp among those that qualified
 }
 
 

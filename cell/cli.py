@@ -32,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--objects", type=int, help="harnesses in the bin")
     run.add_argument("--policy", choices=POLICIES)
     run.add_argument("--model", help="ASP checkpoint for --policy asp (IM or FM from `cell train`; "
-                                     "default: the shipped policy/models/sim_plain.pt)")
+                                     "default: the shipped policy/models/sim_fm.pt)")
     run.add_argument("--recovery", action="store_true", default=None,
                      help="put a harness that still drags others back into the bin (FM-R)")
     run.add_argument("--seed", type=int, help="seed of the bin and the policy")

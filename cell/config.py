@@ -56,15 +56,16 @@ class TaskConfig:
 class PolicyConfig:
     name: str = "asp"
     # the learned policy ("asp"): its checkpoint (IM or FM, from `cell train`; empty: the model shipped
-    # with the project, policy/models/sim_plain.pt, trained on the simulated cell), Module III's
+    # with the project, policy/models/sim_fm.pt, trained on the simulated cell), Module III's
     # threshold, where it runs, and the backbone the checkpoint must hold
     model_path: str = ""
     # a number in [0, 1], or "model": the threshold `cell train` chose for the checkpoint on its fully
     # labelled validation scenes (policy/threshold.py), the paper's 0.5 where it records none
     p_thld: float | str = P_THLD_FROM_MODEL
-    # which grasp Module III takes among those that qualify for its action: "fge", the paper's (the highest
-    # FGE score), or "asp" (the highest predicted success of that action)
-    tie_break: str = "fge"
+    # which grasp Module III takes among those that qualify for its action: "asp", the one where the model
+    # predicts that action's success highest, or "fge", the paper's, the highest FGE score. The shipped FM
+    # orders a pile's grasps far better than FGE does (benchmarks/results/offline_grasp_choice_contrast.txt)
+    tie_break: str = "asp"
     device: str = "auto"
     backbone: str = "auto"
 

@@ -53,7 +53,7 @@ def make_policy(config: CellConfig, seed: int) -> Policy:
 
 def make_asp_policy(config: CellConfig) -> Policy:
     """The learned policy (IM, FM; FM-R with task.recovery) from the checkpoint in policy.model_path,
-    or, when that is empty, the model shipped with the project (policy/models/sim_plain.pt)."""
+    or, when that is empty, the model shipped with the project (policy/models/sim_fm.pt)."""
     from policy.asp_model import CheckpointError
     from policy.asp_policy import AspPolicy, AspScorer
     from policy.shipped_models import shipped_model_path
