@@ -1,10 +1,10 @@
 """Module III, action-grasp inference, and the learned policy that uses it ("asp": IM, FM, FM-R).
 
 The decision rule (`choose_pair`) is plain numpy, testable without torch: score every
-(grasp, action) pair; if all are below p_thld take the best-FGE grasp with `tfs`; otherwise
-take the lowest action complexity among the pairs at or above p_thld, ties to the grasp with
-the highest FGE score (the paper's rule; `tie_break="asp"`: to the grasp where the model predicts that
-action's success highest). torch is imported only when a model is loaded.
+(grasp, action) pair; if all are below p_thld take `tfs`; otherwise the lowest action complexity
+among the pairs at or above p_thld. The grasp: the one with the highest FGE score (the paper's rule),
+or with `tie_break="asp"` the one where the model predicts that action's success highest.
+`choose_pair` is the first of `ranked_pairs`. torch is imported only when a model is loaded.
 """
 
 from __future__ import annotations
@@ -33,8 +33,13 @@ TIE_BREAK_WORDS = {"fge": "ties to the highest FGE", "asp": "ties to the highest
 class PairChoice:
     grasp_index: int  # into the grasp list (best FGE first)
     action_index: int  # into ACTIONS
-    fallback: bool  # True: no pair reached p_thld, so best-FGE grasp + most complex action
+    fallback: bool  # True: no pair reached p_thld, so the most complex action at the preferred grasp
     reason: str
+
+
+def check_tie_break(tie_break: str) -> None:
+    if tie_break not in TIE_BREAKS:
+        raise ValueError(f"tie_break must be one of {', '.join(TIE_BREAKS)}, got {tie_break!r}")
 
 
 def _preference(scores, fge, tie_break: str):
@@ -56,8 +61,7 @@ def _checked(pair_scores, fge_scores, p_thld: float, tie_break: str) -> tuple[np
         raise ValueError("pair scores and FGE scores must be finite")
     if not 0.0 <= p_thld <= 1.0:
         raise ValueError(f"p_thld must be in [0, 1], got {p_thld}")
-    if tie_break not in TIE_BREAKS:
-        raise ValueError(f"tie_break must be one of {', '.join(TIE_BREAKS)}, got {tie_break!r}")
+    check_tie_break(tie_break)
     return scores, fge
 
 
@@ -68,17 +72,13 @@ def choose_pair(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD, tie_bre
     the fallback, `fge` (the paper's) takes the highest FGE score, `asp` the highest score of that action;
     then the highest FGE score, then the grasp listed first.
     """
-    scores, fge = _checked(pair_scores, fge_scores, p_thld, tie_break)
-    key = _preference(scores, fge, tie_break)
-    grasps = range(scores.shape[0])
+    grasp, action = ranked_pairs(pair_scores, fge_scores, p_thld, tie_break)[0]
+    scores, fge = np.asarray(pair_scores, dtype=float), np.asarray(fge_scores, dtype=float)
     passing = scores >= p_thld
     if not passing.any():
-        best = min(grasps, key=lambda g: key(g, FALLBACK_INDEX))
-        return PairChoice(best, FALLBACK_INDEX, True,
+        return PairChoice(grasp, action, True,
                           f"ASP: all {scores.size} pairs < {p_thld:.2f} (best {scores.max():.2f}): "
-                          f"{MOST_COMPLEX.name} at grasp #{best + 1} ({TIE_BREAK_WORDS[tie_break]})")
-    action = min((a for a in range(len(ACTIONS)) if passing[:, a].any()), key=lambda a: COMPLEXITIES[a])
-    grasp = min((g for g in grasps if passing[g, action]), key=lambda g: key(g, action))
+                          f"{MOST_COMPLEX.name} at grasp #{grasp + 1} ({TIE_BREAK_WORDS[tie_break]})")
     return PairChoice(grasp, action, False,
                       f"ASP: lowest complexity with p >= {p_thld:.2f}: {ACTIONS[action].name} "
                       f"(A={COMPLEXITIES[action]}) p={scores[grasp, action]:.2f} at grasp #{grasp + 1} "
@@ -176,8 +176,7 @@ class AspPolicy(Policy):
                  tie_break: str = "fge"):
         if not 0.0 <= p_thld <= 1.0:
             raise ValueError(f"p_thld must be in [0, 1], got {p_thld}")
-        if tie_break not in TIE_BREAKS:
-            raise ValueError(f"tie_break must be one of {', '.join(TIE_BREAKS)}, got {tie_break!r}")
+        check_tie_break(tie_break)
         self.tie_break = tie_break
         self.scorer = scorer
         self.fge = fge
