@@ -10,8 +10,15 @@ Each model scores the scene's grasp for all seven actions and Module III picks t
 passes p_thld (tfs if none does). Beside the models: always dl, always tfs, and the oracle (the cheapest action
 that succeeds). Prints success rate and mean action complexity A per row, for every threshold of the grid.
 
-A checkpoint's tuned threshold (`cell train`, policy/threshold.py) was chosen on these same scenes, so its row is
-the best case; fresh bins (`cell bench`) are the test.
+A checkpoint's tuned threshold (`cell train`, policy/threshold.py) was chosen on the scenes `cell train` held out;
+on those its row is the best case, and fresh bins (`cell bench`) are the test. For each model the threshold the same
+rule picks on the scenes scored here is printed too; `--save-retuned PATH` (one model) writes a copy of the checkpoint
+that records that pick as its threshold, for scenes the model never saw that outnumber the ones it was tuned on.
+
+Measured on the 126 contrast piles of session 20 (seeds 600000-600127; the shipped models were trained on seeds
+500000-500171, so every pile is new to them; `--validation-fraction 0.99`): always dl 78.6 %, always tfs 88.1 %,
+the oracle 94.4 % at A 0.66; sim_fm at its recorded 0.85 (tuned on 28 scenes) 84.1 % at A 3.13, which the rule
+picks here too (0.95: 86.5 % at A 5.79; 0.9: 84.1 % at A 4.90); `benchmarks/results/offline_policy_contrast.txt`.
 """
 
 from __future__ import annotations
@@ -25,10 +32,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from policy.asp_model import save_with_threshold  # noqa: E402
 from policy.asp_policy import AspScorer  # noqa: E402
 from policy.dataset import Dataset, split_by_scene  # noqa: E402
 from policy.threshold import (THRESHOLD_GRID, format_figures, full_label_matrix, is_full_label,  # noqa: E402
-                              reference_figures, threshold_figures)
+                              reference_figures, threshold_figures, threshold_record)
 
 
 def labelled_scenes(data: Dataset, validation_fraction: float) -> tuple[list, np.ndarray]:
@@ -49,7 +57,11 @@ def main(argv=None) -> None:
     parser.add_argument("--p-thld", type=float, nargs="+", help="thresholds to try (default: policy.threshold's "
                         "grid); each model's own tuned threshold, if it records one, is marked")
     parser.add_argument("--validation-fraction", type=float, default=0.2)
+    parser.add_argument("--save-retuned", metavar="PATH", help="with one --model: write a copy of it whose recorded "
+                        "p_thld is the one the rule picks on the scenes scored here")
     args = parser.parse_args(argv)
+    if args.save_retuned and len(args.model) != 1:
+        raise SystemExit(f"--save-retuned needs exactly one --model, got {len(args.model)}")
     data = Dataset(args.data)
     records, outcomes = labelled_scenes(data, args.validation_fraction)
     if not records:
@@ -71,6 +83,11 @@ def main(argv=None) -> None:
         if scorer.tuned_p_thld is not None and scorer.tuned_p_thld not in grid:
             chosen = threshold_figures(scores, outcomes, [scorer.tuned_p_thld])[0]
             print(format_figures(dataclasses.replace(chosen, name=f"{name} tuned {scorer.tuned_p_thld:g}")))
+        record = threshold_record(scores, outcomes, data=str(args.data), validation_fraction=args.validation_fraction)
+        print(f"{name}: the rule (policy.threshold) picks p_thld {record['p_thld']:g} on these {len(records)} scenes "
+              f"(recorded: {scorer.tuned_p_thld})")
+        if args.save_retuned:
+            print(f"wrote {save_with_threshold(path, args.save_retuned, record)}")
 
 
 if __name__ == "__main__":

@@ -311,11 +311,25 @@ def model_signature(backbone: str) -> dict:
 def save_checkpoint(path: str | Path, model: AspNet, metrics: dict | None = None, train_config: dict | None = None,
                     extra: dict | None = None) -> Path:
     """Write weights + the config they were trained with + metrics, atomically (temp file, rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     state = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model": model_signature(model.backbone),
              "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
              "metrics": metrics or {}, "train_config": train_config or {}, "extra": extra or {}}
+    return _write_state(Path(path), state)
+
+
+def save_with_threshold(source: str | Path, path: str | Path, threshold: dict) -> Path:
+    """A copy of checkpoint `source` at `path`, same weights, whose Module III threshold record
+    (metrics["threshold"], policy.threshold.threshold_record) is `threshold`; the one it had is kept under
+    "previous". For a threshold chosen again on more scenes than `cell train` held out."""
+    state = read_checkpoint(source)
+    metrics = dict(state.get("metrics") or {})
+    metrics["threshold"] = {**threshold, "previous": metrics.get("threshold")}
+    return _write_state(Path(path), {**state, "metrics": metrics})
+
+
+def _write_state(path: Path, state: dict) -> Path:
+    """torch.save atomically: a temp file beside `path`, then a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     torch.save(state, tmp)
     tmp.replace(path)

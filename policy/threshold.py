@@ -98,6 +98,15 @@ def tune_p_thld(scores: np.ndarray, outcomes: np.ndarray, grid=THRESHOLD_GRID,
     return min(candidates)[2], table
 
 
+def threshold_record(scores: np.ndarray, outcomes: np.ndarray, **provenance) -> dict:
+    """What a checkpoint records of its threshold (metrics["threshold"]): the rule's pick on these scenes, the
+    figures at every threshold of the grid and of the references; `provenance` says where the scenes came from."""
+    p_thld, table = tune_p_thld(scores, outcomes)
+    return {"p_thld": p_thld, "tolerance": DEFAULT_TOLERANCE, "scenes": len(outcomes),
+            "chosen": table[THRESHOLD_GRID.index(p_thld)].as_dict(), "figures": [f.as_dict() for f in table],
+            "references": [f.as_dict() for f in reference_figures(outcomes)], **provenance}
+
+
 def format_figures(f: ChoiceFigures) -> str:
     wins = round(f.success_rate * f.scenes)
     picks = ", ".join(f"{a} {n}" for a, n in f.picks.items())

@@ -32,8 +32,7 @@ from policy.asp_model import (AspNet, grasp_features, observation_image, require
                               save_checkpoint)
 from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
 from policy.dataset import Dataset, SampleRecord, split_by_scene
-from policy.threshold import (DEFAULT_TOLERANCE, THRESHOLD_GRID, full_label_matrix, is_full_label, recorded_p_thld,
-                              reference_figures, tune_p_thld)
+from policy.threshold import full_label_matrix, is_full_label, recorded_p_thld, threshold_record
 
 STATE_NAME = "state.pt"
 
@@ -439,11 +438,7 @@ def tuned_threshold(val_scores: np.ndarray, validation: PreparedSet) -> dict | N
     rows = validation.fully_labelled_scene_rows()
     if not rows:
         return None
-    outcomes = full_label_matrix([validation.full_labels[i] for i in rows])
-    p_thld, table = tune_p_thld(val_scores[rows], outcomes)
-    return {"p_thld": p_thld, "tolerance": DEFAULT_TOLERANCE, "scenes": len(rows),
-            "chosen": table[THRESHOLD_GRID.index(p_thld)].as_dict(), "figures": [f.as_dict() for f in table],
-            "references": [f.as_dict() for f in reference_figures(outcomes)]}
+    return threshold_record(val_scores[rows], full_label_matrix([validation.full_labels[i] for i in rows]))
 
 
 # ---------------------------------------------------------------------------- report

@@ -32,6 +32,27 @@ def test_models_and_baselines_are_scored_on_the_held_out_scenes(tmp_path, capsys
     assert all(rate <= rates["oracle (cheapest win)"] for rate in rates.values())
 
 
+def test_a_retuned_copy_records_the_rules_pick_and_keeps_the_weights(tmp_path, capsys):
+    from policy.asp_model import AspNet, read_checkpoint, save_checkpoint
+    from policy.asp_policy import AspScorer
+    run_datagen(JobSpec(scenes=3, objects_min=3, objects_max=3, seed=515), tmp_path / "data", workers=1,
+                progress=lambda line: None)
+    torch.manual_seed(0)
+    model = save_checkpoint(tmp_path / "m.pt", AspNet("compact"), metrics={"threshold": {"p_thld": 0.123}})
+    args = ["--data", str(tmp_path / "data"), "--validation-fraction", "0.99", "--model", f"m={model}"]
+    with pytest.raises(SystemExit, match="exactly one --model"):
+        offline_policy.main(args + [f"n={model}", "--save-retuned", str(tmp_path / "r.pt")])
+    offline_policy.main(args + ["--save-retuned", str(tmp_path / "r.pt")])
+    pick = float(re.search(r"m: the rule \(policy.threshold\) picks p_thld ([\d.]+) on these", capsys.readouterr().out)
+                 .group(1))
+    assert AspScorer.from_checkpoint(tmp_path / "r.pt", device="cpu").tuned_p_thld == pick
+    source, copy = read_checkpoint(model), read_checkpoint(tmp_path / "r.pt")
+    assert copy["metrics"]["threshold"]["previous"] == {"p_thld": 0.123}
+    assert copy["metrics"]["threshold"]["data"] == str(tmp_path / "data")
+    assert source["metrics"]["threshold"] == {"p_thld": 0.123}  # the source is left as it was
+    assert all(torch.equal(source["state_dict"][k], v) for k, v in copy["state_dict"].items())
+
+
 def test_a_data_set_without_full_labels_is_refused(tmp_path):
     (tmp_path / "index.jsonl").write_text("")
     with pytest.raises(SystemExit, match="no held-out scene"):
