@@ -13,6 +13,11 @@ candidates that hold one harness and runs `contrast_actions` (default dl) from e
 which piles are easy (`benchmarks/sim_grasp_contrast.py` measured that grasps of one pile differ). Their
 `extra` has "contrast": true, the actions run in "successes" and no full "label".
 
+With `wear_in_picks` K > 0 a fresh pile first goes through up to K picks (`wear_in`) before it is labelled:
+a running cell's later attempts meet piles that earlier picks lifted, dragged and dropped, which a direct lift
+fails more often than a fresh one (Table V's DL: 42 % of 33 attempts at 10 consecutive objects, against 10 of 12
+on fresh piles of 10 in Table I), and a model trained on fresh piles only never saw them.
+
 Scenes run in parallel over local processes, or as Ray tasks (`ray_address`). Workers only compute; the
 one writer is this process, which appends a scene's samples to the data set and then one line to
 `datagen.jsonl` (what became of every scene, written last). Resumable: a rerun into the same folder skips
@@ -63,6 +68,8 @@ class JobSpec:
     max_grasp_tries: int = 4  # ... trying at most this many of them (each from the same state)
     contrast_grasps: int = 0  # other grasps of the pile labelled with `contrast_actions` (module docstring)
     contrast_actions: tuple[str, ...] = ("dl",)
+    wear_in_picks: int = 0  # at most this many picks run on a fresh pile before it is labelled (see wear_in)
+    wear_in_actions: tuple[str, ...] = ("dl", "tfs")
 
     def __post_init__(self):
         from hal.sim.protocol import JUDGES
@@ -80,12 +87,20 @@ class JobSpec:
         if unknown or not self.contrast_actions:
             raise ValueError(f"contrast actions must be some of {', '.join(ACTION_NAMES)}, got "
                              f"{', '.join(self.contrast_actions) or 'none'}")
+        if self.wear_in_picks < 0:
+            raise ValueError(f"wear-in picks must be >= 0, got {self.wear_in_picks}")
+        unknown = sorted(set(self.wear_in_actions) - set(ACTION_NAMES))
+        if unknown or not self.wear_in_actions:
+            raise ValueError(f"wear-in actions must be some of {', '.join(ACTION_NAMES)}, got "
+                             f"{', '.join(self.wear_in_actions) or 'none'}")
 
     def scene_seed(self, number: int) -> int:
         return self.seed + number
 
     def scene_id(self, number: int) -> str:
-        return f"sim-{self.sim.harness_kind}-s{self.scene_seed(number)}"
+        """Worn-in piles are other scenes than the fresh ones of the same seed, and named apart from them."""
+        worn = f"-w{self.wear_in_picks}" if self.wear_in_picks else ""
+        return f"sim-{self.sim.harness_kind}-s{self.scene_seed(number)}{worn}"
 
     def objects(self, number: int) -> int:
         rng = np.random.default_rng([self.scene_seed(number), 23])
@@ -114,6 +129,14 @@ def generate_scene(job: JobSpec, number: int) -> dict:
         backend = ready_pile(job.sim, n_objects, seed)
     except HalError as error:
         return done("settle_failed", error=str(error))
+    if job.wear_in_picks:
+        try:
+            result["wear_in"] = wear_in(backend, job, seed)
+        except HalError as error:
+            return done("diverged", error=f"wear-in: {error}")
+        result["objects"] = backend.world.objects_in_bin()
+        if not result["objects"]:
+            return done("no_grasp", error="the wear-in picks emptied the bin")
     try:
         frame, grasps = capture_grasps(backend, job.fge)
     except NoGraspFound as error:
@@ -138,6 +161,27 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     contrast = contrast_grasps(backend, before_grasp, grasps, rank, job) if job.contrast_grasps else []
     return done("ok", frame=frame, label=full_label(records), records=records, skipped=skipped, held=held,
                 grasp=grasp_entry(grasps, rank), contrast=contrast)
+
+
+def wear_in(backend, job: JobSpec, seed: int) -> list[dict]:
+    """Picks run on a fresh pile before it is labelled, so that the data also holds the piles a working cell
+    sees after some picks of a run (lifted, dragged, fallen back), not only fresh ones: a number of picks drawn
+    in 0..`job.wear_in_picks`, each an action drawn from `job.wear_in_actions` at the best FGE grasp that holds one
+    harness, placed in full (the referee parks what it delivered). Then the bin comes to rest. Returns each
+    pick's action and outcome; stops early where no grasp holds one harness."""
+    from hal.sim.protocol import grasp_pile, run_action
+
+    rng = np.random.default_rng([seed, 31])
+    picks = []
+    for _ in range(int(rng.integers(0, job.wear_in_picks + 1))):
+        pose = grasp_pile(backend)
+        if pose is None:
+            break
+        name = str(rng.choice(job.wear_in_actions))
+        record = run_action(backend, pose, name, judge="place")
+        picks.append({"action": name, "outcome": record["outcome"], "placed": record["placed"]})
+    backend.world.come_to_rest()
+    return picks
 
 
 def grasp_entry(grasps, rank: int) -> dict:
@@ -254,6 +298,8 @@ def _write_grasp(writer: DatasetWriter, result: dict, g: dict, records: list[dic
                        "kind": result["kind"], "judge": r.get("judge"), "placed": r.get("placed"),
                        "hold_n": r.get("hold_n"), "peak_n": r.get("peak_n"), "action_sim_s": r.get("action_sim_s"),
                        "slipped_in": r.get("slipped_in"), "held": held}
+        if "wear_in" in result:
+            extra["wear_in"] = result["wear_in"]
         for key in ("settled_success", "settled_outcome", "settled_at"):
             if key in r:
                 extra[key] = r[key]
@@ -501,6 +547,11 @@ def add_datagen_command(commands) -> None:
                         "state (default 0: one grasp per pile)")
     p.add_argument("--contrast-actions", nargs="+", default=["dl"], choices=list(ACTION_NAMES), metavar="ACTION",
                    help="the actions tried at the contrast grasps (default: dl)")
+    p.add_argument("--wear-in-picks", type=int, default=0, metavar="K",
+                   help="run up to K picks (drawn per scene) on each fresh pile before labelling it, so the data also "
+                        "holds piles a running cell has worked on (default 0: fresh piles only)")
+    p.add_argument("--wear-in-actions", nargs="+", default=["dl", "tfs"], choices=list(ACTION_NAMES),
+                   metavar="ACTION", help="the actions the wear-in picks draw from (default: dl tfs)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"seed of scene 0 (default {DEFAULT_SEED})")
     p.add_argument("--config", help="cell TOML config: its [backend.sim] and [fge] settings")
 
@@ -512,7 +563,8 @@ def run_datagen_command(args) -> int:
     try:
         job = JobSpec(scenes=args.scenes, objects_min=args.objects[0], objects_max=args.objects[1], seed=args.seed,
                       sim=sim, fge=config.fge_params(), judge=args.judge, contrast_grasps=args.contrast_grasps,
-                      contrast_actions=tuple(args.contrast_actions))
+                      contrast_actions=tuple(args.contrast_actions), wear_in_picks=args.wear_in_picks,
+                      wear_in_actions=tuple(args.wear_in_actions))
         with _stop_on_sigterm():
             summary = run_datagen(job, args.out, workers=args.workers, ray_address=args.ray_address)
     except (ValueError, RuntimeError) as bad:

@@ -137,6 +137,28 @@ def test_contrast_actions_must_be_actions():
         small_job(contrast_grasps=-1)
 
 
+def test_wear_in_picks_work_the_pile_before_it_is_labelled(tmp_path):
+    job = JobSpec(scenes=1, objects_min=4, objects_max=4, seed=4245, wear_in_picks=2)  # this seed draws 2 picks
+    summary = run_datagen(job, tmp_path, workers=1, progress=quiet)
+    log = json.loads((tmp_path / LOG_NAME).read_text())
+    if log["status"] != "ok":
+        pytest.fail(f"the worn-in scene was not labelled: {log}")
+    picks = log["wear_in"]
+    assert len(picks) == 2 and {p["action"] for p in picks} <= {"dl", "tfs"}
+    data = Dataset(tmp_path)
+    assert sorted(r.action for r in data) == sorted(ACTION_NAMES) and summary.scenes_done == 1
+    # what the picks delivered left the bin: the samples count the harnesses still in it
+    assert {r.objects for r in data} == {4 - sum(p["placed"] for p in picks)}
+    assert {r.scene_id for r in data} == {"sim-training-s4245-w2"}  # not the fresh pile of the same seed
+    assert all(r.extra["wear_in"] == picks for r in data)
+    again = run_datagen(job, tmp_path, workers=1, progress=quiet)
+    assert (again.scenes_done, again.samples) == (0, 0)
+    with pytest.raises(ValueError, match="wear-in actions must be some of"):
+        small_job(wear_in_picks=1, wear_in_actions=("yank",))
+    with pytest.raises(ValueError, match="wear-in picks must be >= 0"):
+        small_job(wear_in_picks=-1)
+
+
 def test_a_killed_run_stops_as_ctrl_c_does_and_a_rerun_goes_on(tmp_path):
     import signal
     import subprocess
