@@ -83,16 +83,10 @@ class JobSpec:
             raise ValueError("top_k and max_grasp_tries must be >= 1")
         if self.contrast_grasps < 0:
             raise ValueError(f"contrast grasps must be >= 0, got {self.contrast_grasps}")
-        unknown = sorted(set(self.contrast_actions) - set(ACTION_NAMES))
-        if unknown or not self.contrast_actions:
-            raise ValueError(f"contrast actions must be some of {', '.join(ACTION_NAMES)}, got "
-                             f"{', '.join(self.contrast_actions) or 'none'}")
+        _check_actions("contrast", self.contrast_actions)
         if self.wear_in_picks < 0:
             raise ValueError(f"wear-in picks must be >= 0, got {self.wear_in_picks}")
-        unknown = sorted(set(self.wear_in_actions) - set(ACTION_NAMES))
-        if unknown or not self.wear_in_actions:
-            raise ValueError(f"wear-in actions must be some of {', '.join(ACTION_NAMES)}, got "
-                             f"{', '.join(self.wear_in_actions) or 'none'}")
+        _check_actions("wear-in", self.wear_in_actions)
 
     def scene_seed(self, number: int) -> int:
         return self.seed + number
@@ -105,6 +99,11 @@ class JobSpec:
     def objects(self, number: int) -> int:
         rng = np.random.default_rng([self.scene_seed(number), 23])
         return int(rng.integers(self.objects_min, self.objects_max + 1))
+
+
+def _check_actions(use: str, actions: tuple[str, ...]) -> None:
+    if not actions or set(actions) - set(ACTION_NAMES):
+        raise ValueError(f"{use} actions must be some of {', '.join(ACTION_NAMES)}, got {', '.join(actions) or 'none'}")
 
 
 # ---------------------------------------------------------------------------- one scene (in a worker)
