@@ -15,8 +15,8 @@ which piles are easy (`benchmarks/sim_grasp_contrast.py` measured that grasps of
 
 With `wear_in_picks` K > 0 a fresh pile first goes through up to K picks (`wear_in`) before it is labelled:
 a running cell's later attempts meet piles that earlier picks lifted, dragged and dropped, which a direct lift
-fails more often than a fresh one (Table V's DL: 42 % of 33 attempts at 10 consecutive objects, against 10 of 12
-on fresh piles of 10 in Table I), and a model trained on fresh piles only never saw them.
+fails more often than a fresh one (with K = 6: dl worked in 4 of 12 worn-in scenes, tfs in 10, against 79 / 88 % of
+127 fresh piles; `benchmarks/results/datagen_wear_in.txt`), and a model trained on fresh piles never saw them.
 
 Scenes run in parallel over local processes, or as Ray tasks (`ray_address`). Workers only compute; the
 one writer is this process, which appends a scene's samples to the data set and then one line to
