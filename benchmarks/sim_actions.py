@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/sim_actions.py [--objects 6 10 12 18] [--trials 2] [--seed 0]
         [--actions dl h hs f fs tf tfs] [--kind training] [--set key=value ...] [--judge settled|place] [--no-rtf]
-        [--workers 2] [--out piles.jsonl] [--avoid-grasps-on connector]
+        [--workers 2] [--out piles.jsonl] [--avoid-grasps-on connector] [--wear-in-picks K]
 
 For every object count and trial: a fresh settled pile, one depth capture, the best FGE grasp (the next
 one where the fingers close on nothing), approach, descend and close once, then a saved physics state;
@@ -15,7 +15,9 @@ attempts) and its failures (the phase its grip slipped in, or the outcome), then
 a `tfs` action at 10 and 20 objects and the settle and capture times. `--set` overrides SimConfig
 fields; `--workers` runs piles in parallel processes (same piles, same records); `--out` keeps every
 pile's records. `--avoid-grasps-on connector` passes over grasps on an end (a reference only: the paper's
-protocol, and the default here, takes the best FGE grasp whatever it holds).
+protocol, and the default here, takes the best FGE grasp whatever it holds). `--wear-in-picks K` first runs 0..K
+picks (drawn per pile) on each fresh pile, as `cell datagen --wear-in-picks` does (`hal.sim.protocol.wear_in`); the
+table still groups piles by the count filled, and `--out` records each pile's picks and the harnesses left.
 """
 
 from __future__ import annotations
@@ -30,11 +32,14 @@ import time
 import typing
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hal.errors import HalError  # noqa: E402
 from hal.sim import SimConfig, build_sim_backend  # noqa: E402
-from hal.sim.protocol import BIN, CAMERA, HAND, JUDGES, grasp_pile, ready_pile, run_action, run_actions  # noqa: E402
+from hal.sim.protocol import (BIN, CAMERA, HAND, JUDGES, grasp_pile, ready_pile, run_action, run_actions,  # noqa: E402
+                              wear_in)
 from hal.sim.world import HELD_PARTS  # noqa: E402
 from policy.actions import ACTIONS  # noqa: E402
 
@@ -45,14 +50,19 @@ def pile_seed(seed: int, n_objects: int, trial: int) -> int:
 
 
 def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: str = "settled",
-             avoid_parts: tuple[str, ...] = ()) -> dict:
-    """One pile of the protocol: its settle, best-first grasp and every action's record (or why it was skipped)."""
+             avoid_parts: tuple[str, ...] = (), wear_in_picks: int = 0, wear_in_actions=("dl", "tfs")) -> dict:
+    """One pile of the protocol: its settle, best-first grasp and every action's record (or why it was skipped);
+    with `wear_in_picks` K, first 0..K picks (drawn) on the fresh pile (`hal.sim.protocol.wear_in`)."""
     physics_seed = pile_seed(seed, n, trial)
     pile = {"objects": n, "trial": trial, "pile_seed": physics_seed, "skipped_grasps": [], "records": []}
     try:
         backend = ready_pile(config, n, physics_seed)
+        if wear_in_picks:
+            rng = np.random.default_rng([physics_seed, 31])
+            pile["wear_in"] = wear_in(backend, int(rng.integers(0, wear_in_picks + 1)), wear_in_actions, rng)
+            pile["objects_left"] = backend.world.objects_in_bin()
     except HalError as error:
-        return {**pile, "skipped": f"the pile did not settle ({error})"}
+        return {**pile, "skipped": f"the pile did not settle or diverged in its wear-in ({error})"}
     grasp = grasp_pile(backend, pile["skipped_grasps"], avoid_parts)
     if grasp is None:
         return {**pile, "skipped": "no grasp held one harness"}
@@ -67,8 +77,10 @@ def _pile_task(args) -> dict:  # module level, for the process pool
 
 
 def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool, judge: str = "settled",
-            workers: int = 1, out: Path | None = None, avoid_parts: tuple[str, ...] = ()) -> dict:
-    jobs = [(config, n, trial, seed, actions, judge, avoid_parts) for n in counts for trial in range(trials)]
+            workers: int = 1, out: Path | None = None, avoid_parts: tuple[str, ...] = (), wear_in_picks: int = 0,
+            wear_in_actions=("dl", "tfs")) -> dict:
+    jobs = [(config, n, trial, seed, actions, judge, avoid_parts, wear_in_picks, tuple(wear_in_actions))
+            for n in counts for trial in range(trials)]
     if workers > 1:
         # spawn: each worker starts clean (no copied MuJoCo state); piles come back in order
         pool = multiprocessing.get_context("spawn").Pool(min(workers, len(jobs)))
@@ -213,11 +225,16 @@ def main(argv=None) -> None:
                         help="settled: stop each place once its outcome is settled (the data generator's); "
                              "place: run every place to its end and count what was delivered")
     add_avoid_grasps_argument(parser)
+    parser.add_argument("--wear-in-picks", type=int, default=0, metavar="K",
+                        help="first run 0..K picks (drawn per pile) on each fresh pile, as `cell datagen` does")
+    parser.add_argument("--wear-in-actions", nargs="+", default=["dl", "tfs"], choices=[a.name for a in ACTIONS])
     args = parser.parse_args(argv)
+    if args.wear_in_picks < 0:
+        parser.error(f"--wear-in-picks must be >= 0, got {args.wear_in_picks}")
     config = dataclasses.replace(SimConfig(harness_kind=args.kind), **parse_overrides(args.set))
     started = time.perf_counter()
     results = collect(config, args.objects, args.trials, args.seed, args.actions, not args.quiet, args.judge,
-                      args.workers, args.out, tuple(args.avoid_grasps_on))
+                      args.workers, args.out, tuple(args.avoid_grasps_on), args.wear_in_picks, args.wear_in_actions)
     print(format_table(results, args.actions))
     print(format_failures(results, args.actions))
     if not args.no_rtf:

@@ -13,7 +13,8 @@ candidates that hold one harness and runs `contrast_actions` (default dl) from e
 which piles are easy (`benchmarks/sim_grasp_contrast.py` measured that grasps of one pile differ). Their
 `extra` has "contrast": true, the actions run in "successes" and no full "label".
 
-With `wear_in_picks` K > 0 a fresh pile first goes through up to K picks (`wear_in`) before it is labelled:
+With `wear_in_picks` K > 0 a fresh pile first goes through 0..K picks (the number drawn per scene;
+`hal.sim.protocol.wear_in`) before it is labelled:
 a running cell's later attempts meet piles that earlier picks lifted, dragged and dropped, which a direct lift
 fails more often than a fresh one (with K = 6: dl worked in 4 of 12 worn-in scenes, tfs in 10, against 79 / 88 % of
 127 fresh piles; `benchmarks/results/datagen_wear_in.txt`), and a model trained on fresh piles never saw them.
@@ -112,7 +113,7 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     """Compute scene `number` of the job: a result dict (status "ok" with frame and records, or why not)."""
     from hal.errors import HalError
     from hal.sim.held_features import held_harness_features
-    from hal.sim.protocol import capture_grasps, full_label, grasp_in_order, ready_pile, run_actions
+    from hal.sim.protocol import capture_grasps, full_label, grasp_in_order, ready_pile, run_actions, wear_in
     from policy.plan import NoGraspFound
 
     started, cpu = time.perf_counter(), time.process_time()
@@ -129,8 +130,10 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     except HalError as error:
         return done("settle_failed", error=str(error))
     if job.wear_in_picks:
+        rng = np.random.default_rng([seed, 31])
         try:
-            result["wear_in"] = wear_in(backend, job, seed)
+            picks = int(rng.integers(0, job.wear_in_picks + 1))
+            result["wear_in"] = wear_in(backend, picks, job.wear_in_actions, rng)
         except HalError as error:
             return done("diverged", error=f"wear-in: {error}")
         result["objects"] = backend.world.objects_in_bin()
@@ -160,27 +163,6 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     contrast = contrast_grasps(backend, before_grasp, grasps, rank, job) if job.contrast_grasps else []
     return done("ok", frame=frame, label=full_label(records), records=records, skipped=skipped, held=held,
                 grasp=grasp_entry(grasps, rank), contrast=contrast)
-
-
-def wear_in(backend, job: JobSpec, seed: int) -> list[dict]:
-    """Picks run on a fresh pile before it is labelled, so that the data also holds the piles a working cell
-    sees after some picks of a run (lifted, dragged, fallen back), not only fresh ones: a number of picks drawn
-    in 0..`job.wear_in_picks`, each an action drawn from `job.wear_in_actions` at the best FGE grasp that holds one
-    harness, placed in full (the referee parks what it delivered). Then the bin comes to rest. Returns each
-    pick's action and outcome; stops early where no grasp holds one harness."""
-    from hal.sim.protocol import grasp_pile, run_action
-
-    rng = np.random.default_rng([seed, 31])
-    picks = []
-    for _ in range(int(rng.integers(0, job.wear_in_picks + 1))):
-        pose = grasp_pile(backend)
-        if pose is None:
-            break
-        name = str(rng.choice(job.wear_in_actions))
-        record = run_action(backend, pose, name, judge="place")
-        picks.append({"action": name, "outcome": record["outcome"], "placed": record["placed"]})
-    backend.world.come_to_rest()
-    return picks
 
 
 def grasp_entry(grasps, rank: int) -> dict:

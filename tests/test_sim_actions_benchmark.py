@@ -117,3 +117,12 @@ def test_grasp_contrast_counts_within_pile_pairs_by_height():
     assert (dl["wins"], dl["tried"], dl["mixed"], dl["piles"]) == (3, 6, 2, 2)
     assert (dl["pairs"], dl["higher_wins"]) == (3, 2)  # 0.05 over 0.02 and 0.04; 0.03 lost to 0.01
     assert (tfs["wins"], tfs["pairs"], tfs["higher_wins"]) == (5, 1, 1)
+
+
+def test_a_worn_in_pile_is_labelled_after_its_picks():
+    import sim_actions
+    pile = sim_actions.run_pile(SimConfig(), 4, 0, 0, ["dl"], wear_in_picks=2)  # this pile draws 2 picks
+    assert "skipped" not in pile, pile.get("skipped")
+    assert len(pile["wear_in"]) == 2 and {p["action"] for p in pile["wear_in"]} <= {"dl", "tfs"}
+    assert pile["objects_left"] == 4 - sum(p["placed"] for p in pile["wear_in"])
+    assert [r["action"] for r in pile["records"]] == ["dl"]

@@ -30,6 +30,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 from hal import primitives
 from hal.errors import HalError
 from hal.geometry import BinGeometry, GripperGeometry
@@ -304,6 +306,23 @@ def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share
         except HalError as error:
             records[name] = diverged_record(name, error)
     return [records[n] for n in names]
+
+
+def wear_in(backend, picks: int, actions, rng: np.random.Generator) -> list[dict]:
+    """`picks` picks run on a fresh pile, so that it becomes one a working cell meets after some picks of a run
+    (lifted, dragged, fallen back): each an action drawn by `rng` from `actions` at the best FGE grasp that holds
+    one harness, placed in full (the referee parks what it delivered); then the bin comes to rest. Returns each
+    pick's action, outcome and count delivered; stops early where no grasp holds one harness."""
+    done = []
+    for _ in range(picks):
+        pose = grasp_pile(backend)
+        if pose is None:
+            break
+        name = str(rng.choice(actions))
+        record = run_action(backend, pose, name, judge="place")
+        done.append({"action": name, "outcome": record["outcome"], "placed": record["placed"]})
+    backend.world.come_to_rest()
+    return done
 
 
 def full_label(records: list[dict]) -> str | None:
