@@ -32,10 +32,9 @@ import time
 import typing
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from cell.datagen import DEFAULT_WEAR_IN_ACTIONS  # noqa: E402
 from hal.errors import HalError  # noqa: E402
 from hal.sim import SimConfig, build_sim_backend  # noqa: E402
 from hal.sim.protocol import (BIN, CAMERA, HAND, JUDGES, grasp_pile, ready_pile, run_action, run_actions,  # noqa: E402
@@ -50,7 +49,8 @@ def pile_seed(seed: int, n_objects: int, trial: int) -> int:
 
 
 def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: str = "settled",
-             avoid_parts: tuple[str, ...] = (), wear_in_picks: int = 0, wear_in_actions=("dl", "tfs")) -> dict:
+             avoid_parts: tuple[str, ...] = (), wear_in_picks: int = 0,
+             wear_in_actions=DEFAULT_WEAR_IN_ACTIONS) -> dict:
     """One pile of the protocol: its settle, best-first grasp and every action's record (or why it was skipped);
     with `wear_in_picks` K, first 0..K picks (drawn) on the fresh pile (`hal.sim.protocol.wear_in`)."""
     physics_seed = pile_seed(seed, n, trial)
@@ -58,8 +58,7 @@ def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: s
     try:
         backend = ready_pile(config, n, physics_seed)
         if wear_in_picks:
-            rng = np.random.default_rng([physics_seed, 31])
-            pile["wear_in"] = wear_in(backend, int(rng.integers(0, wear_in_picks + 1)), wear_in_actions, rng)
+            pile["wear_in"] = wear_in(backend, wear_in_picks, physics_seed, wear_in_actions)
             pile["objects_left"] = backend.world.objects_in_bin()
     except HalError as error:
         return {**pile, "skipped": f"the pile did not settle or diverged in its wear-in ({error})"}
@@ -78,7 +77,7 @@ def _pile_task(args) -> dict:  # module level, for the process pool
 
 def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool, judge: str = "settled",
             workers: int = 1, out: Path | None = None, avoid_parts: tuple[str, ...] = (), wear_in_picks: int = 0,
-            wear_in_actions=("dl", "tfs")) -> dict:
+            wear_in_actions=DEFAULT_WEAR_IN_ACTIONS) -> dict:
     jobs = [(config, n, trial, seed, actions, judge, avoid_parts, wear_in_picks, tuple(wear_in_actions))
             for n in counts for trial in range(trials)]
     if workers > 1:
@@ -227,7 +226,8 @@ def main(argv=None) -> None:
     add_avoid_grasps_argument(parser)
     parser.add_argument("--wear-in-picks", type=int, default=0, metavar="K",
                         help="first run 0..K picks (drawn per pile) on each fresh pile, as `cell datagen` does")
-    parser.add_argument("--wear-in-actions", nargs="+", default=["dl", "tfs"], choices=[a.name for a in ACTIONS])
+    parser.add_argument("--wear-in-actions", nargs="+", default=list(DEFAULT_WEAR_IN_ACTIONS),
+                        choices=[a.name for a in ACTIONS])
     args = parser.parse_args(argv)
     if args.wear_in_picks < 0:
         parser.error(f"--wear-in-picks must be >= 0, got {args.wear_in_picks}")

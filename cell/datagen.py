@@ -52,6 +52,7 @@ LOG_NAME = "datagen.jsonl"
 DEFAULT_SEED = 200_000  # not the benchmark bins (seeds 0..) nor `cell collect`'s (100 000..)
 DEFAULT_OBJECTS = (6, 18)  # the paper's clusters: 6, 10, 12, 18 objects
 DEFAULT_JUDGE = "settled"
+DEFAULT_WEAR_IN_ACTIONS = ("dl", "tfs")
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,7 @@ class JobSpec:
     contrast_grasps: int = 0  # other grasps of the pile labelled with `contrast_actions` (module docstring)
     contrast_actions: tuple[str, ...] = ("dl",)
     wear_in_picks: int = 0  # at most this many picks run on a fresh pile before it is labelled (see wear_in)
-    wear_in_actions: tuple[str, ...] = ("dl", "tfs")
+    wear_in_actions: tuple[str, ...] = DEFAULT_WEAR_IN_ACTIONS
 
     def __post_init__(self):
         from hal.sim.protocol import JUDGES
@@ -130,10 +131,8 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     except HalError as error:
         return done("settle_failed", error=str(error))
     if job.wear_in_picks:
-        rng = np.random.default_rng([seed, 31])
         try:
-            picks = int(rng.integers(0, job.wear_in_picks + 1))
-            result["wear_in"] = wear_in(backend, picks, job.wear_in_actions, rng)
+            result["wear_in"] = wear_in(backend, job.wear_in_picks, seed, job.wear_in_actions)
         except HalError as error:
             return done("diverged", error=f"wear-in: {error}")
         result["objects"] = backend.world.objects_in_bin()
@@ -531,7 +530,7 @@ def add_datagen_command(commands) -> None:
     p.add_argument("--wear-in-picks", type=int, default=0, metavar="K",
                    help="run up to K picks (drawn per scene) on each fresh pile before labelling it, so the data also "
                         "holds piles a running cell has worked on (default 0: fresh piles only)")
-    p.add_argument("--wear-in-actions", nargs="+", default=["dl", "tfs"], choices=list(ACTION_NAMES),
+    p.add_argument("--wear-in-actions", nargs="+", default=list(DEFAULT_WEAR_IN_ACTIONS), choices=list(ACTION_NAMES),
                    metavar="ACTION", help="the actions the wear-in picks draw from (default: dl tfs)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"seed of scene 0 (default {DEFAULT_SEED})")
     p.add_argument("--config", help="cell TOML config: its [backend.sim] and [fge] settings")

@@ -308,13 +308,15 @@ def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share
     return [records[n] for n in names]
 
 
-def wear_in(backend, picks: int, actions, rng: np.random.Generator) -> list[dict]:
-    """`picks` picks run on a fresh pile, so that it becomes one a working cell meets after some picks of a run
-    (lifted, dragged, fallen back): each an action drawn by `rng` from `actions` at the best FGE grasp that holds
-    one harness, placed in full (the referee parks what it delivered); then the bin comes to rest. Returns each
-    pick's action, outcome and count delivered; stops early where no grasp holds one harness."""
+def wear_in(backend, max_picks: int, seed: int, actions) -> list[dict]:
+    """0..`max_picks` picks (the number drawn from `seed`) run on a fresh pile, so that it becomes one a working
+    cell meets after some picks of a run (lifted, dragged, fallen back): each an action drawn from `actions` at
+    the best FGE grasp that holds one harness, placed in full (the referee parks what it delivered); then the bin
+    comes to rest. Returns each pick's action, outcome and count delivered; stops early where no grasp holds one
+    harness."""
+    rng = np.random.default_rng([seed, 31])
     done = []
-    for _ in range(picks):
+    for _ in range(int(rng.integers(0, max_picks + 1))):
         pose = grasp_pile(backend)
         if pose is None:
             break
