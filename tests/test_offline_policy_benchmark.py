@@ -15,13 +15,19 @@ import offline_policy  # noqa: E402
 from cell.datagen import JobSpec, run_datagen  # noqa: E402
 
 
-def test_models_and_baselines_are_scored_on_the_held_out_scenes(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def labelled(tmp_path_factory):
+    """Four fully labelled scenes, shared by the tests that only read them."""
+    root = tmp_path_factory.mktemp("labelled")
+    run_datagen(JobSpec(scenes=4, objects_min=3, objects_max=3, seed=515), root, workers=1, progress=lambda line: None)
+    return root
+
+
+def test_models_and_baselines_are_scored_on_the_held_out_scenes(labelled, tmp_path, capsys):
     from policy.asp_model import AspNet, save_checkpoint
-    run_datagen(JobSpec(scenes=4, objects_min=3, objects_max=3, seed=515), tmp_path / "data", workers=1,
-                progress=lambda line: None)
     torch.manual_seed(0)
     model = save_checkpoint(tmp_path / "m.pt", AspNet("compact"))  # untrained: its choices mean nothing
-    offline_policy.main(["--data", str(tmp_path / "data"), "--model", f"m={model}", "--p-thld", "0.0", "1.0",
+    offline_policy.main(["--data", str(labelled), "--model", f"m={model}", "--p-thld", "0.0", "1.0",
                          "--validation-fraction", "0.5"])
     out = capsys.readouterr().out
     held_out = int(re.match(r"(\d+) held-out", out).group(1))
@@ -32,14 +38,12 @@ def test_models_and_baselines_are_scored_on_the_held_out_scenes(tmp_path, capsys
     assert all(rate <= rates["oracle (cheapest win)"] for rate in rates.values())
 
 
-def test_a_retuned_copy_records_the_rules_pick_and_keeps_the_weights(tmp_path, capsys):
+def test_a_retuned_copy_records_the_rules_pick_and_keeps_the_weights(labelled, tmp_path, capsys):
     from policy.asp_model import AspNet, read_checkpoint, save_checkpoint
     from policy.asp_policy import AspScorer
-    run_datagen(JobSpec(scenes=3, objects_min=3, objects_max=3, seed=515), tmp_path / "data", workers=1,
-                progress=lambda line: None)
     torch.manual_seed(0)
     model = save_checkpoint(tmp_path / "m.pt", AspNet("compact"), metrics={"threshold": {"p_thld": 0.123}})
-    args = ["--data", str(tmp_path / "data"), "--validation-fraction", "0.99", "--model", f"m={model}"]
+    args = ["--data", str(labelled), "--validation-fraction", "0.99", "--model", f"m={model}"]
     with pytest.raises(SystemExit, match="exactly one --model"):
         offline_policy.main(args + [f"n={model}", "--save-retuned", str(tmp_path / "r.pt")])
     offline_policy.main(args + ["--save-retuned", str(tmp_path / "r.pt")])
@@ -48,7 +52,7 @@ def test_a_retuned_copy_records_the_rules_pick_and_keeps_the_weights(tmp_path, c
     assert AspScorer.from_checkpoint(tmp_path / "r.pt", device="cpu").tuned_p_thld == pick
     source, copy = read_checkpoint(model), read_checkpoint(tmp_path / "r.pt")
     assert copy["metrics"]["threshold"]["previous"] == {"p_thld": 0.123}
-    assert copy["metrics"]["threshold"]["data"] == str(tmp_path / "data")
+    assert copy["metrics"]["threshold"]["data"] == str(labelled)
     assert source["metrics"]["threshold"] == {"p_thld": 0.123}  # the source is left as it was
     assert all(torch.equal(source["state_dict"][k], v) for k, v in copy["state_dict"].items())
 
