@@ -52,7 +52,8 @@ def labelled_scenes(data: Dataset, validation_fraction: float) -> tuple[list, np
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True, help="a `cell datagen` data set folder")
+    parser.add_argument("--data", required=True, nargs="+", metavar="DIR",
+                        help="`cell datagen` data set folder(s); several are scored as one")
     parser.add_argument("--model", nargs="*", default=[], metavar="NAME=PATH", help="checkpoints to compare")
     parser.add_argument("--p-thld", type=float, nargs="+", help="thresholds to try (default: policy.threshold's "
                         "grid); each model's own tuned threshold, if it records one, is marked")
@@ -62,11 +63,12 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     if args.save_retuned and len(args.model) != 1:
         raise SystemExit(f"--save-retuned needs exactly one --model, got {len(args.model)}")
-    data = Dataset(args.data)
+    data = Dataset.merged(args.data)
+    data_name = " + ".join(args.data)
     records, outcomes = labelled_scenes(data, args.validation_fraction)
     if not records:
-        raise SystemExit(f"{args.data}: no held-out scene has all seven actions' outcomes (a `cell datagen` set?)")
-    print(f"{len(records)} held-out fully labelled scenes of {len(data.scenes())} in {args.data}")
+        raise SystemExit(f"{data_name}: no held-out scene has all seven actions' outcomes (a `cell datagen` set?)")
+    print(f"{len(records)} held-out fully labelled scenes of {len(data.scenes())} in {data_name}")
     for reference in reference_figures(outcomes):
         print(format_figures(reference))
     for spec in args.model:
@@ -83,7 +85,7 @@ def main(argv=None) -> None:
         if scorer.tuned_p_thld is not None and scorer.tuned_p_thld not in grid:
             chosen = threshold_figures(scores, outcomes, [scorer.tuned_p_thld])[0]
             print(format_figures(dataclasses.replace(chosen, name=f"{name} tuned {scorer.tuned_p_thld:g}")))
-        record = threshold_record(scores, outcomes, data=str(args.data), validation_fraction=args.validation_fraction)
+        record = threshold_record(scores, outcomes, data=data_name, validation_fraction=args.validation_fraction)
         print(f"{name}: the rule (policy.threshold) picks p_thld {record['p_thld']:g} on these {len(records)} scenes "
               f"(recorded: {scorer.tuned_p_thld})")
         if args.save_retuned:

@@ -29,7 +29,9 @@ def add_learning_commands(commands) -> None:
     collect.add_argument("--seed", type=int, help="seed of the first bin (default 100000: not the benchmark bins)")
 
     train = commands.add_parser("train", help="train the ASP model on a data set folder")
-    train.add_argument("--data", required=True, help="data set folder (from `cell collect` or the real importer)")
+    train.add_argument("--data", required=True, nargs="+", metavar="DIR",
+                       help="data set folder(s) (from `cell collect`, `cell datagen` or the real importer); "
+                            "several are trained on as one")
     train.add_argument("--out", required=True, help="folder for checkpoints, report.md, learning_curve.png")
     train.add_argument("--active-learning", action="store_true",
                        help="the paper's Algorithm 1 (writes im.pt and fm.pt) instead of one fit (model.pt)")

@@ -20,6 +20,7 @@ earlier sample.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -58,7 +59,7 @@ class SampleRecord:
     """One sample as the index holds it; the depth frame is read on demand (`Dataset.frame`)."""
 
     sample_id: str
-    image: str  # relative to the data set folder
+    image: str  # relative to the data set folder (absolute in a `Dataset.merged` union)
     camera: CameraModel
     workspace_xy_m: tuple[float, float, float, float] | None
     grasp: GraspLabel
@@ -160,6 +161,32 @@ class Dataset:
 
     def scenes(self) -> list[str]:
         return sorted({r.scene_id for r in self.records})
+
+    @classmethod
+    def merged(cls, roots: list[str | Path]) -> Dataset:
+        """The samples of several folders as one (say fresh and worn-in sim piles), in the order given.
+
+        Each image path is made absolute so it still resolves; a sample id in two of them (one
+        folder named twice, or a copy) is refused, since it would be trained on twice.
+        """
+        if not roots:
+            raise DatasetError("no data set folder given")
+        parts = [cls(root) for root in roots]
+        if len(parts) == 1:
+            return parts[0]
+        union = parts[0]
+        seen: dict[str, Path] = {}
+        records = []
+        for part in parts:
+            for record in part.records:
+                if record.sample_id in seen:
+                    raise DatasetError(f"sample {record.sample_id} is in both {seen[record.sample_id]} and "
+                                       f"{part.root}: give each data set folder once")
+                seen[record.sample_id] = part.root
+                records.append(dataclasses.replace(record, image=str((part.root / record.image).resolve())))
+        union.records = records
+        union.torn_tail = any(part.torn_tail for part in parts)
+        return union
 
 
 def split_by_scene(records: list[SampleRecord], validation_fraction: float = 0.2, salt: str = "asp-split-v1"

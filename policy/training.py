@@ -324,8 +324,11 @@ class Fitter:
 
 # ---------------------------------------------------------------------------- plain supervised training
 
-def load_splits(data_dir: str | Path, config: TrainConfig, progress: Progress):
-    dataset = Dataset(data_dir)
+def load_splits(data_dir: str | Path | list[str | Path], config: TrainConfig, progress: Progress):
+    """(data set, training split, validation split) of one data set folder or the union of several."""
+    roots = list(data_dir) if isinstance(data_dir, (list, tuple)) else [data_dir]
+    dataset = Dataset.merged(roots)
+    data_dir = " + ".join(str(root) for root in roots)  # for the messages
     records = usable(dataset.records, config.include_empty_grasps)
     if len(records) < 4:
         raise ValueError(f"{data_dir}: {len(records)} usable samples; need at least 4 to train")
@@ -370,7 +373,7 @@ def load_state(out_dir: Path, kind: str, config: TrainConfig) -> dict:
     return state
 
 
-def train_supervised(data_dir: str | Path, out_dir: str | Path, config: TrainConfig = TrainConfig(),
+def train_supervised(data_dir: str | Path | list[str | Path], out_dir: str | Path, config: TrainConfig = TrainConfig(),
                      resume: bool = False, progress: Progress = stderr_progress) -> dict:
     """Plain recipe: fit on the whole training split; writes model.pt, report.md, learning_curve.png."""
     out_dir = Path(out_dir)

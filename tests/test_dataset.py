@@ -15,6 +15,7 @@ import pytest
 from policy.dataset import (DEPTH_UNIT_M, Dataset, DatasetError, DatasetWriter, GraspLabel, Sample, decode_depth_png,
                             encode_depth_png, split_by_scene)
 from policy.observation import CameraModel, DepthFrame
+from policy.training import TrainConfig, load_splits
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -128,6 +129,27 @@ def test_split_is_by_scene_deterministic_and_stable_as_scenes_are_added():
     # two scenes: one on each side
     t, v = split_by_scene([R("a"), R("b"), R("b")], 0.2)
     assert t and v and {r.scene_id for r in t} != {r.scene_id for r in v}
+
+
+def test_several_folders_are_read_as_one_data_set(tmp_path):
+    for name, first in (("fresh", 0), ("worn", 10)):
+        with DatasetWriter(tmp_path / name) as writer:
+            for i in range(first, first + 3):
+                writer.append(make_sample(i, scene=f"{name}-{i % 2}"))  # noqa: F821
+    union = Dataset.merged([tmp_path / "fresh", tmp_path / "worn"])
+    assert [r.extra["i"] for r in union] == [0, 1, 2, 10, 11, 12]
+    assert union.scenes() == ["fresh-0", "fresh-1", "worn-0", "worn-1"]
+    for record in union:  # every image resolves, whichever folder it came from
+        expected = make_sample(record.extra["i"]).frame.depth_m  # noqa: F821
+        np.testing.assert_allclose(union.frame(record).depth_m[1:], expected[1:], atol=DEPTH_UNIT_M / 2 + 1e-7)
+    _, train, validation = load_splits([tmp_path / "fresh", tmp_path / "worn"],
+                                       TrainConfig(validation_fraction=0.5), progress=lambda message: None)
+    assert sorted(train.ids + validation.ids) == sorted(r.sample_id for r in union)
+    assert len(Dataset.merged([tmp_path / "worn"])) == 3
+    with pytest.raises(DatasetError, match="give each data set folder once"):
+        Dataset.merged([tmp_path / "fresh", tmp_path / "fresh"])
+    with pytest.raises(DatasetError, match="not a data set"):
+        Dataset.merged([tmp_path / "fresh", tmp_path / "missing"])
 
 
 # ---------------------------------------------------------------------------- kills
