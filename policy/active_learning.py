@@ -155,7 +155,8 @@ def select_seed(label_actions, successes, objects, p_thld: float = DEFAULT_P_THL
 # ---------------------------------------------------------------------------- the training loop
 
 def train_active_learning(data_dir: str | Path | list[str | Path], out_dir: str | Path,
-                          config: TrainConfig = TrainConfig(), resume: bool = False, progress: Progress = stderr_progress) -> list[dict]:
+                          config: TrainConfig = TrainConfig(), resume: bool = False,
+                          progress: Progress = stderr_progress) -> list[dict]:
     """Algorithm 1; writes im.pt, round_K.pt, fm.pt, report.md, rounds.json, learning_curve.png."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -374,7 +374,8 @@ def load_state(out_dir: Path, kind: str, config: TrainConfig) -> dict:
 
 
 def train_supervised(data_dir: str | Path | list[str | Path], out_dir: str | Path,
-                     config: TrainConfig = TrainConfig(), resume: bool = False, progress: Progress = stderr_progress) -> dict:
+                     config: TrainConfig = TrainConfig(), resume: bool = False,
+                     progress: Progress = stderr_progress) -> dict:
     """Plain recipe: fit on the whole training split; writes model.pt, report.md, learning_curve.png."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
