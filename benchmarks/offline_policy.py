@@ -64,11 +64,10 @@ def main(argv=None) -> None:
     if args.save_retuned and len(args.model) != 1:
         raise SystemExit(f"--save-retuned needs exactly one --model, got {len(args.model)}")
     data = Dataset.merged(args.data)
-    data_name = " + ".join(args.data)
     records, outcomes = labelled_scenes(data, args.validation_fraction)
     if not records:
-        raise SystemExit(f"{data_name}: no held-out scene has all seven actions' outcomes (a `cell datagen` set?)")
-    print(f"{len(records)} held-out fully labelled scenes of {len(data.scenes())} in {data_name}")
+        raise SystemExit(f"{data.name}: no held-out scene has all seven actions' outcomes (a `cell datagen` set?)")
+    print(f"{len(records)} held-out fully labelled scenes of {len(data.scenes())} in {data.name}")
     for reference in reference_figures(outcomes):
         print(format_figures(reference))
     for spec in args.model:
@@ -85,7 +84,7 @@ def main(argv=None) -> None:
         if scorer.tuned_p_thld is not None and scorer.tuned_p_thld not in grid:
             chosen = threshold_figures(scores, outcomes, [scorer.tuned_p_thld])[0]
             print(format_figures(dataclasses.replace(chosen, name=f"{name} tuned {scorer.tuned_p_thld:g}")))
-        record = threshold_record(scores, outcomes, data=data_name, validation_fraction=args.validation_fraction)
+        record = threshold_record(scores, outcomes, data=data.name, validation_fraction=args.validation_fraction)
         print(f"{name}: the rule (policy.threshold) picks p_thld {record['p_thld']:g} on these {len(records)} scenes "
               f"(recorded: {scorer.tuned_p_thld})")
         if args.save_retuned:

@@ -161,7 +161,7 @@ def train_active_learning(data_dir: str | Path | list[str | Path], out_dir: str 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     device = resolve_device(config.device)
-    _, data, validation = load_splits(data_dir, config, progress)
+    dataset, data, validation = load_splits(data_dir, config, progress)
     model = new_model(config, device)
     labels_action, labels_success = data.actions.numpy(), data.labels.numpy() >= 0.5
 
@@ -173,7 +173,7 @@ def train_active_learning(data_dir: str | Path | list[str | Path], out_dir: str 
             train_rows = [index[i] for i in s["train_ids"]]
             pool_rows = [index[i] for i in s["pool_ids"]]
         except KeyError as missing:
-            raise ValueError(f"--resume: sample {missing} of the saved state is not in {data_dir}") from None
+            raise ValueError(f"--resume: sample {missing} of the saved state is not in {dataset.name}") from None
         history, rows, round_index = s["history"], s["rows"], s["round"]
         fit_state = None
         if s["fit"]:

@@ -125,6 +125,7 @@ class Dataset:
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
+        self.name = str(self.root)  # for messages; a `merged` union names all its folders
         index = self.root / INDEX_NAME
         if not index.is_file():
             raise DatasetError(f"{self.root} is not a data set: no {INDEX_NAME} in it")
@@ -185,6 +186,7 @@ class Dataset:
                 seen[record.sample_id] = part.root
                 records.append(dataclasses.replace(record, image=str((part.root / record.image).resolve())))
         union.records = records
+        union.name = " + ".join(part.name for part in parts)
         union.torn_tail = any(part.torn_tail for part in parts)
         return union
 

@@ -326,16 +326,14 @@ class Fitter:
 
 def load_splits(data_dir: str | Path | list[str | Path], config: TrainConfig, progress: Progress):
     """(data set, training split, validation split) of one data set folder or the union of several."""
-    roots = list(data_dir) if isinstance(data_dir, (list, tuple)) else [data_dir]
-    dataset = Dataset.merged(roots)
-    data_dir = " + ".join(str(root) for root in roots)  # for the messages
+    dataset = Dataset.merged(list(data_dir) if isinstance(data_dir, (list, tuple)) else [data_dir])
     records = usable(dataset.records, config.include_empty_grasps)
     if len(records) < 4:
-        raise ValueError(f"{data_dir}: {len(records)} usable samples; need at least 4 to train")
+        raise ValueError(f"{dataset.name}: {len(records)} usable samples; need at least 4 to train")
     train_records, val_records = split_by_scene(records, config.validation_fraction)
     if not val_records:
-        raise ValueError(f"{data_dir}: all samples come from one scene; need two or more for a validation split")
-    progress(f"data set {data_dir}: {len(records)} usable samples ({len(dataset) - len(records)} left out), "
+        raise ValueError(f"{dataset.name}: all samples come from one scene; need two or more for a validation split")
+    progress(f"data set {dataset.name}: {len(records)} usable samples ({len(dataset) - len(records)} left out), "
              f"{len(train_records)} training / {len(val_records)} validation, by scene "
              f"({len(dataset.scenes())} scenes)")
     started = time.monotonic()

@@ -139,6 +139,7 @@ def test_several_folders_are_read_as_one_data_set(tmp_path):
     union = Dataset.merged([tmp_path / "fresh", tmp_path / "worn"])
     assert [r.extra["i"] for r in union] == [0, 1, 2, 10, 11, 12]
     assert union.scenes() == ["fresh-0", "fresh-1", "worn-0", "worn-1"]
+    assert union.name == f"{tmp_path / 'fresh'} + {tmp_path / 'worn'}"  # what messages name
     for record in union:  # every image resolves, whichever folder it came from
         expected = make_sample(record.extra["i"]).frame.depth_m  # noqa: F821
         np.testing.assert_allclose(union.frame(record).depth_m[1:], expected[1:], atol=DEPTH_UNIT_M / 2 + 1e-7)
