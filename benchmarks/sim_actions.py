@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/sim_actions.py [--objects 6 10 12 18] [--trials 2] [--seed 0]
         [--actions dl h hs f fs tf tfs] [--kind training] [--set key=value ...] [--judge settled|place] [--no-rtf]
-        [--workers 2] [--out piles.jsonl] [--avoid-grasps-on connector] [--wear-in-picks K]
+        [--workers 2] [--out piles.jsonl] [--avoid-grasps-on connector] [--wear-in-picks K] [--trace-place]
 
 For every object count and trial: a fresh settled pile, one depth capture, the best FGE grasp (the next
 one where the fingers close on nothing), approach, descend and close once, then a saved physics state;
@@ -18,6 +18,7 @@ pile's records. `--avoid-grasps-on connector` passes over grasps on an end (a re
 protocol, and the default here, takes the best FGE grasp whatever it holds). `--wear-in-picks K` first runs 0..K
 picks (drawn per pile) on each fresh pile, as `cell datagen --wear-in-picks` does (`hal.sim.protocol.wear_in`); the
 table still groups piles by the count filled, and `--out` records each pile's picks and the harnesses left.
+`--trace-place` keeps the wrist load through every place in `--out` (`benchmarks/force_check_sim.py`).
 """
 
 from __future__ import annotations
@@ -50,9 +51,10 @@ def pile_seed(seed: int, n_objects: int, trial: int) -> int:
 
 def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: str = "settled",
              avoid_parts: tuple[str, ...] = (), wear_in_picks: int = 0,
-             wear_in_actions=DEFAULT_WEAR_IN_ACTIONS) -> dict:
+             wear_in_actions=DEFAULT_WEAR_IN_ACTIONS, trace_place: bool = False) -> dict:
     """One pile of the protocol: its settle, best-first grasp and every action's record (or why it was skipped);
-    with `wear_in_picks` K, first 0..K picks (drawn) on the fresh pile (`hal.sim.protocol.wear_in`)."""
+    with `wear_in_picks` K, first 0..K picks (drawn) on the fresh pile (`hal.sim.protocol.wear_in`); with
+    `trace_place` each record keeps the wrist load through its place (`place_load`)."""
     physics_seed = pile_seed(seed, n, trial)
     pile = {"objects": n, "trial": trial, "pile_seed": physics_seed, "skipped_grasps": [], "records": []}
     try:
@@ -67,7 +69,7 @@ def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: s
         return {**pile, "skipped": "no grasp held one harness"}
     pile["grasp_on"] = backend.world.held_part()
     # a diverged physics state fails that action only, said so
-    pile["records"] = run_actions(backend, grasp, actions, judge=judge)
+    pile["records"] = run_actions(backend, grasp, actions, judge=judge, trace_place=trace_place)
     return pile
 
 
@@ -77,8 +79,8 @@ def _pile_task(args) -> dict:  # module level, for the process pool
 
 def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool, judge: str = "settled",
             workers: int = 1, out: Path | None = None, avoid_parts: tuple[str, ...] = (), wear_in_picks: int = 0,
-            wear_in_actions=DEFAULT_WEAR_IN_ACTIONS) -> dict:
-    jobs = [(config, n, trial, seed, actions, judge, avoid_parts, wear_in_picks, tuple(wear_in_actions))
+            wear_in_actions=DEFAULT_WEAR_IN_ACTIONS, trace_place: bool = False) -> dict:
+    jobs = [(config, n, trial, seed, actions, judge, avoid_parts, wear_in_picks, tuple(wear_in_actions), trace_place)
             for n in counts for trial in range(trials)]
     if workers > 1:
         # spawn: each worker starts clean (no copied MuJoCo state); piles come back in order
@@ -228,13 +230,17 @@ def main(argv=None) -> None:
                         help="first run 0..K picks (drawn per pile) on each fresh pile, as `cell datagen` does")
     parser.add_argument("--wear-in-actions", nargs="+", default=list(DEFAULT_WEAR_IN_ACTIONS),
                         choices=[a.name for a in ACTIONS])
+    parser.add_argument("--trace-place", action="store_true",
+                        help="keep the wrist load through every place in --out (benchmarks/force_check_sim.py "
+                             "scores a force check made on the way)")
     args = parser.parse_args(argv)
     if args.wear_in_picks < 0:
         parser.error(f"--wear-in-picks must be >= 0, got {args.wear_in_picks}")
     config = dataclasses.replace(SimConfig(harness_kind=args.kind), **parse_overrides(args.set))
     started = time.perf_counter()
     results = collect(config, args.objects, args.trials, args.seed, args.actions, not args.quiet, args.judge,
-                      args.workers, args.out, tuple(args.avoid_grasps_on), args.wear_in_picks, args.wear_in_actions)
+                      args.workers, args.out, tuple(args.avoid_grasps_on), args.wear_in_picks, args.wear_in_actions,
+                      args.trace_place)
     print(format_table(results, args.actions))
     print(format_failures(results, args.actions))
     if not args.no_rtf:

@@ -126,3 +126,14 @@ def test_a_worn_in_pile_is_labelled_after_its_picks():
     assert len(pile["wear_in"]) == 2 and {p["action"] for p in pile["wear_in"]} <= {"dl", "tfs"}
     assert pile["objects_left"] == 4 - sum(p["placed"] for p in pile["wear_in"])
     assert [r["action"] for r in pile["records"]] == ["dl"]
+
+
+def test_a_traced_place_keeps_the_wrist_load_on_the_way():
+    import sim_actions
+    pile = sim_actions.run_pile(SimConfig(), 3, 0, 1, ["dl"], judge="place", trace_place=True)
+    (record,) = pile["records"]
+    trace = record["place_load"]
+    shares = [sample[0] for sample in trace]
+    assert len(trace) > 10 and shares == sorted(shares) and 0 <= shares[0] and shares[-1] <= 1
+    assert all(load >= 0 for _, load, _, _ in trace)
+    assert trace[-1][2:] != trace[0][2:]  # the gripper moved towards the output bin while it was read

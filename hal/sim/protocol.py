@@ -184,9 +184,11 @@ def _action_phases(backend, grasp: TcpPose, action: Action):
             for phase, make in primitives.action_phases(grasp, action, HELIX)]
 
 
-def _place(backend, stop_when_settled: bool) -> tuple[tuple[bool, str] | None, float]:
+def _place(backend, stop_when_settled: bool, load_trace: list | None = None
+           ) -> tuple[tuple[bool, str] | None, float]:
     """Run the place motion under a `PlaceWatch`: (its verdict or None, share of the place run by then).
-    Stopped at the verdict if asked; else it runs on, and its end delivers (the referee judges)."""
+    Stopped at the verdict if asked; else it runs on, and its end delivers (the referee judges). With a
+    `load_trace` list, every poll appends [share of the place run, wrist load N, gripper x m, y m] to it."""
     backend.arm.start_motion(primitives.place(backend.arm.tcp_pose(), PICK))
     watch = PlaceWatch()
     verdict, fraction = None, 1.0
@@ -197,6 +199,10 @@ def _place(backend, stop_when_settled: bool) -> tuple[tuple[bool, str] | None, f
         progress = backend.arm.poll_motion()
         if progress.state is not MotionState.RUNNING:
             return verdict, fraction
+        if load_trace is not None:
+            tcp = backend.arm.tcp_pose()
+            load_trace.append([round(progress.fraction, 3), round(backend.wrist.read(0.2).force_magnitude_n, 3),
+                               round(tcp.x_m, 4), round(tcp.y_m, 4)])
         if verdict is None and (verdict := watch.update(backend.world)) is not None:
             fraction = progress.fraction
             if stop_when_settled:
@@ -204,8 +210,9 @@ def _place(backend, stop_when_settled: bool) -> tuple[tuple[bool, str] | None, f
                 return verdict, fraction
 
 
-def _finish(backend, run: _Run, judge: str, measure: bool) -> dict:
-    """Hold, then place and judge (see the module docstring)."""
+def _finish(backend, run: _Run, judge: str, measure: bool, trace_place: bool = False) -> dict:
+    """Hold, then place and judge (see the module docstring); with `trace_place` the record keeps the wrist
+    load through the place (`place_load`, see `_place`)."""
     wall = time.perf_counter()
     action_end_s = backend.clock.now()
     backend.clock.sleep(HOLD_S)
@@ -213,7 +220,10 @@ def _finish(backend, run: _Run, judge: str, measure: bool) -> dict:
     record = {"action": run.name, "hold_n": hold_n, "action_sim_s": run.sim_s, "action_wall_s": run.wall_s,
               "judge": judge}
     place_start_s = backend.clock.now()
-    verdict, fraction = _place(backend, stop_when_settled=judge == "settled")
+    trace = [] if trace_place else None
+    verdict, fraction = _place(backend, stop_when_settled=judge == "settled", load_trace=trace)
+    if trace_place:
+        record["place_load"] = trace
     record["slipped_in"] = _slip_phase(backend.world.attempt, action_end_s - run.sim_s, action_end_s, place_start_s)
     if judge == "settled" and verdict is not None:
         success, outcome = verdict
@@ -246,18 +256,20 @@ def _slip_phase(attempt, action_start_s: float, action_end_s: float, place_start
     return "hold" if t <= place_start_s else "place"
 
 
-def run_action(backend, grasp: TcpPose, name: str, judge: str = "place", measure: bool = False) -> dict:
+def run_action(backend, grasp: TcpPose, name: str, judge: str = "place", measure: bool = False,
+               trace_place: bool = False) -> dict:
     """One action from the current state (the gripper closed on one harness), judged as `judge` says.
 
     The record: action, success, outcome, placed (None when settled early), settled_at (share of the place
     run when it settled, None if it never did), slipped_in (lift, helix or spin, hold, place; None if the
     grip held), hold_n, peak_n, action_sim_s, action_wall_s, judge_wall_s;
-    with `measure` (judge "place") also settled_success / settled_outcome from the same run."""
+    with `measure` (judge "place") also settled_success / settled_outcome from the same run; with
+    `trace_place` the wrist load through the place (`place_load`)."""
     _check_judge(judge, measure)
     run = _Run(name)
     for _, maker in _action_phases(backend, grasp, action_by_name(name)):
         _timed(backend, run, maker)
-    return _finish(backend, run, judge, measure)
+    return _finish(backend, run, judge, measure, trace_place)
 
 
 def _check_judge(judge: str, measure: bool) -> None:
@@ -273,7 +285,7 @@ def diverged_record(name: str, error: Exception) -> dict:
 
 
 def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share_prefixes: bool = True,
-                measure: bool = False) -> list[dict]:
+                measure: bool = False, trace_place: bool = False) -> list[dict]:
     """Every action in `names` (default: all of Table I) from the current state (the gripper closed on one
     harness), one record each in the order of `names`. A diverged physics state fails that action only
     (outcome "diverged"). With `share_prefixes` the common phases run once (see the module docstring)."""
@@ -285,7 +297,7 @@ def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share
         for name in names:
             backend.restore(saved)
             try:
-                records[name] = run_action(backend, grasp, name, judge, measure)
+                records[name] = run_action(backend, grasp, name, judge, measure, trace_place)
             except HalError as error:
                 records[name] = diverged_record(name, error)
         return [records[n] for n in names]
@@ -302,7 +314,7 @@ def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share
             for k in range(depth, len(keys)):
                 _timed(backend, run, phases[k][1])
                 reached[keys[:k + 1]] = (backend.snapshot(), run.wall_s, run.sim_s)
-            records[name] = _finish(backend, run, judge, measure)
+            records[name] = _finish(backend, run, judge, measure, trace_place)
         except HalError as error:
             records[name] = diverged_record(name, error)
     return [records[n] for n in names]
