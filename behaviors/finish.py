@@ -65,12 +65,24 @@ class CarryTo(MoveArm):
         return status
 
 
+class ClearOfBin(MoveArm):
+    """After a put-back, out of the camera's view (`primitives.clear_of_bin`) before the next capture."""
+
+    def __init__(self, arm, geometry: primitives.PickGeometry, name: str = "clear of bin"):
+        super().__init__(name, arm)
+        self.geometry = geometry
+
+    def make_motion(self):
+        return primitives.clear_of_bin(self.arm.tcp_pose(), self.geometry)
+
+
 def place_or_recover(arm, gripper, geometry, bin_center_xy_m, recovery_enabled: bool) -> py_trees.behaviour.Behaviour:
-    """Selector: nothing held -> done; entangled and recovery on -> put back; otherwise place."""
+    """Selector: nothing held -> done; entangled and recovery on -> put back, clear of the bin; otherwise place."""
     recover = py_trees.composites.Sequence("recover", memory=True, children=[
         ShouldRecover(recovery_enabled),
         CarryTo(arm, "recover", geometry, bin_center_xy_m, name="put back"),
         OpenGripper(gripper, name="release"),
+        ClearOfBin(arm, geometry),
     ])
     place = py_trees.composites.Sequence("place", memory=True, children=[
         CarryTo(arm, "place", geometry, bin_center_xy_m, name="carry to output"),

@@ -116,6 +116,20 @@ def recover(start: TcpPose, bin_center_xy_m: tuple[float, float], geometry: Pick
     ))
 
 
+def clear_of_bin(start: TcpPose, geometry: PickGeometry) -> Motion:
+    """After a put-back: up to travel height and over to the place pose, where a place leaves the arm too.
+
+    The next capture then sees the bin without the arm over it (a real arm at release height hides much
+    of the bin from the camera), and the released harness has fallen and come to rest meanwhile: captured
+    at once, it was planned on where it hung, and the fingers closed on nothing (README, FM-R)."""
+    above = max(geometry.travel_height_m, start.z_m)
+    return Motion("home", (
+        TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
+        TcpPose(geometry.place_x_m, geometry.place_y_m, max(above, geometry.place_z_m), start.yaw_rad),
+        TcpPose(geometry.place_x_m, geometry.place_y_m, geometry.place_z_m, start.yaw_rad),
+    ))
+
+
 MotionStep = Callable[[TcpPose], Motion]  # builds a motion from where the gripper is when it starts
 ACTION_PHASES = ("lift", "helix", "spin")
 
@@ -140,7 +154,7 @@ def action_phases(grasp: TcpPose, action: Action, helix: HelixParams) -> list[tu
 class PickSteps:
     """The motions of one pick attempt, built as the behaviours build them, so that an arm can plan the
     whole attempt before the first one moves: approach and descend; lift, helix and spin of the action
-    (those it has); then place or recover, either from where the action ends."""
+    (those it has); then place, or recover and clear of the bin, either from where the action ends."""
 
     grasp: TcpPose
     action: Action
@@ -154,15 +168,26 @@ class PickSteps:
     def action_steps(self) -> list[MotionStep]:
         return [make for _, make in action_phases(self.grasp, self.action, self.helix)]
 
-    def endings(self) -> list[MotionStep]:
-        return [lambda pose: place(pose, self.geometry),
-                lambda pose: recover(pose, self.bin_center_xy_m, self.geometry)]
+    def endings(self) -> list[list[MotionStep]]:
+        """The two ways an attempt ends, each a chain of steps from where the action ends: place; or put back
+        (the gripper opens in between) and clear of the bin."""
+        return [[lambda pose: place(pose, self.geometry)],
+                [lambda pose: recover(pose, self.bin_center_xy_m, self.geometry),
+                 lambda pose: clear_of_bin(pose, self.geometry)]]
 
     def nominal_motions(self, start: TcpPose) -> list[tuple[TcpPose, Motion]]:
         """(start pose, motion) of every step, each starting where the one before ends on paper."""
-        out, pose = [], start
-        for make in self.to_grasp() + self.action_steps():
-            motion = make(pose)
-            out.append((pose, motion))
-            pose = motion.waypoints[-1]
-        return out + [(pose, make(pose)) for make in self.endings()]
+        out, end = _chained(self.to_grasp() + self.action_steps(), start)
+        for chain in self.endings():
+            out += _chained(chain, end)[0]
+        return out
+
+
+def _chained(steps: list[MotionStep], start: TcpPose) -> tuple[list[tuple[TcpPose, Motion]], TcpPose]:
+    """(start pose, motion) of each step from where the one before ends on paper, and where the last ends."""
+    out, pose = [], start
+    for make in steps:
+        motion = make(pose)
+        out.append((pose, motion))
+        pose = motion.waypoints[-1]
+    return out, pose

@@ -64,3 +64,19 @@ def test_motion_rejects_unknown_kind_and_empty_path():
         Motion("dance", (TcpPose(0, 0, 0, 0),))
     with pytest.raises(ValueError, match="no waypoints"):
         Motion("lift", ())
+
+
+def test_after_a_put_back_the_arm_clears_the_bin_by_way_of_travel_height():
+    geometry = primitives.PickGeometry()
+    released = TcpPose(0.525, 0.065, geometry.recover_height_m, 0.3)
+    motion = primitives.clear_of_bin(released, geometry)
+    first, *_, last = motion.waypoints
+    assert (first.x_m, first.y_m, first.z_m) == (released.x_m, released.y_m, geometry.travel_height_m)  # up first
+    assert (last.x_m, last.y_m, last.z_m) == (geometry.place_x_m, geometry.place_y_m, geometry.place_z_m)
+    # the attempt's plan holds it: place, or put back and clear, both from where the action ends
+    pick = primitives.PickSteps(TcpPose(0.5, 0.0, 0.03, 0.0), ACTIONS[0], primitives.HelixParams(), geometry,
+                                (0.525, 0.065))
+    kinds = [m.kind for _, m in pick.nominal_motions(released)]
+    assert kinds[-3:] == ["place", "recover", "home"]
+    starts = {m.kind: start for start, m in pick.nominal_motions(released)}
+    assert starts["home"].z_m == geometry.recover_height_m  # from where the put-back released it

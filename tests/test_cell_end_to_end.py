@@ -35,14 +35,18 @@ def test_randomized_task_reloads_the_bin_after_every_pick(tmp_path):
 
 def test_recovery_puts_entangled_harnesses_back(tmp_path):
     # DL leaves many harnesses entangled; with recovery they go back instead of out as a bundle.
-    result, _ = run_cell(small_config(objects=12, policy="dl", recovery=True, max_attempts=15), seed=3,
-                         tmp_path=tmp_path)
+    result, backend = run_cell(small_config(objects=12, policy="dl", recovery=True, max_attempts=15), seed=3,
+                               tmp_path=tmp_path)
     assert result.fault is None
     outcomes = [r["outcome"] for r in result.records]
     assert "recovered" in outcomes
     for r in result.records:
         if r["outcome"] == "recovered":
             assert r["force_verdict"] == "entangled" and r["placed_count"] == 0
+    # every put-back is followed by the move clear of the bin, before the next capture and approach
+    kinds = [kind for _, kind in backend.arm.motion_log]
+    after_recover = [kinds[i + 1] if i + 1 < len(kinds) else None for i, k in enumerate(kinds) if k == "recover"]
+    assert after_recover and set(after_recover) == {"home"}
 
 
 def test_same_seed_same_run():

@@ -354,9 +354,13 @@ def test_the_way_to_a_grasp_is_planned_once_for_all_its_actions_and_plans_as_wit
         planner.clear_plan_cache()
     chains = []
     real_plan_chain = planner.plan_chain
-    monkeypatch.setattr(planner, "plan_chain", lambda steps, q: chains.append(len(steps)) or real_plan_chain(steps, q))
+    def first_kind(steps, q):  # what a chain starts with: "approach" for the way to the grasp
+        return steps[0](planner.tcp_pose(q)).kind
+
+    monkeypatch.setattr(planner, "plan_chain",
+                        lambda steps, q: chains.append(first_kind(steps, q)) or real_plan_chain(steps, q))
     cached = [planner.plan_pick(pick, start) for pick in picks]
-    assert chains.count(len(picks[0].to_grasp())) == 1  # approach + descend once; then each action's own chain
+    assert chains.count("approach") == 1  # approach + descend once; then each action's own chain
     for before, after in zip(uncached, cached):
         assert [m for m, _ in before] == [m for m, _ in after]
         for (_, t0), (_, t1) in zip(before, after):
@@ -365,4 +369,4 @@ def test_the_way_to_a_grasp_is_planned_once_for_all_its_actions_and_plans_as_wit
     unreachable = primitives.PickSteps(far, ACTIONS[0], HELIX, geometry, (0.525, 0.065))
     problems = [planner.pick_problem(unreachable, start) for _ in range(2)]
     assert problems[0] is not None and problems[0] == problems[1]
-    assert chains.count(len(picks[0].to_grasp())) == 2
+    assert chains.count("approach") == 2

@@ -140,13 +140,14 @@ class NextagePlanner:
         return self.plan_chain(steps, q_grasp)
 
     def plan_pick(self, pick: primitives.PickSteps, q_start: np.ndarray) -> list[tuple[Motion, JointTrajectory]]:
-        """Every motion of a pick attempt from joints `q_start`: to the grasp, the action, and both place
-        and recover from the action's end. Raises `Unreachable` / `DeviceFault` on the first that fails."""
+        """Every motion of a pick attempt from joints `q_start`: to the grasp, the action, and both endings
+        (place; recover and clear of the bin) from the action's end. Raises `Unreachable` / `DeviceFault` on
+        the first that fails."""
         planned = self._plan_to_grasp(pick, q_start)
         planned += self.plan_chain(pick.action_steps(), planned[-1][1].end)
         q_end = planned[-1][1].end
-        for make in pick.endings():
-            planned += self.plan_chain([make], q_end)
+        for chain in pick.endings():
+            planned += self.plan_chain(chain, q_end)
         return planned
 
     def _plan_to_grasp(self, pick: primitives.PickSteps, q_start: np.ndarray) -> list[tuple[Motion, JointTrajectory]]:
