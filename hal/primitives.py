@@ -120,8 +120,8 @@ def clear_of_bin(start: TcpPose, geometry: PickGeometry) -> Motion:
     """After a put-back: up to travel height and over to the place pose, where a place leaves the arm too.
 
     The next capture then sees the bin without the arm over it (a real arm at release height hides much
-    of the bin from the camera), and the released harness has fallen and come to rest meanwhile: captured
-    at once, it was planned on where it hung, and the fingers closed on nothing (README, FM-R)."""
+    of the bin from the camera), and the released harness has fallen and come to rest meanwhile. Captured at
+    once, it was still moving, and grasps planned on it closed on nothing far more often (README, FM-R)."""
     above = max(geometry.travel_height_m, start.z_m)
     return Motion("home", (
         TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
