@@ -1,14 +1,14 @@
 """How well does the wrist-force check (FM-R's recovery trigger) tell, in the sim, a harness that comes out alone?
 
-    .venv/bin/python benchmarks/force_check_sim.py benchmarks/results/sim_actions_seed10_grip30.jsonl [...]
+    .venv/bin/python benchmarks/force_check_sim.py benchmarks/results/sim_actions_seed10_weld.jsonl [...]
 
 Reads `benchmarks/sim_actions.py` output: every record carries the wrist load after the action's 0.5 s hold
 (`hold_n`, what the cell's force check averages), the peak pull during it (`peak_n`) and the referee's outcome
 after the place (single, multiple, dragged). For each file it prints:
 - the confusion of `behaviors.force_check.judge_force` at the default `ForceCheckParams` against that outcome.
   Only the hold criterion is scored: the records keep no force trace, so the end-of-action rise criterion is
-  left out. Its threshold (one weight + 1.5 N) lies above the hold criterion's, and the end of the action is
-  the start of the hold, so it can add only a few verdicts;
+  left out. At the defaults it adds a verdict only where the load fell from above 2.3 N (one weight + 1.5 N)
+  at the end of the action to below 1.28 N within the 0.5 s hold after it;
 - the ROC AUC with which a larger hold load (and peak pull) marks a failure, overall and per action;
 - the hold threshold swept: failures caught, singles flagged (each one a needless put-back), and the share of
   put-backs that were needed;
