@@ -111,7 +111,8 @@ def report(path: Path) -> str:
         lines.append(f"  {threshold:4.2f}: {caught}/{failures}, {flagged}/{singles}, {needed}")
     traced = [r for r in held if r["place_load"] is not None]
     if traced:
-        limit = ForceCheckParams().entangled_ratio * ForceCheckParams().harness_weight_n
+        params = ForceCheckParams()
+        limit = params.entangled_ratio * params.harness_weight_n
         lines.append(f"load on the way to the output bin ({len(traced)} traced places): share of the place, "
                      f"ROC AUC, failures and singles above {limit:.2f} N")
         for share in PLACE_SHARES:

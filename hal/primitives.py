@@ -122,12 +122,7 @@ def clear_of_bin(start: TcpPose, geometry: PickGeometry) -> Motion:
     The next capture then sees the bin without the arm over it (a real arm at release height hides much
     of the bin from the camera), and the released harness has fallen and come to rest meanwhile. Captured at
     once, it was still moving, and grasps planned on it closed on nothing far more often (README, FM-R)."""
-    above = max(geometry.travel_height_m, start.z_m)
-    return Motion("home", (
-        TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
-        TcpPose(geometry.place_x_m, geometry.place_y_m, max(above, geometry.place_z_m), start.yaw_rad),
-        TcpPose(geometry.place_x_m, geometry.place_y_m, geometry.place_z_m, start.yaw_rad),
-    ))
+    return Motion("home", place(start, geometry).waypoints)  # the place's path, with nothing held
 
 
 MotionStep = Callable[[TcpPose], Motion]  # builds a motion from where the gripper is when it starts
