@@ -31,6 +31,7 @@ REPO_ROOT = Path(__file__).resolve().parents[1]  # the pathspecs below are relat
 # from then must not match the new default
 VALUE_BEFORE_IT_EXISTED = {
     "backend.sim.rest_time_max_s": 0.0,  # fresh bins were captured right after settling
+    "backend.sim.rest_before_capture": False,  # a pile a pick disturbed was captured as it was
     "backend.sim.extra_weld_torquescale": 1.0,  # every caught segment was welded in full
     "policy.tie_break": "fge",  # Module III took the best FGE grasp among those that qualified
 }

@@ -136,6 +136,21 @@ def test_a_filled_bin_rests_until_every_harness_sleeps_before_the_cell_looks_at_
     assert midpoints_moved_m(rested, 1.0) == 0.0
 
 
+@pytest.mark.parametrize("rest_before_capture", [True, False])
+def test_a_pile_still_moving_comes_to_rest_before_a_capture_of_a_run(rest_before_capture):
+    """A pile a pick disturbed creeps on under soft contacts; the camera lets it rest first, off the cell's
+    clock, so that the fingers meet the pile the frame shows."""
+    backend = make(5, seed=6, shuffle_turns=0, settle_time_max_s=0.1, rest_time_max_s=0.0,
+                   rest_before_capture=rest_before_capture)
+    world = backend.world
+    world.config = dataclasses.replace(world.config, rest_time_max_s=8.0)  # as a pile in the middle of a run
+    assert not world.bin_is_asleep()
+    started_s = backend.clock.now()
+    backend.camera.capture(3.0)
+    assert backend.clock.now() - started_s == pytest.approx(SimConfig().capture_time_s)
+    assert world.bin_is_asleep() is rest_before_capture
+
+
 def test_the_bin_settles_at_its_own_solver_tolerance_impratio_and_friction():
     """A looser tolerance or firmer friction for motions leaves the settled pile as it was; settling under
     them changes it."""

@@ -56,6 +56,8 @@ class SimCamera(DepthCamera):
             self._clock.sleep(timeout_s)
             raise DeviceTimeout(self.name, f"no frame within {timeout_s:.3f} s: a capture takes "
                                            f"{self._config.capture_time_s:.3f} s")
+        if self._config.rest_before_capture:
+            self._world.come_to_rest()  # outside the cell's clock: see SimConfig.rest_before_capture
         # the scan is taken at the start of the capture time, the frame arrives at its end
         clean, _ = self.render_clean()
         self._clock.sleep(self._config.capture_time_s)

@@ -98,6 +98,11 @@ class SimConfig:
     # Table I on the same 24 piles (seed 10) against no rest: dl 75, h 83, hs 88, f 83, fs 79, tf 75, tfs 79 %
     # against 62, 67, 79, 75, 71, 79, 83 %: a grasp that finds its part helps the simple actions most
     rest_time_max_s: float = 8.0
+    # ... and so does a pile a pick disturbed, before each capture of a run: a pile dragged, fallen back or put
+    # back into creeps for tens of seconds under soft contacts, where static friction holds a real one. Without
+    # this rest, DL at 15 consecutive objects (seeds 0-1) closed on nothing in 6 of 27 attempts: 5 of the 6 on
+    # frames taken of a pile still awake, which moved 2-14 mm under the grasp in the 7 s before the fingers closed
+    rest_before_capture: bool = True
     wall_margin_m: float = 0.005  # the initial packing keeps cables this clear of the inner walls
     # the paper's operators shuffle a reloaded bin by hand: a rod stirs the settled pile this many turns around
     # the bin centre near the floor, then the pile settles again (0: no shuffle). Table I on 72 piles
