@@ -98,8 +98,9 @@ class SimConfig:
     # Table I on the same 24 piles (seed 10) against no rest: dl 75, h 83, hs 88, f 83, fs 79, tf 75, tfs 79 %
     # against 62, 67, 79, 75, 71, 79, 83 %: a grasp that finds its part helps the simple actions most
     rest_time_max_s: float = 8.0
-    # ... and so does a pile a pick disturbed, before each capture of a run: a pile dragged, fallen back or put
-    # back into creeps for tens of seconds under soft contacts, where static friction holds a real one. Without
+    # ... and so does a pile a pick disturbed, before each capture of a run (also at most rest_time_max_s): a pile
+    # dragged, fallen back or put back into creeps for tens of seconds under soft contacts, where static friction
+    # holds a real one. Without
     # this rest, DL at 15 consecutive objects (seeds 0-1) closed on nothing in 6 of 27 attempts, all 6 on frames of
     # a pile still awake (16 of the 27; none of the 11 taken at rest): the harness bodies within 30 mm of the grasp
     # moved up to 14 mm in the 7 s from the capture to the fingers closing. With it: 0 of 20
