@@ -100,8 +100,8 @@ class SimConfig:
     rest_time_max_s: float = 8.0
     # ... and so does a pile a pick disturbed, before each capture of a run (also at most rest_time_max_s): a pile
     # dragged, fallen back or put back into creeps for tens of seconds under soft contacts, where static friction
-    # holds a real one. Without
-    # this rest, DL at 15 consecutive objects (seeds 0-1) closed on nothing in 6 of 27 attempts, all 6 on frames of
+    # holds a real one. Without this rest, DL at 15 consecutive objects (seeds 0-1) closed on nothing in 6 of 27
+    # attempts, all 6 on frames of
     # a pile still awake (16 of the 27; none of the 11 taken at rest): the harness bodies within 30 mm of the grasp
     # moved up to 14 mm in the 7 s from the capture to the fingers closing. With it: 0 of 20
     rest_before_capture: bool = True
