@@ -101,9 +101,9 @@ class SimConfig:
     # ... and so does a pile a pick disturbed, before each capture of a run (also at most rest_time_max_s): a pile
     # dragged, fallen back or put back into creeps for tens of seconds under soft contacts, where static friction
     # holds a real one. Without this rest, DL at 15 consecutive objects (seeds 0-1) closed on nothing in 6 of 27
-    # attempts, all 6 on frames of
-    # a pile still awake (16 of the 27; none of the 11 taken at rest): the harness bodies within 30 mm of the grasp
-    # moved up to 14 mm in the 7 s from the capture to the fingers closing. With it: 0 of 20
+    # attempts, all 6 on frames of a pile still awake (16 of the 27; none of the 11 taken at rest): the harness
+    # bodies within 30 mm of the grasp moved up to 14 mm in the 7 s from the capture to the fingers closing.
+    # With it: 0 of 20
     rest_before_capture: bool = True
     wall_margin_m: float = 0.005  # the initial packing keeps cables this clear of the inner walls
     # the paper's operators shuffle a reloaded bin by hand: a rod stirs the settled pile this many turns around
