@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from hal import primitives
+from hal.errors import DeviceFault
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import SimConfig, build_sim_backend
+from hal.sim import delivery
 from hal.sim.delivery import share_outside_bin
 from hal.sim.handmade import as_placements, polyline_layout, ring, straight
 from hal.types import Motion, MotionState, TcpPose
@@ -136,3 +138,37 @@ def test_a_harness_draped_over_the_rim_is_dragged_out_only_beyond_the_configured
     lift_and_place(backend, grasp_near(backend, 0, (0.38, 0.15)))
     assert backend.referee.last_placed_count() == placed
     assert backend.referee.objects_in_bin() == 2 - placed
+
+
+def test_a_carry_that_blows_up_is_replayed_from_its_start_at_a_finer_timestep(monkeypatch):
+    backend = scene(*rings(linked=False))
+    world = backend.world
+    run(backend, primitives.lift(grasp_near(backend, 0, (0.37, 0.065)), HELIX, 1.2))
+    before = world.snapshot()
+    real_carry, timesteps = delivery._carry, []
+
+    def blows_up_at(coarsest_fine_s):
+        def carry(w, timestep_s):
+            timesteps.append(timestep_s)
+            real_carry(w, timestep_s)
+            if timestep_s > coarsest_fine_s:  # as a diverged carry ends: a state that is not finite
+                w.data.qvel[0] = math.nan
+                w.check_finite()
+        return carry
+
+    monkeypatch.setattr(delivery, "_carry", blows_up_at(0.002))
+    delivery._carry_out(world)
+    assert timesteps == [0.004, 0.002]
+    assert world.model.opt.timestep == 0.004 and world.data.time == before.data.time
+    retried = world.data.qpos.copy()
+    # the same as carrying at 2 ms from the start: nothing of the blown-up try is left in the state
+    world.restore(before)
+    real_carry(world, 0.002)
+    assert np.array_equal(world.data.qpos, retried)
+
+    world.restore(before)
+    timesteps.clear()
+    monkeypatch.setattr(delivery, "_carry", blows_up_at(0.0))
+    with pytest.raises(DeviceFault, match="carry to the output bin, at every timestep down to 1 ms"):
+        delivery._carry_out(world)
+    assert timesteps == [0.004, 0.002, 0.001] and world.model.opt.timestep == 0.004

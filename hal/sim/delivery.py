@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from hal.errors import DeviceFault
 from hal.types import TcpPose
 
 if TYPE_CHECKING:
@@ -68,17 +69,42 @@ def deliver(world: "SimWorld") -> None:
             record.disposition = "placed"
 
 
+# the carry retries a blow-up at these shares of the timestep: dragging a tangle over the rim at place speed can
+# diverge at 4 ms (3 of 52 runs at 15 consecutive objects) where 2 ms holds (the carry of DL, seed 2, attempt 4)
+CARRY_RETRY_TIMESTEP_SHARES = (0.5, 0.25)
+
+
 def _carry_out(world: "SimWorld") -> None:
-    c, d, b = world.config, world.data, world.bin_geometry
+    """The carry, from a snapshot: a diverged one is replayed at a finer timestep. Runs that never diverge are
+    stepped exactly as before; it is off the cell's clock, and what it judges is physics, not the step size."""
+    before = world.snapshot()
+    for share in (1.0, *CARRY_RETRY_TIMESTEP_SHARES):
+        try:
+            _carry(world, world.config.timestep_s * share)
+            return
+        except DeviceFault as fault:
+            world.restore(before)
+            last = fault
+    raise DeviceFault("sim", f"{last.message} in the carry to the output bin, at every timestep down to "
+                             f"{world.config.timestep_s * CARRY_RETRY_TIMESTEP_SHARES[-1] * 1e3:g} ms")
+
+
+def _carry(world: "SimWorld", timestep_s: float) -> None:
+    c, m, d = world.config, world.model, world.data
     start = world.tcp
+    b = world.bin_geometry
     away = np.array([start.x_m - b.center_x_m, start.y_m - b.center_y_m])
     away = away / max(np.linalg.norm(away), 1e-9)
-    t0, steps = d.time, max(1, int(round(c.output_carry_s / c.timestep_s)))
-    for i in range(1, steps + 1):
-        s = c.output_carry_m * 0.5 * (1 - math.cos(math.pi * i / steps))  # smooth start and stop
-        world.set_gripper_pose(TcpPose(start.x_m + s * away[0], start.y_m + s * away[1], start.z_m, start.yaw_rad))
-        mujoco.mj_step(world.model, d)
-        world.update_load()
-    d.time = t0
-    world.set_gripper_pose(start)
-    world.check_finite()
+    t0, steps = d.time, max(1, int(round(c.output_carry_s / timestep_s)))
+    m.opt.timestep = timestep_s
+    try:
+        for i in range(1, steps + 1):
+            s = c.output_carry_m * 0.5 * (1 - math.cos(math.pi * i / steps))  # smooth start and stop
+            world.set_gripper_pose(TcpPose(start.x_m + s * away[0], start.y_m + s * away[1], start.z_m, start.yaw_rad))
+            mujoco.mj_step(m, d)
+            world.check_finite()  # at once: stepping on from a blown-up state only wastes the retry's time
+            world.update_load()
+    finally:
+        m.opt.timestep = c.timestep_s
+        d.time = t0
+        world.set_gripper_pose(start)
