@@ -33,6 +33,7 @@ VALUE_BEFORE_IT_EXISTED = {
     "backend.sim.rest_time_max_s": 0.0,  # fresh bins were captured right after settling
     "backend.sim.rest_before_capture": False,  # a pile a pick disturbed was captured as it was
     "backend.sim.extra_weld_torquescale": 1.0,  # every caught segment was welded in full
+    "backend.sim.weld_joined_segments": True,  # a caught segment beside the held one across a joint was welded too
     "policy.tie_break": "fge",  # Module III took the best FGE grasp among those that qualified
 }
 

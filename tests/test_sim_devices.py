@@ -178,6 +178,19 @@ def test_one_caught_segment_per_harness_is_held_in_full_and_the_others_by_positi
     assert set(scales) == {0, 1} and all(held.count(1.0) == 1 for held in scales.values())
 
 
+@pytest.mark.parametrize("weld_joined_segments", [False, True])
+def test_a_segment_caught_beside_the_held_one_across_their_joint_is_left_to_the_joint(weld_joined_segments):
+    backend = backend_with(*cables_along_x(0.0), weld_joined_segments=weld_joined_segments)
+    world = backend.world
+    starts, _ = world.segment_ends(0)
+    joint_x = float(starts[2, 0])  # where the second segment ends and the third begins
+    close_at(backend, TcpPose(joint_x + 0.002, 0.0, R, math.pi / 2))  # the fingers straddle that joint
+    assert sorted(k for k, eq in enumerate(world.harness(0).welds) if eq in world.held_welds) == (
+        [1, 2] if weld_joined_segments else [2])  # the one nearer the TCP holds
+    lift(backend)
+    assert highest_z(backend, 0) > 0.25 and backend.gripper.is_holding()
+
+
 def test_a_connector_is_clamped_by_its_sides_once_the_fingertips_reach_far_enough_down():
     # a housing standing 30 mm tall: the FGE's 9 mm insertion leaves the tips above its centre line, where a
     # round cable would slip out, but flat sides are clamped

@@ -75,6 +75,13 @@ class Snapshot:
     last_placed_count: int
 
 
+def _joined(h: HarnessIndex, a: int, b: int) -> bool:
+    """Segments `a` and `b` of a harness meet at one joint: parent and child, or siblings on the same junction."""
+    sa, sb = h.segments[a], h.segments[b]
+    return (sa.parent == b or sb.parent == a
+            or (sa.parent == sb.parent and sa.parent >= 0 and sa.at_parent_end == sb.at_parent_end))
+
+
 class SimWorld:
     def __init__(self, config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGeometry, n_objects: int,
                  seed: int):
@@ -315,7 +322,8 @@ class SimWorld:
         On each harness only the caught segment nearest the TCP is held in full; the others (the next segment
         across a joint, a branch at a junction, a second stretch of the same cable) hold by position with
         `extra_weld_torquescale`. Two full welds on one harness, its main line and a branch at their
-        junction, once made a carried harness shake until the state turned to NaN."""
+        junction, once made a carried harness shake until the state turned to NaN; a caught segment that shares
+        a joint with one already held is left to that joint (`weld_joined_segments`)."""
         m, d = self.model, self.data
         mujoco.mj_kinematics(m, d)  # body poses of the current state (the mocap may have moved since)
         g = self.scene.gripper_body
@@ -325,9 +333,13 @@ class SimWorld:
         welds = []
         for index in sorted({i for i, _ in segments}):
             h = self.harness(index)
-            caught = [k for i, k in segments if i == index]
-            nearest = min(caught, key=lambda k: np.linalg.norm(d.geom_xpos[h.cable_geoms[k]] - p1))
+            caught = sorted({k for i, k in segments if i == index},
+                            key=lambda k: np.linalg.norm(d.geom_xpos[h.cable_geoms[k]] - p1))
+            nearest, held = caught[0], []
             for segment in caught:
+                if not self.config.weld_joined_segments and any(_joined(h, segment, k) for k in held):
+                    continue
+                held.append(segment)
                 body, eq = h.bodies[segment], h.welds[segment]
                 rel_quat = np.zeros(4)
                 mujoco.mju_mulQuat(rel_quat, q1_inv, d.xquat[body])
