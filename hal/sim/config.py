@@ -170,10 +170,10 @@ class SimConfig:
     # Full welds on a main line and its branch at their junction diverged a run (consecutive 5, seed 4)
     extra_weld_torquescale: float = 0.0
     # ... unless it shares a joint with a segment already held there (its parent, its child, a sibling on the same
-    # junction): the joint ties it to the fingers already, and a second weld on the same point makes the held
-    # chain whip in free air until the state turns to NaN (both divergences in a motion at 15 consecutive
-    # objects, seeds 0-15: FM seed 0 in the force check, IM seed 3 in the place, each held by two adjacent
-    # segments). True: such segments are welded too, as before this existed
+    # junction): the joint ties it to the fingers already. Welded as well, the held chain could whip in free air
+    # until the state turned to NaN: both divergences inside a motion in the 52 runs at 15 consecutive objects
+    # (FM seed 0 in the force check, IM seed 3 in the place) held two adjacent segments. Left to the joint, none
+    # of the 112 consecutive runs of `table_v_sim_joined_welds` diverged. True: welded too, as before this existed
     weld_joined_segments: bool = False
     gripper_mass_kg: float = 0.35  # hangs below the wrist sensor; set_bias removes its weight
 
