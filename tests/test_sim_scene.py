@@ -173,6 +173,26 @@ def test_the_bin_settles_at_its_own_solver_tolerance_impratio_and_friction():
     assert np.all(rough_motions.world.model.geom_friction[default.world.scene.geom_harness >= 0, 0] == rough)
 
 
+def _contact_frictions(world) -> dict[str, set[float]]:
+    """Sliding friction of the current contacts: {'cable-cable' | 'cable-bin': {values}}."""
+    m, d = world.model, world.data
+    mujoco.mj_forward(m, d)
+    found: dict[str, set[float]] = {}
+    for contact in d.contact[:d.ncon]:
+        cables = sum(world.scene.geom_harness[g] >= 0 for g in (contact.geom1, contact.geom2))
+        found.setdefault("cable-cable" if cables == 2 else "cable-bin", set()).add(round(float(contact.friction[0]), 6))
+    return found
+
+
+def test_cables_slide_on_the_bin_at_its_own_friction_when_one_is_set():
+    """`bin_friction` sets what cables meet on the bin floor, walls and table (0: `friction`, as before);
+    between cables `friction` still holds. Sleep off, so that the resting pile's contacts are computed."""
+    as_before = _contact_frictions(make(4, seed=3, sleep=False).world)
+    slippery = _contact_frictions(make(4, seed=3, sleep=False, bin_friction=0.4).world)
+    assert as_before == {"cable-cable": {SimConfig().friction}, "cable-bin": {SimConfig().friction}}
+    assert slippery == {"cable-cable": {SimConfig().friction}, "cable-bin": {0.4}}
+
+
 def test_the_shuffle_rod_stirs_near_the_floor_inside_the_walls_at_its_speed():
     config = SimConfig(shuffle_turns=2)
     path = stir_path(config, BIN)

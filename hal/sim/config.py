@@ -80,6 +80,11 @@ class SimConfig:
     # 71 % on seed 10's, 71 / 83 % on seed 12's (at 1: 51 / 79 % on 72 piles). Firmer hooks do not single out
     # the straight lift: kept at 1
     friction_impratio: float = 1.0
+    # sliding friction of cables on the bin and the table during motions (the geoms' priority makes theirs count);
+    # 0: `friction`, as for every contact before. A real tote is smooth plastic. Table I, dl / tfs on seed 10's first
+    # 24 piles (--trials 6), against 71 / 83 % at 0: 0.4 gave 54 / 75 % (dl lost 5 piles, won 1), 0.6 67 / 71 %,
+    # 2.0 75 / 83 %: a slippery bin lets a pull drag the others along, whatever the action. Kept off
+    bin_friction: float = 0.0
     loop_ellipticity_max: float = 0.15  # rest shape: rings are not circles
     loop_spiral_max: float = 0.15  # rest shape: radius drift per turn, the overlapping ends do not coincide
     loop_pitch_max_m: float = 0.03  # rest shape: a coil rises up to this much per turn (rings are not flat)
@@ -250,7 +255,7 @@ class SimConfig:
             bad("extra_weld_torquescale", "must be in [0, 1]")
         if not 0.0 <= self.drop_tilt_max_rad <= math.pi / 2:
             bad("drop_tilt_max_rad", "must be in [0, pi/2]")
-        for name in ("shuffle_turns", "rest_time_max_s"):
+        for name in ("shuffle_turns", "rest_time_max_s", "bin_friction"):
             if getattr(self, name) < 0:
                 bad(name, "must be >= 0")
         if not 0.0 < self.shuffle_circle_share < 0.5:

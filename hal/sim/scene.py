@@ -128,19 +128,27 @@ def _contact(geom, config: SimConfig, contype: int, conaffinity: int) -> None:
     geom.solref = [config.contact_timeconst_s, 1.0]
 
 
+def _bin_contact(geom, config: SimConfig) -> None:
+    """A geom of the table or the bin: its own sliding friction wins over a cable's (priority)."""
+    _contact(geom, config, 1, ALL_BITS)
+    if config.bin_friction:
+        geom.priority = 1
+        geom.friction = [config.bin_friction, 0.005, 0.0001]
+
+
 def _cell(spec: mujoco.MjSpec, config: SimConfig, b: BinGeometry) -> None:
     """The table (a plane, also the parking area) and the bin: a floor slab and four walls."""
     world = spec.worldbody
     table = world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
                            pos=[0, 0, config.table_z_m])
-    _contact(table, config, 1, ALL_BITS)
+    _bin_contact(table, config)
     th = config.bin_wall_thickness_m
     floor_thickness = b.floor_z_m - config.table_z_m
     if floor_thickness > 0:
         slab = world.add_geom(name="bin_floor", type=mujoco.mjtGeom.mjGEOM_BOX,
                               size=[b.size_x_m / 2 + th, b.size_y_m / 2 + th, floor_thickness / 2],
                               pos=[b.center_x_m, b.center_y_m, config.table_z_m + floor_thickness / 2])
-        _contact(slab, config, 1, ALL_BITS)
+        _bin_contact(slab, config)
     z_lo, z_hi = config.table_z_m, b.floor_z_m + b.wall_height_m
     half_z, mid_z = (z_hi - z_lo) / 2, (z_hi + z_lo) / 2
     for sign in (-1, 1):
@@ -150,8 +158,8 @@ def _cell(spec: mujoco.MjSpec, config: SimConfig, b: BinGeometry) -> None:
         y_wall = world.add_geom(name=f"wall_y{sign:+d}", type=mujoco.mjtGeom.mjGEOM_BOX,
                                 size=[b.size_x_m / 2, th / 2, half_z],
                                 pos=[b.center_x_m, b.center_y_m + sign * (b.size_y_m / 2 + th / 2), mid_z])
-        _contact(x_wall, config, 1, ALL_BITS)
-        _contact(y_wall, config, 1, ALL_BITS)
+        _bin_contact(x_wall, config)
+        _bin_contact(y_wall, config)
 
 
 def _gripper(spec: mujoco.MjSpec, config: SimConfig, g: GripperGeometry) -> None:
