@@ -83,7 +83,8 @@ class SimConfig:
     # sliding friction of cables on the bin and the table during motions (the geoms' priority makes theirs count);
     # 0: `friction`, as for every contact before. A real tote is smooth plastic. Table I, dl / tfs on seed 10's first
     # 24 piles (--trials 6), against 71 / 83 % at 0: 0.4 gave 54 / 75 % (dl lost 5 piles, won 1), 0.6 67 / 71 %,
-    # 2.0 75 / 83 %: a slippery bin lets a pull drag the others along, whatever the action. Kept off
+    # 2.0 75 / 83 %: a slippery bin lets a pull drag the others along, whatever the action; at 15 consecutive objects
+    # (seeds 0-4) 0.4 left DL and FM where they were (68 / 86 % against 70 / 86 %). Kept off
     bin_friction: float = 0.0
     loop_ellipticity_max: float = 0.15  # rest shape: rings are not circles
     loop_spiral_max: float = 0.15  # rest shape: radius drift per turn, the overlapping ends do not coincide
