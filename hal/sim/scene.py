@@ -121,19 +121,18 @@ def _options(spec: mujoco.MjSpec, config: SimConfig) -> None:
     o.disableflags = int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # a blow-up must surface, not restart the bin
 
 
-def _contact(geom, config: SimConfig, contype: int, conaffinity: int) -> None:
+def _contact(geom, config: SimConfig, contype: int, conaffinity: int, sliding: float | None = None) -> None:
     geom.contype = contype
     geom.conaffinity = conaffinity
-    geom.friction = [config.friction, 0.005, 0.0001]
+    geom.friction = [config.friction if sliding is None else sliding, 0.005, 0.0001]
     geom.solref = [config.contact_timeconst_s, 1.0]
 
 
 def _bin_contact(geom, config: SimConfig) -> None:
-    """A geom of the table or the bin: its own sliding friction wins over a cable's (priority)."""
-    _contact(geom, config, 1, ALL_BITS)
+    """A geom of the table or the bin: with `bin_friction` set, its sliding friction wins over a cable's (priority)."""
     if config.bin_friction:
         geom.priority = 1
-        geom.friction = [config.bin_friction, 0.005, 0.0001]
+    _contact(geom, config, 1, ALL_BITS, sliding=config.bin_friction or None)
 
 
 def _cell(spec: mujoco.MjSpec, config: SimConfig, b: BinGeometry) -> None:
