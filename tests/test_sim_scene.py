@@ -193,6 +193,28 @@ def test_cables_slide_on_the_bin_at_its_own_friction_when_one_is_set():
     assert slippery == {"cable-cable": {SimConfig().friction}, "cable-bin": {0.4}}
 
 
+def test_contacts_take_the_motion_impedance_while_the_bin_is_filled_at_its_own():
+    """`contact_impedance` hardens the contacts of motions only: the pile is filled at `settle_contact_impedance`,
+    so it lies exactly as at the default (the rest before a capture runs under the motions' options: none here),
+    and its live contacts then carry the harder impedance."""
+    hard = (0.99, 0.99, 0.002)
+    as_filled = {"sleep": False, "rest_time_max_s": 0.0}
+    default, harder = make(4, seed=3, **as_filled), make(4, seed=3, contact_impedance=hard, **as_filled)
+    np.testing.assert_array_equal(default.world.data.qpos, harder.world.data.qpos)
+    for backend, expected in ((default, SimConfig().contact_impedance), (harder, hard)):
+        m, d = backend.world.model, backend.world.data
+        mujoco.mj_forward(m, d)
+        assert d.ncon > 0
+        np.testing.assert_allclose(d.contact.solimp[:d.ncon, :3], np.tile(expected, (d.ncon, 1)))
+
+
+def test_a_bad_contact_impedance_is_refused_with_what_it_must_be():
+    with pytest.raises(ValueError, match=r"contact_impedance: must be \(dmin, dmax, width\)"):
+        SimConfig(contact_impedance=(0.9, 1.0, 0.001))
+    with pytest.raises(ValueError, match="settle_contact_impedance: must have 3 values"):
+        SimConfig(settle_contact_impedance=(0.9, 0.95))
+
+
 def test_the_shuffle_rod_stirs_near_the_floor_inside_the_walls_at_its_speed():
     config = SimConfig(shuffle_turns=2)
     path = stir_path(config, BIN)

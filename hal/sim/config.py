@@ -139,6 +139,14 @@ class SimConfig:
     # (sim_actions --seed 10 --trials 12 --actions dl tfs, the same 48 piles' seeds; tfs lost 9, gained 2)
     settle_friction: float = 0.6
     contact_timeconst_s: float = 0.008  # geom solref; at least two timesteps
+    # geom solimp (dmin, dmax, width in m) during motions and grasps: how hard a contact is. At MuJoCo's default a
+    # cable pulled against the held one sinks into it under load: up to 8 mm of the 8-10 mm two cables span, in
+    # direct lifts of seed 12's piles that peaked at 14-25 N, so a hard pull can draw one cable through another.
+    # At (0.99, 0.99, 0.001) that fell to 1-6 mm, but Table I (dl / tfs, 48 piles each, the same fills) moved
+    # little: seed 12 73 / 85 % to 56 / 75 % (dl lost 11 piles and won 3, tfs lost 8, won 3), seed 10 71 / 85 % to
+    # 73 / 83 %; every action got harder, not the straight lift alone, and the piles took twice the wall time
+    contact_impedance: tuple[float, float, float] = (0.9, 0.95, 0.001)
+    settle_contact_impedance: tuple[float, float, float] = (0.9, 0.95, 0.001)  # ... while a bin is filled
     speculative: bool = False  # speculative contacts during motions (settling has its own switch)
     sleep: bool = True  # resting harnesses drop out of the pipeline (the main speed-up in big piles)
     sleep_tolerance_m_s: float = 5e-3  # the pile creeps at 2-3 mm/s under soft contacts; that is rest
@@ -267,9 +275,14 @@ class SimConfig:
         if any(v < 0 for v in self.clip_head_size_m) or (0 < sum(v > 0 for v in self.clip_head_size_m) < 3):
             bad("clip_head_size_m", "must be three sizes > 0 (a head) or all 0 (none)")
         for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("clip_head_size_m", 3), ("helix_center_xy_m", 2),
-                        ("home_pose", 4), ("reach_min_m", 3), ("reach_max_m", 3), ("park_origin_m", 3)):
+                        ("home_pose", 4), ("contact_impedance", 3), ("settle_contact_impedance", 3),
+                        ("reach_min_m", 3), ("reach_max_m", 3), ("park_origin_m", 3)):
             if len(getattr(self, name)) != n:
                 bad(name, f"must have {n} values")
+        for name in ("contact_impedance", "settle_contact_impedance"):
+            low, high, width = getattr(self, name)
+            if not (0.0 < low < 1.0 and 0.0 < high < 1.0 and width > 0):
+                bad(name, "must be (dmin, dmax, width): impedances in (0, 1) and a width > 0 in metres")
         for kind in MOTION_KINDS:
             if self.duration_for(kind) <= 0:
                 bad(f"duration_{kind}_s", "must be positive")

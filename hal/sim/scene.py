@@ -126,6 +126,7 @@ def _contact(geom, config: SimConfig, contype: int, conaffinity: int, sliding: f
     geom.conaffinity = conaffinity
     geom.friction = [config.friction if sliding is None else sliding, 0.005, 0.0001]
     geom.solref = [config.contact_timeconst_s, 1.0]
+    geom.solimp = [*config.contact_impedance, 0.5, 2.0]  # MuJoCo's default midpoint and power
 
 
 def _bin_contact(geom, config: SimConfig) -> None:

@@ -206,9 +206,10 @@ class SimWorld:
         speculative contacts if configured)."""
         c, m = self.config, self.model
         flags, tolerance, impratio = m.opt.enableflags, m.opt.tolerance, m.opt.impratio
-        sliding = m.geom_friction[:, 0].copy()
+        sliding, impedance = m.geom_friction[:, 0].copy(), m.geom_solimp[:, :3].copy()
         m.opt.tolerance, m.opt.impratio = c.settle_solver_tolerance, c.settle_friction_impratio
         m.geom_friction[:, 0] = c.settle_friction  # all but the fingers, which never collide, are `_contact`'s
+        m.geom_solimp[:, :3] = c.settle_contact_impedance
         if c.settle_speculative:
             m.opt.enableflags |= _SPECULATIVE
         if not sleep:
@@ -218,6 +219,7 @@ class SimWorld:
         finally:
             m.opt.enableflags, m.opt.tolerance, m.opt.impratio = flags, tolerance, impratio
             m.geom_friction[:, 0] = sliding
+            m.geom_solimp[:, :3] = impedance
 
     def max_speed_m_s(self, harnesses: list[int] | None = None) -> float:
         """Fastest dof of the given harnesses (all in the bin by default), rotations scaled by their lever."""
