@@ -137,3 +137,17 @@ def test_a_traced_place_keeps_the_wrist_load_on_the_way():
     assert len(trace) > 10 and shares == sorted(shares) and 0 <= shares[0] and shares[-1] <= 1
     assert all(load >= 0 for _, load, _, _ in trace)
     assert trace[-1][2:] != trace[0][2:]  # the gripper moved towards the output bin while it was read
+
+
+def test_sim_penetration_reports_the_deepest_contacts_of_an_action(capsys):
+    import sim_penetration
+
+    sim_penetration.main(["--seed", "12", "--piles", "6:0", "--actions", "dl"])
+    rows = [line.split() for line in capsys.readouterr().out.splitlines()[1:]]
+    assert len(rows) == 1
+    pile, action, outcome, peak_n, any_mm, held_mm = rows[0]
+    assert (pile, action) == ("6:0", "dl") and outcome in ("single", "multiple", "dragged", "slipped", "none")
+    # the held harness's contacts are among all of them; two cables cannot sink deeper than they are wide
+    assert 0.0 < float(held_mm) <= float(any_mm) < 2 * 1000 * SimConfig().cable_radius_max_m
+    with pytest.raises(SystemExit):
+        sim_penetration.main(["--piles", "6-0"])
