@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from behaviors.force_check import DROPPED, ForceCheckParams, judge_force  # noqa: E402
 from benchmarks.held_features import failure_auc  # noqa: E402
+from hal.sim.protocol import UNJUDGED_OUTCOMES  # noqa: E402
 from policy.actions import ACTION_NAMES  # noqa: E402
 
 SWEEP_N = (1.0, 1.28, 1.6, 2.0, 2.4, 3.0)
@@ -55,7 +56,7 @@ def read_records(path: Path) -> list[dict]:
                 raise ValueError(f"{path}:{number}: not a JSON line ({err}); is it benchmarks/sim_actions.py "
                                  "output?") from None
             for record in pile.get("records", []):
-                if record.get("outcome") == "diverged":
+                if record.get("outcome") in UNJUDGED_OUTCOMES:
                     continue
                 if "hold_n" not in record:
                     raise ValueError(f"{path}:{number}: a record without hold_n: made by an older sim_actions.py; "

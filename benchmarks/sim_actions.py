@@ -38,8 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from cell.datagen import DEFAULT_WEAR_IN_ACTIONS  # noqa: E402
 from hal.errors import HalError  # noqa: E402
 from hal.sim import SimConfig, build_sim_backend  # noqa: E402
-from hal.sim.protocol import (BIN, CAMERA, HAND, JUDGES, grasp_pile, ready_pile, run_action, run_actions,  # noqa: E402
-                              wear_in)
+from hal.sim.protocol import (BIN, CAMERA, HAND, JUDGES, UNJUDGED_OUTCOMES, grasp_pile, ready_pile, run_action,  # noqa: E402
+                              run_actions, wear_in)
 from hal.sim.world import HELD_PARTS  # noqa: E402
 from policy.actions import ACTIONS  # noqa: E402
 
@@ -106,8 +106,8 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
             line = []
             for outcome in pile["records"]:
                 name = outcome["action"]
-                if outcome["outcome"] == "diverged":
-                    diverged.append(f"{n} objects, trial {trial}, {name}: {outcome['error']}")
+                if outcome["outcome"] in UNJUDGED_OUTCOMES:
+                    diverged.append(f"{n} objects, trial {trial}, {name}: {outcome['outcome']}: {outcome['error']}")
                 results[n][name].append(outcome)
                 line.append(f"{name}:{'ok' if outcome['success'] else outcome['outcome']}({outcome['peak_n']:.1f}N)")
             if verbose:
@@ -117,9 +117,10 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
         pool.join()
     avoided = "".join(f", {skipped.count(p)} held a {p}" for p in avoid_parts)
     print(f"grasps passed over: {skipped.count('empty')} closed on nothing, {skipped.count('double')} on two "
-          f"harnesses at once{avoided}; physics diverged in {len(diverged)} action(s)")
+          f"harnesses at once, {skipped.count('unreachable')} out of the arm's reach{avoided}; physics diverged or "
+          f"the arm could not plan in {len(diverged)} action(s)")
     for line in diverged:
-        print("  diverged:", line)
+        print("  not judged:", line)
     print("grasps held on: " + ", ".join(f"{p} {grasped_parts.count(p)}" for p in HELD_PARTS))
     return results
 

@@ -114,7 +114,8 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     """Compute scene `number` of the job: a result dict (status "ok" with frame and records, or why not)."""
     from hal.errors import HalError
     from hal.sim.held_features import held_harness_features
-    from hal.sim.protocol import capture_grasps, full_label, grasp_in_order, ready_pile, run_actions, wear_in
+    from hal.sim.protocol import (UNJUDGED_OUTCOMES, capture_grasps, full_label, grasp_in_order, ready_pile,
+                                  run_actions, wear_in)
     from policy.plan import NoGraspFound
 
     started, cpu = time.perf_counter(), time.process_time()
@@ -156,9 +157,9 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     rank, pose = found
     held = held_harness_features(backend.world)  # sim-only, before any action (hal.sim.held_features)
     records = run_actions(backend, pose, judge=job.judge, measure=job.judge == "place")
-    diverged = [r["action"] for r in records if r["outcome"] == "diverged"]
+    diverged = [r["action"] for r in records if r["outcome"] in UNJUDGED_OUTCOMES]
     if diverged:  # not a failure of the action: a scene with a hole in its label is left out whole
-        return done("diverged", error=f"physics diverged in {', '.join(diverged)}")
+        return done("diverged", error=f"physics diverged or the arm could not plan in {', '.join(diverged)}")
     contrast = contrast_grasps(backend, before_grasp, grasps, rank, job) if job.contrast_grasps else []
     return done("ok", frame=frame, label=full_label(records), records=records, skipped=skipped, held=held,
                 grasp=grasp_entry(grasps, rank), contrast=contrast)
@@ -176,7 +177,7 @@ def contrast_grasps(backend, before_grasp, grasps, main_rank: int, job: JobSpec)
     from hal import primitives
     from hal.errors import HalError
     from hal.sim.held_features import held_harness_features
-    from hal.sim.protocol import close_on, run_actions
+    from hal.sim.protocol import UNJUDGED_OUTCOMES, close_on, run_actions
 
     out = []
     for i in [k for k in range(min(job.top_k, len(grasps))) if k != main_rank]:
@@ -190,7 +191,7 @@ def contrast_grasps(backend, before_grasp, grasps, main_rank: int, job: JobSpec)
             records = run_actions(backend, primitives.pose_of(grasps[i]), names=job.contrast_actions, judge=job.judge)
         except HalError:
             continue
-        if all(r["outcome"] != "diverged" for r in records):
+        if all(r["outcome"] not in UNJUDGED_OUTCOMES for r in records):
             out.append({"grasp": grasp_entry(grasps, i), "records": records, "held": held})
     return out
 

@@ -13,7 +13,8 @@ from hal.fake.harness import ConnectorSpec
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import NextageSource, SimConfig, build_sim_backend
 from hal.sim.handmade import as_placements, polyline_layout, straight
-from hal.sim.protocol import grasp_in_order
+from hal.sim.protocol import grasp_in_order, run_actions
+from hal.sim.trajectory import CartesianSource
 from hal.sim.harness import HarnessLayout
 from hal.types import Motion, MotionState, TcpPose
 from policy.observation import CameraModel
@@ -25,8 +26,8 @@ HAND = GripperGeometry()
 R = 0.0045  # cable radius of the hand-built harnesses
 
 
-def backend_with(*layouts, settle=True, **config):
-    backend = build_sim_backend(SimConfig(**config), CAMERA, BIN, HAND, 0, 0)
+def backend_with(*layouts, settle=True, trajectory_source=None, **config):
+    backend = build_sim_backend(SimConfig(**config), CAMERA, BIN, HAND, 0, 0, trajectory_source=trajectory_source)
     backend.load_scene(as_placements(*layouts), settle=settle)
     backend.connect()
     return backend
@@ -233,6 +234,34 @@ def test_grasps_on_an_avoided_part_are_passed_over_and_noted():
     found = grasp_in_order(backend, [on_connector, on_cable], [0, 1], skipped, avoid_parts=("connector",))
     assert found[0] == 1 and backend.world.held_part() == "cable"
     assert skipped == ["connector"]
+
+
+class _RefusingSource(CartesianSource):
+    """Cartesian motions, but a planner's refusal of some: approaches to x beyond `max_x_m`, and spins."""
+
+    def __init__(self, max_x_m: float):
+        super().__init__(SimConfig())
+        self.max_x_m = max_x_m
+
+    def plan(self, motion, start):
+        if (motion.kind == "approach" and motion.waypoints[-1].x_m > self.max_x_m) or motion.kind == "spin":
+            raise Unreachable("arm", f"{motion.kind}: no IK solution")
+        return super().plan(motion, start)
+
+
+def test_grasps_and_actions_the_arm_cannot_plan_are_passed_over_and_said_so():
+    # a planned trajectory source (trajectory_source = "nextage") can refuse a motion: the protocol passes over
+    # that grasp, and an action with a refused motion is recorded as unreachable, not as a physics blow-up
+    line = np.array([[0.40 + 0.04 * k, 0.065, R] for k in range(7)])
+    backend = backend_with(HarnessLayout((line,), (), (), R), trajectory_source=_RefusingSource(max_x_m=0.55))
+    far = GraspCandidate(0, 0, 0.0, 1.0, 0.60, 0.065, R, math.pi / 2)
+    near = GraspCandidate(0, 0, 0.0, 0.5, 0.48, 0.065, R, math.pi / 2)
+    skipped = []
+    rank, pose = grasp_in_order(backend, [far, near], [0, 1], skipped)
+    assert rank == 1 and skipped == ["unreachable"] and backend.gripper.is_holding()
+    dl, tfs = run_actions(backend, pose, ["dl", "tfs"], judge="settled")
+    assert dl["outcome"] == "single" and dl["success"]
+    assert tfs["outcome"] == "unreachable" and not tfs["success"] and "spin: no IK solution" in tfs["error"]
 
 
 def test_planning_time_counts_on_the_clock_but_does_not_move_the_world():

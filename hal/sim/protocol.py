@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hal import primitives
-from hal.errors import HalError
+from hal.errors import HalError, Unreachable
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import SimConfig, build_sim_backend
 from hal.sim.delivery import share_outside_bin
@@ -100,12 +100,17 @@ def grasp_in_order(backend, grasps, order, skipped: list | None = None,
                    avoid_parts: tuple[str, ...] = ()) -> tuple[int, TcpPose] | None:
     """Close on `grasps[i]` for i in `order` (each from the same state) until the fingers hold exactly one
     harness: (i, pose), the gripper closed on it. Grasps that close on nothing or on two harnesses at once
-    are tried no further (no action can make those a single pick) and noted in `skipped`, as are grasps
-    whose held part (`SimWorld.held_part`) is one of `avoid_parts` (a sim-only reference, not the protocol)."""
+    are tried no further (no action can make those a single pick) and noted in `skipped`, as are grasps the
+    arm cannot plan its way to ("unreachable": nothing moved) and grasps whose held part (`SimWorld.held_part`) is one of `avoid_parts` (a sim-only reference, not the protocol)."""
     start = backend.snapshot()
     for i in order:
         backend.restore(start)
-        held = close_on(backend, grasps[i])
+        try:
+            held = close_on(backend, grasps[i])
+        except Unreachable:
+            if skipped is not None:
+                skipped.append("unreachable")
+            continue
         part = backend.world.held_part()
         if held == 1 and part not in avoid_parts:
             return i, primitives.pose_of(grasps[i])
@@ -279,16 +284,22 @@ def _check_judge(judge: str, measure: bool) -> None:
         raise ValueError("measuring the settled judgement needs the full place (judge 'place')")
 
 
-def diverged_record(name: str, error: Exception) -> dict:
-    return {"action": name, "success": False, "placed": 0, "outcome": "diverged", "peak_n": float("nan"),
+# an action that never ran to its judgement: the physics blew up, or the arm could not plan a motion of it
+# (only a planned trajectory source, `trajectory_source = "nextage"`, can refuse one)
+UNJUDGED_OUTCOMES = ("diverged", "unreachable")
+
+
+def unjudged_record(name: str, error: Exception) -> dict:
+    outcome = "unreachable" if isinstance(error, Unreachable) else "diverged"
+    return {"action": name, "success": False, "placed": 0, "outcome": outcome, "peak_n": float("nan"),
             "error": str(error)}
 
 
 def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share_prefixes: bool = True,
                 measure: bool = False, trace_place: bool = False) -> list[dict]:
     """Every action in `names` (default: all of Table I) from the current state (the gripper closed on one
-    harness), one record each in the order of `names`. A diverged physics state fails that action only
-    (outcome "diverged"). With `share_prefixes` the common phases run once (see the module docstring)."""
+    harness), one record each in the order of `names`. A diverged physics state or a motion the arm cannot
+    plan fails that action only (outcome "diverged" or "unreachable"). With `share_prefixes` the common phases run once (see the module docstring)."""
     _check_judge(judge, measure)
     names = list(names or [a.name for a in ACTIONS])
     saved = backend.snapshot()
@@ -299,7 +310,7 @@ def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share
             try:
                 records[name] = run_action(backend, grasp, name, judge, measure, trace_place)
             except HalError as error:
-                records[name] = diverged_record(name, error)
+                records[name] = unjudged_record(name, error)
         return [records[n] for n in names]
     # a tree of phases: the state after each distinct phase prefix, with the time spent reaching it
     reached: dict[tuple, tuple] = {(): (saved, 0.0, 0.0)}
@@ -316,7 +327,7 @@ def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share
                 reached[keys[:k + 1]] = (backend.snapshot(), run.wall_s, run.sim_s)
             records[name] = _finish(backend, run, judge, measure, trace_place)
         except HalError as error:
-            records[name] = diverged_record(name, error)
+            records[name] = unjudged_record(name, error)
     return [records[n] for n in names]
 
 
