@@ -38,8 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from cell.datagen import DEFAULT_WEAR_IN_ACTIONS  # noqa: E402
 from hal.errors import HalError  # noqa: E402
 from hal.sim import SimConfig, build_sim_backend  # noqa: E402
-from hal.sim.protocol import (BIN, CAMERA, HAND, JUDGES, UNJUDGED_OUTCOMES, grasp_pile, ready_pile, run_action,  # noqa: E402
-                              run_actions, wear_in)
+from hal.sim.protocol import (BIN, CAMERA, HAND, JUDGES, UNJUDGED_OUTCOMES, grasp_pile, ready_pile,  # noqa: E402
+                              run_action, run_actions, wear_in)
 from hal.sim.world import HELD_PARTS  # noqa: E402
 from policy.actions import ACTIONS  # noqa: E402
 

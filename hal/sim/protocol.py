@@ -101,7 +101,8 @@ def grasp_in_order(backend, grasps, order, skipped: list | None = None,
     """Close on `grasps[i]` for i in `order` (each from the same state) until the fingers hold exactly one
     harness: (i, pose), the gripper closed on it. Grasps that close on nothing or on two harnesses at once
     are tried no further (no action can make those a single pick) and noted in `skipped`, as are grasps the
-    arm cannot plan its way to ("unreachable": nothing moved) and grasps whose held part (`SimWorld.held_part`) is one of `avoid_parts` (a sim-only reference, not the protocol)."""
+    arm cannot plan its way to ("unreachable": nothing moved) and grasps whose held part (`SimWorld.held_part`)
+    is one of `avoid_parts` (a sim-only reference, not the protocol)."""
     start = backend.snapshot()
     for i in order:
         backend.restore(start)
@@ -299,7 +300,8 @@ def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share
                 measure: bool = False, trace_place: bool = False) -> list[dict]:
     """Every action in `names` (default: all of Table I) from the current state (the gripper closed on one
     harness), one record each in the order of `names`. A diverged physics state or a motion the arm cannot
-    plan fails that action only (outcome "diverged" or "unreachable"). With `share_prefixes` the common phases run once (see the module docstring)."""
+    plan fails that action only (outcome "diverged" or "unreachable"). With `share_prefixes` the common phases
+    run once (see the module docstring)."""
     _check_judge(judge, measure)
     names = list(names or [a.name for a in ACTIONS])
     saved = backend.snapshot()
