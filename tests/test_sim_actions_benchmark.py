@@ -151,3 +151,23 @@ def test_sim_penetration_reports_the_deepest_contacts_of_an_action(capsys):
     assert 0.0 < float(held_mm) <= float(any_mm) < 2 * 1000 * SimConfig().cable_radius_max_m
     with pytest.raises(SystemExit):
         sim_penetration.main(["--piles", "6-0"])
+
+
+def test_nextage_reach_plans_whole_attempts_from_both_starts_and_names_what_stops_them():
+    pytest.importorskip("pinocchio")
+    pytest.importorskip("toppra")
+    import nextage_reach
+    from hal.nextage.model import chest_assisted_config
+    from hal.nextage.planner import NextagePlanner
+    from hal.types import TcpPose
+
+    assert nextage_reach.failing_motion(ValueError("arm: approach waypoint 2 [0.38, 0.0, 0.1, 0.0]")) == "approach"
+    assert nextage_reach.failing_motion(ValueError("no motion named")) == "ValueError"
+    planner = NextagePlanner(chest_assisted_config())
+    centre = TcpPose(nextage_reach.BIN.center_x_m, nextage_reach.BIN.center_y_m, 0.03, 0.0)
+    far_outside = TcpPose(1.5, 0.065, 0.03, 0.0)
+    starts = nextage_reach.start_joints(planner)
+    results = nextage_reach.survey(planner, [centre, far_outside], ["dl"], starts)
+    assert set(results) == {("home", "dl"), ("after a place", "dl")}
+    for counts in results.values():  # the centre plans from either start (start_joints planned it from home)
+        assert counts == {"planned": 1, "approach": 1}
