@@ -58,9 +58,12 @@ def start_joints(planner: NextagePlanner) -> dict[str, np.ndarray]:
 
 
 def failing_motion(problem: Exception) -> str:
-    """The motion kind a planner error names first ('approach waypoint 2 ...' -> 'approach')."""
+    """The motion kind a planner error names first ('approach waypoint 2 ...' -> 'approach'); 'timing' for a
+    path whose time parametrisation broke a joint limit (toppra's errors name no motion)."""
     found = re.search(r"\b(approach|descend|lift|helix|spin|place|recover|clear)\b", str(problem))
-    return found.group(1) if found else type(problem).__name__
+    if found:
+        return found.group(1)
+    return "timing" if isinstance(problem, DeviceFault) else type(problem).__name__
 
 
 def survey(planner: NextagePlanner, grasps, actions, starts) -> dict:

@@ -157,12 +157,14 @@ def test_nextage_reach_plans_whole_attempts_from_both_starts_and_names_what_stop
     pytest.importorskip("pinocchio")
     pytest.importorskip("toppra")
     import nextage_reach
+    from hal.errors import DeviceFault
     from hal.nextage.model import chest_assisted_config
     from hal.nextage.planner import NextagePlanner
     from hal.types import TcpPose
 
     assert nextage_reach.failing_motion(ValueError("arm: approach waypoint 2 [0.38, 0.0, 0.1, 0.0]")) == "approach"
     assert nextage_reach.failing_motion(ValueError("no motion named")) == "ValueError"
+    assert nextage_reach.failing_motion(DeviceFault("arm", "timed trajectory breaks the joint limits")) == "timing"
     planner = NextagePlanner(chest_assisted_config())
     centre = TcpPose(nextage_reach.BIN.center_x_m, nextage_reach.BIN.center_y_m, 0.03, 0.0)
     far_outside = TcpPose(1.5, 0.065, 0.03, 0.0)
