@@ -32,10 +32,11 @@ from hal.errors import DeviceFault, Unreachable  # noqa: E402
 from hal.geometry import BinGeometry  # noqa: E402
 from hal.nextage.model import chest_assisted_config  # noqa: E402
 from hal.nextage.planner import NextagePlanner  # noqa: E402
-from hal.types import TcpPose  # noqa: E402
+from hal.types import MOTION_KINDS, TcpPose  # noqa: E402
 from policy.actions import ACTION_NAMES, action_by_name  # noqa: E402
 
-BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)  # the cell's default bin (hal.sim.protocol.BIN)
+# the cell's default bin, as hal.sim.protocol.BIN (not imported from there: that loads MuJoCo, which this needs not)
+BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
 WALL_MARGIN_M = 0.03
 
 
@@ -47,12 +48,14 @@ def grasp_grid(n: int, heights_m, yaw_step_deg: float) -> list[TcpPose]:
                                                   heights_m, yaws)]
 
 
+def pick_at(grasp: TcpPose, action: str) -> primitives.PickSteps:
+    return primitives.PickSteps(grasp, action_by_name(action), primitives.HelixParams(), primitives.PickGeometry(),
+                                (BIN.center_x_m, BIN.center_y_m))
+
+
 def start_joints(planner: NextagePlanner) -> dict[str, np.ndarray]:
     """Home, and the joints a place leaves the arm in (planned from an attempt at the bin centre)."""
-    centre = primitives.PickSteps(TcpPose(BIN.center_x_m, BIN.center_y_m, 0.03, 0.0), action_by_name("dl"),
-                                  primitives.HelixParams(), primitives.PickGeometry(),
-                                  (BIN.center_x_m, BIN.center_y_m))
-    planned = planner.plan_pick(centre, planner.q_home)
+    planned = planner.plan_pick(pick_at(TcpPose(BIN.center_x_m, BIN.center_y_m, 0.03, 0.0), "dl"), planner.q_home)
     after_place = next(t.end for m, t in planned if m.kind == "place")
     return {"home": np.asarray(planner.q_home, float), "after a place": np.asarray(after_place, float)}
 
@@ -60,7 +63,7 @@ def start_joints(planner: NextagePlanner) -> dict[str, np.ndarray]:
 def failing_motion(problem: Exception) -> str:
     """The motion kind a planner error names first ('approach waypoint 2 ...' -> 'approach'); 'timing' for a
     path whose time parametrisation broke a joint limit (toppra's errors name no motion)."""
-    found = re.search(r"\b(approach|descend|lift|helix|spin|place|recover|clear)\b", str(problem))
+    found = re.search(rf"\b({'|'.join(MOTION_KINDS)})\b", str(problem))
     if found:
         return found.group(1)
     return "timing" if isinstance(problem, DeviceFault) else type(problem).__name__
@@ -72,10 +75,8 @@ def survey(planner: NextagePlanner, grasps, actions, starts) -> dict:
     for (start_name, q), name in itertools.product(starts.items(), actions):
         counts = Counter()
         for grasp in grasps:
-            pick = primitives.PickSteps(grasp, action_by_name(name), primitives.HelixParams(),
-                                        primitives.PickGeometry(), (BIN.center_x_m, BIN.center_y_m))
             try:
-                planner.plan_pick(pick, q)
+                planner.plan_pick(pick_at(grasp, name), q)
                 counts["planned"] += 1
             except (Unreachable, DeviceFault) as problem:
                 counts[failing_motion(problem)] += 1

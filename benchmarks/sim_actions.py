@@ -90,7 +90,7 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
         pool, piles = None, map(_pile_task, jobs)
     results = {n: {a: [] for a in actions} for n in counts}
     skipped: list[str] = []
-    diverged: list[str] = []
+    unjudged: list[str] = []  # actions the physics blew up in or the arm could not plan: out of the rates
     grasped_parts: list[str] = []
     with open(out, "a") if out else contextlib.nullcontext() as log:
         for pile in piles:
@@ -107,8 +107,9 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
             for outcome in pile["records"]:
                 name = outcome["action"]
                 if outcome["outcome"] in UNJUDGED_OUTCOMES:
-                    diverged.append(f"{n} objects, trial {trial}, {name}: {outcome['outcome']}: {outcome['error']}")
-                results[n][name].append(outcome)
+                    unjudged.append(f"{n} objects, trial {trial}, {name}: {outcome['outcome']}: {outcome['error']}")
+                else:
+                    results[n][name].append(outcome)
                 line.append(f"{name}:{'ok' if outcome['success'] else outcome['outcome']}({outcome['peak_n']:.1f}N)")
             if verbose:
                 print(f"  {n} objects, trial {trial}: " + " ".join(line), flush=True)
@@ -118,8 +119,8 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
     avoided = "".join(f", {skipped.count(p)} held a {p}" for p in avoid_parts)
     print(f"grasps passed over: {skipped.count('empty')} closed on nothing, {skipped.count('double')} on two "
           f"harnesses at once, {skipped.count('unreachable')} out of the arm's reach{avoided}; physics diverged or "
-          f"the arm could not plan in {len(diverged)} action(s)")
-    for line in diverged:
+          f"the arm could not plan in {len(unjudged)} action(s), left out of the rates")
+    for line in unjudged:
         print("  not judged:", line)
     print("grasps held on: " + ", ".join(f"{p} {grasped_parts.count(p)}" for p in HELD_PARTS))
     return results

@@ -17,17 +17,20 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from hal.sim.protocol import UNJUDGED_OUTCOMES  # noqa: E402
 from policy.actions import ACTIONS  # noqa: E402
 
 
 def load_outcomes(path: Path) -> dict[tuple[int, int, int], dict[str, bool]]:
-    """(pile seed, objects, trial) -> action -> success, for the piles that had a grasp."""
+    """(pile seed, objects, trial) -> action -> success, for the piles that had a grasp; an action that was
+    not judged (the physics diverged, the arm could not plan it) is left out of its pile."""
     piles = {}
     for line in path.read_text().splitlines():
         pile = json.loads(line)
         if "skipped" not in pile:
             key = (pile["pile_seed"], pile["objects"], pile["trial"])
-            piles[key] = {r["action"]: bool(r["success"]) for r in pile["records"]}
+            piles[key] = {r["action"]: bool(r["success"]) for r in pile["records"]
+                          if r.get("outcome") not in UNJUDGED_OUTCOMES}
     return piles
 
 
@@ -35,15 +38,18 @@ def compare(first: dict, second: dict) -> str:
     shared = sorted(set(first) & set(second))
     if not shared:
         raise SystemExit("the two runs share no pile (same --seed, objects and trial): nothing to compare")
-    actions = [a.name for a in ACTIONS if all(a.name in first[k] and a.name in second[k] for k in shared)]
     lines = [f"{len(shared)} piles in both runs", f"{'action':>6} {'first':>6} {'second':>6} {'first only':>11} "
              f"{'second only':>12}"]
-    for a in actions:
-        wins = [sum(run[k][a] for k in shared) for run in (first, second)]
-        only_first = sum(first[k][a] and not second[k][a] for k in shared)
-        only_second = sum(second[k][a] and not first[k][a] for k in shared)
-        lines.append(f"{a:>6} {100 * wins[0] / len(shared):5.0f}% {100 * wins[1] / len(shared):5.0f}% "
-                     f"{only_first:>11} {only_second:>12}")
+    for a in (a.name for a in ACTIONS):
+        judged = [k for k in shared if a in first[k] and a in second[k]]
+        if not judged:
+            continue
+        wins = [sum(run[k][a] for k in judged) for run in (first, second)]
+        only_first = sum(first[k][a] and not second[k][a] for k in judged)
+        only_second = sum(second[k][a] and not first[k][a] for k in judged)
+        fewer = f"  (on {len(judged)} piles: not judged in one run on the others)" if len(judged) < len(shared) else ""
+        lines.append(f"{a:>6} {100 * wins[0] / len(judged):5.0f}% {100 * wins[1] / len(judged):5.0f}% "
+                     f"{only_first:>11} {only_second:>12}{fewer}")
     return "\n".join(lines)
 
 

@@ -7,7 +7,7 @@ For each pile (objects:trial, the piles of `sim_actions.py --seed S`) it grasps 
 each action from the same saved state and prints its outcome, its peak wrist load and the deepest contact
 between two harnesses over the action, once for any two and once for the held harness and another. Two cables
 span 8-10 mm across their centre lines, so a depth near that means one was drawn through the other: MuJoCo's
-contacts are soft, and a hard pull presses them together (`backend.sim.contact_impedance` hardens them).
+contacts are soft, and a hard pull presses them together (`--set contact_impedance=...` hardens them).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from hal.sim import SimConfig  # noqa: E402
 from hal.sim.protocol import grasp_pile, ready_pile, run_action  # noqa: E402
+from policy.actions import ACTION_NAMES  # noqa: E402
 from sim_actions import parse_overrides, pile_seed  # noqa: E402
 
 
@@ -57,7 +58,7 @@ def main(argv=None) -> None:
     parser.add_argument("--seed", type=int, default=12)
     parser.add_argument("--piles", type=parse_pile, nargs="+",
                         default=[(6, 2), (10, 1), (10, 4), (12, 5), (18, 11), (10, 9)])
-    parser.add_argument("--actions", nargs="+", default=["dl", "tfs"])
+    parser.add_argument("--actions", nargs="+", default=["dl", "tfs"], choices=ACTION_NAMES)
     parser.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
     config = SimConfig(**parse_overrides(args.overrides))

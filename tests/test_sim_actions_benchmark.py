@@ -87,6 +87,14 @@ def test_two_runs_are_compared_on_the_piles_they_share(tmp_path):
     assert lines[0] == "3 piles in both runs"  # pile 3 had no grasp in the second run
     assert lines[2].split() == ["dl", "67%", "33%", "1", "0"]
     assert lines[3].split() == ["tfs", "33%", "100%", "0", "2"]
+    # an action not judged in one run (the arm could not plan it) leaves that pile out of that action only
+    refused = pile(1, True, False)
+    refused["records"][1]["outcome"] = "unreachable"
+    second.write_text("\n".join(json.dumps(p) for p in (pile(0, False, True), refused, pile(2, False, True))))
+    lines = compare(load_outcomes(first), load_outcomes(second)).splitlines()
+    assert lines[2].split() == ["dl", "67%", "33%", "1", "0"]
+    assert lines[3].split()[:5] == ["tfs", "50%", "100%", "0", "1"]
+    assert lines[3].endswith("(on 2 piles: not judged in one run on the others)")
 
 
 def test_label_repeatability_compares_shifted_grasps_with_the_nominal_one():
@@ -163,6 +171,7 @@ def test_nextage_reach_plans_whole_attempts_from_both_starts_and_names_what_stop
     from hal.types import TcpPose
 
     assert nextage_reach.failing_motion(ValueError("arm: approach waypoint 2 [0.38, 0.0, 0.1, 0.0]")) == "approach"
+    assert nextage_reach.failing_motion(ValueError("arm: home waypoint 1 [0.3, 0.45, 0.3, 0.0]")) == "home"
     assert nextage_reach.failing_motion(ValueError("no motion named")) == "ValueError"
     assert nextage_reach.failing_motion(DeviceFault("arm", "timed trajectory breaks the joint limits")) == "timing"
     planner = NextagePlanner(chest_assisted_config())

@@ -143,9 +143,9 @@ class SimConfig:
     # cable pulled against the held one sinks into it under load: up to 8 mm of the 8-10 mm two cables span, in
     # direct lifts of seed 12's piles that peaked at 14-25 N, so a hard pull can draw one cable through another.
     # At (0.99, 0.99, 0.001) that fell to 1-6 mm, but Table I (dl / tfs, 48 piles each, filled alike, rested under
-    # the harder contacts) moved little: seed 12 73 / 85 % to 56 / 75 % (dl lost 11 piles and won 3, tfs lost 8,
-    # won 3), seed 10 71 / 85 % to 73 / 83 % (dl lost 4, won 5): where the straight lift got harder, so did the
-    # helix, and the piles took twice the wall time
+    # the harder contacts) fell on seed 12, 73 / 85 % to 56 / 75 % (dl lost 11 piles and won 3, tfs lost 8, won
+    # 3), and stayed within noise on seed 10, 71 / 85 % to 73 / 83 % (dl lost 4, won 5): where the straight lift
+    # got harder, so did the helix, and the piles took twice the wall time. Kept at MuJoCo's default
     contact_impedance: tuple[float, float, float] = (0.9, 0.95, 0.001)
     settle_contact_impedance: tuple[float, float, float] = (0.9, 0.95, 0.001)  # ... while a bin is filled
     speculative: bool = False  # speculative contacts during motions (settling has its own switch)

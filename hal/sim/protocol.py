@@ -101,7 +101,7 @@ def grasp_in_order(backend, grasps, order, skipped: list | None = None,
     """Close on `grasps[i]` for i in `order` (each from the same state) until the fingers hold exactly one
     harness: (i, pose), the gripper closed on it. Grasps that close on nothing or on two harnesses at once
     are tried no further (no action can make those a single pick) and noted in `skipped`, as are grasps the
-    arm cannot plan its way to ("unreachable": nothing moved) and grasps whose held part (`SimWorld.held_part`)
+    arm cannot plan its way to ("unreachable": the refused motion did not move) and grasps whose held part (`SimWorld.held_part`)
     is one of `avoid_parts` (a sim-only reference, not the protocol)."""
     start = backend.snapshot()
     for i in order:
@@ -285,8 +285,8 @@ def _check_judge(judge: str, measure: bool) -> None:
         raise ValueError("measuring the settled judgement needs the full place (judge 'place')")
 
 
-# an action that never ran to its judgement: the physics blew up, or the arm could not plan a motion of it
-# (only a planned trajectory source, `trajectory_source = "nextage"`, can refuse one)
+# an action that never ran to its judgement: the physics blew up, or the arm refused a motion of it (a waypoint
+# outside the sim arm's reach box, or one the NEXTAGE planner finds no path to with `trajectory_source = "nextage"`)
 UNJUDGED_OUTCOMES = ("diverged", "unreachable")
 
 
