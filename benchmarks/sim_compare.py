@@ -18,7 +18,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hal.sim.protocol import UNJUDGED_OUTCOMES  # noqa: E402
-from policy.actions import ACTIONS  # noqa: E402
+from policy.actions import ACTION_NAMES  # noqa: E402
 
 
 def load_outcomes(path: Path) -> dict[tuple[int, int, int], dict[str, bool]]:
@@ -40,7 +40,7 @@ def compare(first: dict, second: dict) -> str:
         raise SystemExit("the two runs share no pile (same --seed, objects and trial): nothing to compare")
     lines = [f"{len(shared)} piles in both runs", f"{'action':>6} {'first':>6} {'second':>6} {'first only':>11} "
              f"{'second only':>12}"]
-    for a in (a.name for a in ACTIONS):
+    for a in ACTION_NAMES:
         judged = [k for k in shared if a in first[k] and a in second[k]]
         if not judged:
             continue

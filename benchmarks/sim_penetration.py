@@ -33,11 +33,9 @@ class DeepestContact:
         self.any_m = self.held_m = 0.0
 
     def __call__(self) -> None:
-        d, owner = self.world.data, self.world.scene.geom_harness
-        n = d.ncon
-        a, b = owner[d.contact.geom1[:n]], owner[d.contact.geom2[:n]]
+        a, b = self.world.contact_harnesses()
         between = (a >= 0) & (b >= 0) & (a != b)
-        depth = -d.contact.dist[:n]
+        depth = -self.world.data.contact.dist[:len(a)]
         if between.any():
             self.any_m = max(self.any_m, float(depth[between].max()))
         with_held = between & ((a == self.held) | (b == self.held))

@@ -157,9 +157,9 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     rank, pose = found
     held = held_harness_features(backend.world)  # sim-only, before any action (hal.sim.held_features)
     records = run_actions(backend, pose, judge=job.judge, measure=job.judge == "place")
-    diverged = [r["action"] for r in records if r["outcome"] in UNJUDGED_OUTCOMES]
-    if diverged:  # not a failure of the action: a scene with a hole in its label is left out whole
-        return done("diverged", error=f"physics diverged or the arm could not plan in {', '.join(diverged)}")
+    unjudged = [r["action"] for r in records if r["outcome"] in UNJUDGED_OUTCOMES]
+    if unjudged:  # not a failure of the action: a scene with a hole in its label is left out whole
+        return done("diverged", error=f"physics diverged or the arm could not plan in {', '.join(unjudged)}")
     contrast = contrast_grasps(backend, before_grasp, grasps, rank, job) if job.contrast_grasps else []
     return done("ok", frame=frame, label=full_label(records), records=records, skipped=skipped, held=held,
                 grasp=grasp_entry(grasps, rank), contrast=contrast)

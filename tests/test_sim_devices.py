@@ -13,9 +13,9 @@ from hal.fake.harness import ConnectorSpec
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import NextageSource, SimConfig, build_sim_backend
 from hal.sim.handmade import as_placements, polyline_layout, straight
+from hal.sim.harness import HarnessLayout
 from hal.sim.protocol import grasp_in_order, run_actions
 from hal.sim.trajectory import CartesianSource
-from hal.sim.harness import HarnessLayout
 from hal.types import Motion, MotionState, TcpPose
 from policy.observation import CameraModel
 from policy.plan import GraspCandidate

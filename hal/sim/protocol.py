@@ -101,8 +101,8 @@ def grasp_in_order(backend, grasps, order, skipped: list | None = None,
     """Close on `grasps[i]` for i in `order` (each from the same state) until the fingers hold exactly one
     harness: (i, pose), the gripper closed on it. Grasps that close on nothing or on two harnesses at once
     are tried no further (no action can make those a single pick) and noted in `skipped`, as are grasps the
-    arm cannot plan its way to ("unreachable": the refused motion did not move) and grasps whose held part (`SimWorld.held_part`)
-    is one of `avoid_parts` (a sim-only reference, not the protocol)."""
+    arm cannot plan its way to ("unreachable": the refused motion did not move) and grasps whose held part
+    (`SimWorld.held_part`) is one of `avoid_parts` (a sim-only reference, not the protocol)."""
     start = backend.snapshot()
     for i in order:
         backend.restore(start)

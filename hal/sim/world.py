@@ -252,10 +252,14 @@ class SimWorld:
         lengths = np.array([s.length_m for s in h.segments])
         return starts, starts + x_axes * lengths[:, None]
 
+    def contact_harnesses(self, data: mujoco.MjData | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The harness index (-1: none) of each side of every current contact (in `data`, if given)."""
+        d, owner = self.data if data is None else data, self.scene.geom_harness
+        return owner[d.contact.geom1[:d.ncon]], owner[d.contact.geom2[:d.ncon]]
+
     def contact_partners(self, index: int, data: mujoco.MjData | None = None) -> np.ndarray:
         """The other harness of every contact between harness `index` and another one (in `data`, if given)."""
-        d, owner = self.data if data is None else data, self.scene.geom_harness
-        a, b = owner[d.contact.geom1[:d.ncon]], owner[d.contact.geom2[:d.ncon]]
+        a, b = self.contact_harnesses(data)
         return np.concatenate([b[(a == index) & (b >= 0) & (b != index)], a[(b == index) & (a >= 0) & (a != index)]])
 
     def park(self, index: int) -> None:
