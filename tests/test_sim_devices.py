@@ -44,9 +44,10 @@ def run(backend, motion, step_s=0.05):
         backend.clock.sleep(step_s)
 
 
-def close_at(backend, pose):
+def close_at(backend, pose, before_close_s=0.0):
     run(backend, Motion("approach", (TcpPose(pose.x_m, pose.y_m, 0.1, pose.yaw_rad),), 0.5))
     run(backend, Motion("descend", (pose,), 0.5))
+    backend.clock.sleep(before_close_s)
     backend.gripper.close()
     while backend.gripper.is_moving():
         backend.clock.sleep(0.05)
@@ -278,6 +279,16 @@ def test_planning_time_counts_on_the_clock_but_does_not_move_the_world():
         clocks.append(backend.clock.now() - start_s)
     assert np.array_equal(states[0], states[1])
     assert clocks[1] - clocks[0] == pytest.approx(2 * (0.871 - 0.013))
+
+
+@pytest.mark.parametrize("off_grid_s", [0.0005, 0.001, 0.0015, 0.002, 0.003])
+def test_a_close_that_starts_off_the_step_grid_has_grasped_when_the_fingers_stop(off_grid_s):
+    # a planner-timed motion ends between physics steps, and the physics keeps within half a step of the
+    # clock: the fingers must not read as stopped (on nothing) before the step that grasps has run
+    backend = backend_with(*cables_along_x(0.065))
+    close_at(backend, TcpPose(0.52, 0.065, R, math.pi / 2), before_close_s=off_grid_s)
+    assert backend.gripper.is_holding()
+    assert backend.world.held_ids() == (backend.world.harnesses[0].harness_id,)
 
 
 def test_open_releases_and_the_harness_falls_back():

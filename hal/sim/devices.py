@@ -51,7 +51,7 @@ class SimGripper(Gripper):
         self._move_to(0.0)  # towards closed; where the fingers stop is known when they get there
 
     def is_moving(self) -> bool:
-        return self._clock.now() < self._end_s - 1e-9
+        return self._closing or self._clock.now() < self._end_s - 1e-9  # a close is over once it has grasped
 
     def width_m(self) -> float:
         now = self._clock.now()
@@ -79,7 +79,10 @@ class SimGripper(Gripper):
         self._end_s = self._start_s + self._config.gripper_close_time_s
 
     def _before_step(self, t_next: float) -> None:
-        if self._closing and t_next >= self._end_s - 1e-9:
+        # the step nearest the close's end grasps: the physics keeps within half a step of the clock, so that
+        # step has run once the clock reads the end, also for a close that starts off the step grid (after a
+        # planner-timed motion). Judged one step later, the fingers read as stopped on nothing meanwhile
+        if self._closing and t_next >= self._end_s - self._world.model.opt.timestep / 2:
             self._closing = False
             self._grasp()
 
