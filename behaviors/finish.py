@@ -66,7 +66,8 @@ class CarryTo(MoveArm):
 
 
 class ClearOfBin(MoveArm):
-    """After a put-back, out of the camera's view (`primitives.clear_of_bin`) before the next capture."""
+    """Out of the camera's view (`primitives.clear_of_bin`) before the next capture: after a put-back, a
+    harness lost on the way, or a grasp that closed on nothing."""
 
     def __init__(self, arm, geometry: primitives.PickGeometry, name: str = "clear of bin"):
         super().__init__(name, arm)
@@ -77,7 +78,12 @@ class ClearOfBin(MoveArm):
 
 
 def place_or_recover(arm, gripper, geometry, bin_center_xy_m, recovery_enabled: bool) -> py_trees.behaviour.Behaviour:
-    """Selector: nothing held -> done; entangled and recovery on -> put back, clear of the bin; otherwise place."""
+    """Selector: nothing held -> clear of the bin; entangled and recovery on -> put back, clear of the bin;
+    otherwise place."""
+    dropped = py_trees.composites.Sequence("dropped", memory=True, children=[
+        NothingHeld("dropped?"),
+        ClearOfBin(arm, geometry),
+    ])
     recover = py_trees.composites.Sequence("recover", memory=True, children=[
         ShouldRecover(recovery_enabled),
         CarryTo(arm, "recover", geometry, bin_center_xy_m, name="put back"),
@@ -89,4 +95,4 @@ def place_or_recover(arm, gripper, geometry, bin_center_xy_m, recovery_enabled: 
         OpenGripper(gripper, name="drop"),
     ])
     return py_trees.composites.Selector("place or recover", memory=True,
-                                        children=[NothingHeld("dropped?"), recover, place])
+                                        children=[dropped, recover, place])

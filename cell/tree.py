@@ -5,7 +5,7 @@ from __future__ import annotations
 import py_trees
 
 from behaviors.disentangle import Helix, Lift, Spin
-from behaviors.finish import place_or_recover
+from behaviors.finish import ClearOfBin, place_or_recover
 from behaviors.force_check import ForceCheck
 from behaviors.grasp import Approach, CloseGripper, Descend, OpenGripper
 from behaviors.perception import Capture, PlanPick
@@ -31,11 +31,16 @@ def build_pick_tree(config: CellConfig, backend: Backend, policy: Policy, arm: A
     def reach(grasp, action):  # the whole attempt planned (and fenced) before the policy commits to it
         return arm.pick_problem(PickSteps(pose_of(grasp), action, config.helix, config.pick, bin_center_xy_m))
 
-    grasp = py_trees.composites.Sequence("grasp", memory=True, children=[
+    close = py_trees.composites.Sequence("grasp", memory=True, children=[
         OpenGripper(gripper, name="open"),
         Approach(arm, config.pick),
         Descend(arm),
         CloseGripper(gripper),
+    ])
+    # closed on nothing: out of the bin before the attempt ends, so that the next frame is not taken with the
+    # arm down in the pile, hiding it from the camera; the attempt still fails (holding False: an empty grasp)
+    grasp = py_trees.composites.Selector("grasp or leave", memory=True, children=[
+        close, py_trees.decorators.SuccessIsFailure("empty grasp", ClearOfBin(arm, config.pick, name="leave bin")),
     ])
     return py_trees.composites.Sequence("pick", memory=True, children=[
         Capture(backend.camera, config.camera.capture_timeout_s),

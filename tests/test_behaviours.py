@@ -188,3 +188,20 @@ def test_place_delivers_and_recover_puts_back(cell, kind):
     else:
         assert backend.referee.objects_in_bin() == before == config.task.objects  # back in the bin
         assert not backend.gripper.is_holding()
+
+
+def test_a_harness_lost_on_the_way_leaves_the_arm_out_of_the_bin(cell):
+    from behaviors.finish import place_or_recover
+    config, backend, board = cell
+    capture_and_plan(config, backend, board, action="dl")
+    grasp(config, backend, board)
+    tick_until_done(Lift(backend.arm, backend.wrist, config.helix, 0.2), backend)
+    board.force_verdict = "dropped"
+    finish = place_or_recover(backend.arm, backend.gripper, config.pick,
+                              (config.bin.center_x_m, config.bin.center_y_m), recovery_enabled=True)
+    assert tick_until_done(finish, backend) is Status.SUCCESS
+    assert board.result == "dropped"
+    assert backend.arm.motion_log[-1][1] == "home"  # not captured next with the arm over the bin
+    tcp = backend.arm.tcp_pose()
+    assert (tcp.x_m, tcp.y_m, tcp.z_m) == pytest.approx((config.pick.place_x_m, config.pick.place_y_m,
+                                                         config.pick.place_z_m))  # where a place ends

@@ -66,7 +66,10 @@ def test_repeated_empty_grasps_stop_the_cell():
     result, backend, _ = run_with("empty_grasp", times=None)
     assert_stopped(result, "EmptyGrasp", "closed on nothing 3 times")
     assert result.summary["outcomes"]["empty_grasp"] == 3
-    assert motion_kinds(backend)[-1] == "descend"
+    kinds = motion_kinds(backend)
+    assert kinds.count("descend") == 3
+    # after every empty grasp the arm leaves the bin before the next frame is taken
+    assert [kinds[i + 1] for i, kind in enumerate(kinds) if kind == "descend"] == ["home"] * 3
 
 
 def test_a_single_empty_grasp_is_retried():
