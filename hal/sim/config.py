@@ -127,6 +127,9 @@ class SimConfig:
     # --- physics ---
     timestep_s: float = 0.004
     solver_iterations: int = 100  # a cap: CG converges in about 25 on a pile being pulled
+    # MuJoCo's noslip post-solver (iterations; 0: off) in the motions, not while a bin is filled: it removes the
+    # creep of soft frictional contacts, so a loaded hook holds as static friction holds a real one
+    noslip_iterations: int = 0
     solver_tolerance: float = 1e-4  # during motions (and grasps)
     settle_solver_tolerance: float = 1e-4  # while a fresh bin settles: how the pile lies and holds
     # impratio while a bin is filled (dropped, settled, shuffled): apart from friction_impratio, so that a probe
@@ -265,7 +268,7 @@ class SimConfig:
             bad("extra_weld_torquescale", "must be in [0, 1]")
         if not 0.0 <= self.drop_tilt_max_rad <= math.pi / 2:
             bad("drop_tilt_max_rad", "must be in [0, pi/2]")
-        for name in ("shuffle_turns", "rest_time_max_s", "bin_friction"):
+        for name in ("shuffle_turns", "rest_time_max_s", "bin_friction", "noslip_iterations"):
             if getattr(self, name) < 0:
                 bad(name, "must be >= 0")
         if not 0.0 < self.shuffle_circle_share < 0.5:

@@ -108,6 +108,7 @@ def _options(spec: mujoco.MjSpec, config: SimConfig) -> None:
     o.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
     o.solver = mujoco.mjtSolver.mjSOL_CG  # Newton's factorisation does not scale to big piles
     o.iterations = config.solver_iterations
+    o.noslip_iterations = config.noslip_iterations
     o.tolerance = config.solver_tolerance
     o.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     o.impratio = config.friction_impratio

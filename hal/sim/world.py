@@ -202,12 +202,14 @@ class SimWorld:
 
     @contextlib.contextmanager
     def _filling_options(self, sleep: bool = True):
-        """The solver options a bin is filled under (settle tolerance, impratio and sliding friction,
-        speculative contacts if configured)."""
+        """The solver options a bin is filled under (settle tolerance, impratio and sliding friction, no
+        noslip, speculative contacts if configured)."""
         c, m = self.config, self.model
         flags, tolerance, impratio = m.opt.enableflags, m.opt.tolerance, m.opt.impratio
+        noslip = m.opt.noslip_iterations
         sliding, impedance = m.geom_friction[:, 0].copy(), m.geom_solimp[:, :3].copy()
         m.opt.tolerance, m.opt.impratio = c.settle_solver_tolerance, c.settle_friction_impratio
+        m.opt.noslip_iterations = 0
         m.geom_friction[:, 0] = c.settle_friction  # all but the fingers, which never collide, are `_contact`'s
         m.geom_solimp[:, :3] = c.settle_contact_impedance
         if c.settle_speculative:
@@ -218,6 +220,7 @@ class SimWorld:
             yield
         finally:
             m.opt.enableflags, m.opt.tolerance, m.opt.impratio = flags, tolerance, impratio
+            m.opt.noslip_iterations = noslip
             m.geom_friction[:, 0] = sliding
             m.geom_solimp[:, :3] = impedance
 
