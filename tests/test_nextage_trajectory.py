@@ -370,3 +370,29 @@ def test_the_way_to_a_grasp_is_planned_once_for_all_its_actions_and_plans_as_wit
     problems = [planner.pick_problem(unreachable, start) for _ in range(2)]
     assert problems[0] is not None and problems[0] == problems[1]
     assert chains.count("approach") == 2
+
+
+def test_a_place_from_a_wrist_at_its_limit_turns_so_that_the_next_approach_plans(monkeypatch):
+    # a lift top seen in the sim's Table V: wrist roll 0.09 rad from its limit. Kept at the grasp yaw, the place
+    # ended with the wrist roll and the elbow at their limits, and no approach into the bin planned from there
+    from hal.nextage import planner as planner_module
+    chest = NextagePlanner(chest_assisted_config())
+    q_lifted = np.array([0.3963, -0.972, -0.9326, -1.961, -1.3695, 1.4213, -2.739])  # TCP at (0.412, 0.043, 0.32)
+    geometry = primitives.PickGeometry()
+    place = primitives.place(chest.tcp_pose(q_lifted), geometry)
+    grasp = TcpPose(0.4817, 0.059, 0.03, -0.7854)
+
+    def next_approach(q_placed):
+        return chest.plan(primitives.approach(chest.tcp_pose(q_placed), grasp, geometry), q_placed)
+
+    q_placed = chest.plan(place, q_lifted).end
+    end = chest.tcp_pose(q_placed)
+    assert (end.x_m, end.y_m, end.z_m) == pytest.approx((geometry.place_x_m, geometry.place_y_m, geometry.place_z_m),
+                                                        abs=1e-3)
+    wrist = chest.joint_names.index("LARM_JOINT5")
+    assert min(q_placed[wrist] - chest.ik.lower[wrist], chest.ik.upper[wrist] - q_placed[wrist]) >= 0.5
+    next_approach(q_placed)  # plans
+
+    monkeypatch.setattr(planner_module, "_ENDING_TURNS_RAD", (0.0,))  # the grasp yaw kept, as before
+    with pytest.raises(Unreachable):
+        next_approach(chest.plan(place, q_lifted).end)

@@ -11,6 +11,8 @@ tries both. For `approach` it keeps the one from which more of the seven actions
 ahead (lift, each helix angle, each spin of policy.actions, with `lookahead_helix`) from both, because
 the wrist roll (LARM_JOINT5, +-163 deg) cannot hold a +-90 deg spin at every grasp yaw, and which of
 the two grasps can depends on where the helix ends. Ties go to the one with more wrist-roll room.
+The endings (place, recover, home) let go at their end, so their final yaw is free: they keep the grasp
+yaw unless that leaves the wrist roll near its limit, and then turn by pi or pi/2 on the way over.
 Motions done while holding the harness for the action (descend, lift, helix, spin, waypoints) keep the
 rotation the primitive asks for: their yaws are shifted as a whole by the multiple of pi that matches
 the gripper's actual yaw, so a spin from a flipped grasp still turns by exactly +theta_S and -theta_S.
@@ -35,6 +37,11 @@ from hal.types import Motion, TcpPose
 from policy.actions import ACTIONS, Action
 
 FLIP_FREE_KINDS = ("approach", "place", "recover", "home")
+ENDING_KINDS = ("place", "recover", "home")  # the gripper lets go at their end: its final yaw is free
+# an ending's end with less wrist-roll room than this is passed over for another final yaw: the next approach
+# starts there, and from a wrist roll at its limit no grasp of another yaw may be reached
+_ENDING_WRIST_ROOM_RAD = 0.5
+_ENDING_TURNS_RAD = (0.0, math.pi, -math.pi, math.pi / 2, -math.pi / 2)  # first the grasp yaw, then its flips
 WRIST_ROLL_JOINT = "LARM_JOINT5"
 DEVICE = "arm"
 # With the chest active: it moves as freely as an arm joint (a dearer chest left spins stuck at the
@@ -199,6 +206,8 @@ class NextagePlanner:
         q_start = np.clip(q_start, self.limits.lower_rad, self.limits.upper_rad)
         T_start = self.tool_pose(q_start)
         start_yaw = tcp_pose_of(T_start).yaw_rad
+        if motion.kind in ENDING_KINDS:
+            return self._solve_ending(motion, T_start, q_start, start_yaw)
         candidates = _yaw_candidates(motion, start_yaw, self.config.allow_yaw_flip)
         solved, first_error = [], None
         for yaws in candidates:
@@ -213,6 +222,28 @@ class NextagePlanner:
         if len(solved) == 1:
             return solved[0]
         return max(solved, key=lambda path: self._grasp_preference(path.joints_rad[-1]))
+
+    def _solve_ending(self, motion: Motion, T_start: pin.SE3, q_start: np.ndarray, start_yaw: float) -> JointPath:
+        """A place, put-back or clear of the bin, which rises first at the yaw it holds: the first final yaw
+        (turned on the way over, `_ENDING_TURNS_RAD`) that leaves the wrist roll room for the next approach,
+        else the one that leaves it most. Measured in the sim's Table V, a place kept at the grasp yaw ended
+        twice in 16 runs with the wrist roll and the elbow at their limits, and no grasp planned from there."""
+        nearest = _yaw_candidates(motion, start_yaw, self.config.allow_yaw_flip)[0]  # the gripper's yaw (mod pi)
+        best, first_error = None, None
+        for turn in _ENDING_TURNS_RAD if len(nearest) > 1 else (0.0,):
+            yaws = nearest[:1] + [yaw + turn for yaw in nearest[1:]]
+            try:
+                path = self._solve_with_yaws(motion, yaws, T_start, q_start)
+            except Unreachable as error:
+                first_error = first_error or error
+                continue
+            if self._wrist_room(path.joints_rad[-1]) >= _ENDING_WRIST_ROOM_RAD:
+                return path
+            if best is None or self._wrist_room(path.joints_rad[-1]) > self._wrist_room(best.joints_rad[-1]):
+                best = path
+        if best is None:
+            raise first_error
+        return best
 
     def _solve_with_yaws(self, motion: Motion, yaws: list[float], T_start: pin.SE3, q_start: np.ndarray) -> JointPath:
         poses, owner = densify(T_start, motion.waypoints, yaws, self.config.path_step_m, self.config.path_step_rad)
