@@ -41,7 +41,7 @@ ENDING_KINDS = ("place", "recover", "home")  # the gripper lets go at their end:
 # an ending's end with less wrist-roll room than this is passed over for another final yaw: the next approach
 # starts there, and from a wrist roll at its limit no grasp of another yaw may be reached
 _ENDING_WRIST_ROOM_RAD = 0.5
-_ENDING_TURNS_RAD = (0.0, math.pi, -math.pi, math.pi / 2, -math.pi / 2)  # first the grasp yaw, then its flips
+_ENDING_TURNS_RAD = (0.0, math.pi, -math.pi, math.pi / 2, -math.pi / 2)  # the grasp yaw, its flips, quarter turns
 WRIST_ROLL_JOINT = "LARM_JOINT5"
 DEVICE = "arm"
 # With the chest active: it moves as freely as an arm joint (a dearer chest left spins stuck at the
