@@ -10,19 +10,23 @@ from cell.factory import camera_model
 from hal.sim import SimBackend, SimConfig, build_sim_backend
 
 
-@pytest.fixture
-def on_sim(monkeypatch):
+def sim_backends(monkeypatch, sim_config: SimConfig) -> list[SimBackend]:
     """Make run_task build the sim backend for its config (the config's own backend name is left alone)."""
     built = []
 
     def make_sim_backend(config, seed):
-        backend = build_sim_backend(SimConfig(), camera_model(config), config.bin, config.hand.geometry(),
+        backend = build_sim_backend(sim_config, camera_model(config), config.bin, config.hand.geometry(),
                                     config.task.objects, seed)
         built.append(backend)
         return backend
 
     monkeypatch.setattr(cell.experiment, "make_backend", make_sim_backend)
     return built
+
+
+@pytest.fixture
+def on_sim(monkeypatch):
+    return sim_backends(monkeypatch, SimConfig())
 
 
 def test_the_tree_picks_from_a_simulated_bin(on_sim):
@@ -49,3 +53,13 @@ def test_a_device_fault_stops_the_sim_cell_with_its_typed_error(on_sim):
     result, _ = run_task(config, seed=2, prepare=lambda backend: backend.faults.inject("camera_timeout"))
     assert result.fault is not None and result.fault.kind == "DeviceTimeout"
     assert result.summary["attempts"] == 0
+
+
+def test_the_arm_driven_by_the_nextage_planner_grasps_what_its_fingers_close_on(monkeypatch):
+    # planner-timed motions end between physics steps: each close must still be judged before the tree reads it
+    built = sim_backends(monkeypatch, SimConfig(trajectory_source="nextage"))
+    config = configure(policy="dl", objects=4, max_attempts=4)
+    result, backend = run_task(config, seed=3)
+    assert backend is built[0] and result.fault is None, result.summary
+    assert [r["outcome"] for r in result.records].count("empty_grasp") == 0
+    assert len(backend.world.attempts) == len(result.records)  # one grasp per attempt, none judged late
