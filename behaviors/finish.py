@@ -82,6 +82,7 @@ def place_or_recover(arm, gripper, geometry, bin_center_xy_m, recovery_enabled: 
     otherwise place."""
     dropped = py_trees.composites.Sequence("dropped", memory=True, children=[
         NothingHeld("dropped?"),
+        OpenGripper(gripper, name="release"),  # the verdict is the wrist's: what the fingers may still hold stays
         ClearOfBin(arm, geometry),
     ])
     recover = py_trees.composites.Sequence("recover", memory=True, children=[

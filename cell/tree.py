@@ -37,10 +37,14 @@ def build_pick_tree(config: CellConfig, backend: Backend, policy: Policy, arm: A
         Descend(arm),
         CloseGripper(gripper),
     ])
-    # closed on nothing: out of the bin before the attempt ends, so that the next frame is not taken with the
-    # arm down in the pile, hiding it from the camera; the attempt still fails (holding False: an empty grasp)
+    # closed on nothing: open (a thin cable the width reading missed falls back) and out of the bin before the
+    # attempt ends, so that the next frame is not taken with the arm down in the pile, hiding it from the camera;
+    # the attempt still fails (holding False: an empty grasp)
+    leave = py_trees.composites.Sequence("leave", memory=True, children=[
+        OpenGripper(gripper, name="reopen"), ClearOfBin(arm, config.pick, name="leave bin"),
+    ])
     grasp = py_trees.composites.Selector("grasp or leave", memory=True, children=[
-        close, py_trees.decorators.SuccessIsFailure("empty grasp", ClearOfBin(arm, config.pick, name="leave bin")),
+        close, py_trees.decorators.SuccessIsFailure("empty grasp", leave),
     ])
     return py_trees.composites.Sequence("pick", memory=True, children=[
         Capture(backend.camera, config.camera.capture_timeout_s),

@@ -117,7 +117,8 @@ def recover(start: TcpPose, bin_center_xy_m: tuple[float, float], geometry: Pick
 
 
 def clear_of_bin(start: TcpPose, geometry: PickGeometry) -> Motion:
-    """After a put-back: up to travel height and over to the place pose, where a place leaves the arm too.
+    """After a put-back, a lost harness or an empty grasp: up to travel height and over to the place pose,
+    where a place leaves the arm too.
 
     The next capture then sees the bin without the arm over it (a real arm at release height hides much
     of the bin from the camera), and the released harness has fallen and come to rest meanwhile. Captured at
@@ -149,7 +150,8 @@ def action_phases(grasp: TcpPose, action: Action, helix: HelixParams) -> list[tu
 class PickSteps:
     """The motions of one pick attempt, built as the behaviours build them, so that an arm can plan the
     whole attempt before the first one moves: approach and descend; lift, helix and spin of the action
-    (those it has); then place, or recover and clear of the bin, either from where the action ends."""
+    (those it has); then place, or recover and clear of the bin, either from where the action ends; and the
+    way out of the bin from the grasp, should the fingers close on nothing."""
 
     grasp: TcpPose
     action: Action
@@ -170,12 +172,16 @@ class PickSteps:
                 [lambda pose: recover(pose, self.bin_center_xy_m, self.geometry),
                  lambda pose: clear_of_bin(pose, self.geometry)]]
 
+    def after_empty_grasp(self) -> list[MotionStep]:
+        """From the grasp, when the fingers closed on nothing: clear of the bin."""
+        return [lambda pose: clear_of_bin(pose, self.geometry)]
+
     def nominal_motions(self, start: TcpPose) -> list[tuple[TcpPose, Motion]]:
         """(start pose, motion) of every step, each starting where the one before ends on paper."""
         out, end = _chained(self.to_grasp() + self.action_steps(), start)
         for chain in self.endings():
             out += _chained(chain, end)[0]
-        return out
+        return out + _chained(self.after_empty_grasp(), self.grasp)[0]
 
 
 def _chained(steps: list[MotionStep], start: TcpPose) -> tuple[list[tuple[TcpPose, Motion]], TcpPose]:

@@ -76,7 +76,8 @@ def test_after_a_put_back_the_arm_clears_the_bin_by_way_of_travel_height():
     # the attempt's plan holds it: place, or put back and clear, both from where the action ends
     pick = primitives.PickSteps(TcpPose(0.5, 0.0, 0.03, 0.0), ACTIONS[0], primitives.HelixParams(), geometry,
                                 (0.525, 0.065))
-    kinds = [m.kind for _, m in pick.nominal_motions(released)]
-    assert kinds[-3:] == ["place", "recover", "home"]
-    starts = {m.kind: start for start, m in pick.nominal_motions(released)}
-    assert starts["home"].z_m == geometry.recover_height_m  # from where the put-back released it
+    motions = pick.nominal_motions(released)
+    assert [m.kind for _, m in motions][-4:] == ["place", "recover", "home", "home"]
+    put_back_clear, empty_grasp_clear = motions[-2][0], motions[-1][0]
+    assert put_back_clear.z_m == geometry.recover_height_m  # from where the put-back released it
+    assert empty_grasp_clear == pick.grasp  # and from the grasp, should the fingers close on nothing

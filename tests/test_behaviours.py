@@ -201,6 +201,9 @@ def test_a_harness_lost_on_the_way_leaves_the_arm_out_of_the_bin(cell):
                               (config.bin.center_x_m, config.bin.center_y_m), recovery_enabled=True)
     assert tick_until_done(finish, backend) is Status.SUCCESS
     assert board.result == "dropped"
+    # the verdict is the wrist's: what the fingers still held was let go over the bin, not carried out
+    assert not backend.gripper.is_holding()
+    assert backend.referee.objects_in_bin() == config.task.objects
     assert backend.arm.motion_log[-1][1] == "home"  # not captured next with the arm over the bin
     tcp = backend.arm.tcp_pose()
     assert (tcp.x_m, tcp.y_m, tcp.z_m) == pytest.approx((config.pick.place_x_m, config.pick.place_y_m,

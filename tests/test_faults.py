@@ -79,6 +79,16 @@ def test_a_single_empty_grasp_is_retried():
     assert result.summary["stop_reason"].startswith("bin empty")
 
 
+def test_a_motion_fault_on_the_way_out_after_an_empty_grasp_stops_the_cell_there():
+    def prepare(backend):
+        backend.faults.inject("empty_grasp", times=1)
+        backend.faults.inject("motion_fault", during="home", times=1)
+
+    result, backend = run_cell(small_config(objects=5, policy="tfs"), seed=5, prepare=prepare)
+    assert_stopped(result, "DeviceFault", "injected fault motion_fault", "leave bin")
+    assert motion_kinds(backend)[-2:] == ["descend", "home"]
+
+
 @pytest.mark.parametrize("during", MOTION_KINDS_OF_A_PICK)
 def test_motion_fault_in_every_phase_stops_there(during):
     result, backend, stops = run_with("motion_fault", during=during)

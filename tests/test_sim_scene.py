@@ -208,7 +208,7 @@ def test_contacts_take_the_motion_impedance_while_the_bin_is_filled_at_its_own()
         np.testing.assert_allclose(d.contact.solimp[:d.ncon, :3], np.tile(expected, (d.ncon, 1)))
 
 
-def test_noslip_runs_in_the_motions_only_and_leaves_the_filled_pile_as_at_the_default():
+def test_noslip_is_off_while_a_bin_is_filled_so_the_pile_is_filled_as_at_the_default():
     as_filled = {"sleep": False, "rest_time_max_s": 0.0}
     default, noslip = make(4, seed=3, **as_filled), make(4, seed=3, noslip_iterations=10, **as_filled)
     np.testing.assert_array_equal(default.world.data.qpos, noslip.world.data.qpos)

@@ -7,7 +7,7 @@ refused), and times the joint path with toppra under the configured limits.
 
 Yaw flips. A two-finger top-down grasp at yaw and at yaw + pi is the same grasp. For motions that end
 wherever the gripper may be turned freely (FLIP_FREE_KINDS: approach, place, recover, home) the planner
-tries both. For `approach` it keeps the one from which more of the seven actions can follow: it looks
+tries more than one. For `approach` it keeps the one from which more of the seven actions can follow: it looks
 ahead (lift, each helix angle, each spin of policy.actions, with `lookahead_helix`) from both, because
 the wrist roll (LARM_JOINT5, +-163 deg) cannot hold a +-90 deg spin at every grasp yaw, and which of
 the two grasps can depends on where the helix ends. Ties go to the one with more wrist-roll room.
@@ -147,22 +147,25 @@ class NextagePlanner:
         return self.plan_chain(steps, q_grasp)
 
     def plan_pick(self, pick: primitives.PickSteps, q_start: np.ndarray) -> list[tuple[Motion, JointTrajectory]]:
-        """Every motion of a pick attempt from joints `q_start`: to the grasp, the action, and both endings
-        (place; recover and clear of the bin) from the action's end. Raises `Unreachable` / `DeviceFault` on
-        the first that fails."""
-        planned = self._plan_to_grasp(pick, q_start)
+        """Every motion of a pick attempt from joints `q_start`: to the grasp, the action, both endings (place;
+        recover and clear of the bin) from the action's end, and the way out should the grasp close on nothing.
+        Raises `Unreachable` / `DeviceFault` on the first that fails."""
+        planned, leave = self._plan_to_grasp(pick, q_start)
         planned += self.plan_chain(pick.action_steps(), planned[-1][1].end)
         q_end = planned[-1][1].end
         for chain in pick.endings():
             planned += self.plan_chain(chain, q_end)
-        return planned
+        return planned + leave
 
-    def _plan_to_grasp(self, pick: primitives.PickSteps, q_start: np.ndarray) -> list[tuple[Motion, JointTrajectory]]:
+    def _plan_to_grasp(self, pick: primitives.PickSteps, q_start: np.ndarray
+                       ) -> tuple[list[tuple[Motion, JointTrajectory]], list[tuple[Motion, JointTrajectory]]]:
+        """The way to the grasp and, from there, out of the bin after an empty grasp: the same for every action."""
         q_start = np.asarray(q_start, dtype=float)
         key = (pick.grasp, pick.geometry, q_start.tobytes())
         if key not in self._to_grasp_cache:
             try:
-                self._to_grasp_cache[key] = self.plan_chain(pick.to_grasp(), q_start)
+                to_grasp = self.plan_chain(pick.to_grasp(), q_start)
+                self._to_grasp_cache[key] = to_grasp, self.plan_chain(pick.after_empty_grasp(), to_grasp[-1][1].end)
             except (Unreachable, DeviceFault) as problem:
                 self._to_grasp_cache[key] = problem
             if len(self._to_grasp_cache) > _TO_GRASP_CACHE_SIZE:
@@ -170,7 +173,8 @@ class NextagePlanner:
         planned = self._to_grasp_cache[key]
         if isinstance(planned, Exception):
             raise planned.with_traceback(None)  # raised again for each action: do not pile up tracebacks
-        return list(planned)
+        to_grasp, leave = planned
+        return list(to_grasp), list(leave)
 
     def clear_plan_cache(self) -> None:
         self._to_grasp_cache.clear()
@@ -198,7 +202,8 @@ class NextagePlanner:
         return time_parametrize(path.joints_rad, self.joint_names, self.limits, self.timing, device=DEVICE)
 
     def solve_motion(self, motion: Motion, q_start: np.ndarray) -> JointPath:
-        """IK along the densified motion; with a flip-free motion, the better of the two grasp yaws."""
+        """IK along the densified motion; an approach takes the better of the two grasp yaws, an ending
+        (`_solve_ending`) a final yaw that leaves the wrist room."""
         q_start = np.asarray(q_start, dtype=float)
         if q_start.shape != (len(self.joint_names),):
             raise ValueError(f"q_start must have {len(self.joint_names)} joints ({', '.join(self.joint_names)})")
@@ -228,19 +233,22 @@ class NextagePlanner:
         (turned on the way over, `_ENDING_TURNS_RAD`) that leaves the wrist roll room for the next approach,
         else the one that leaves it most. Measured in the sim's Table V, a place kept at the grasp yaw ended
         twice in 16 runs with the wrist roll and the elbow at their limits, and no grasp planned from there."""
-        nearest = _yaw_candidates(motion, start_yaw, self.config.allow_yaw_flip)[0]  # the gripper's yaw (mod pi)
-        best, first_error = None, None
+        nearest = _yaw_candidates(motion, start_yaw, self.config.allow_yaw_flip)[0]  # the rise keeps the yaw held
+        best, best_room, first_error = None, -math.inf, None
         for turn in _ENDING_TURNS_RAD if len(nearest) > 1 else (0.0,):
             yaws = nearest[:1] + [yaw + turn for yaw in nearest[1:]]
             try:
                 path = self._solve_with_yaws(motion, yaws, T_start, q_start)
             except Unreachable as error:
+                if error.waypoint_index == 0:
+                    raise  # the rise, which every turn shares, does not plan
                 first_error = first_error or error
                 continue
-            if self._wrist_room(path.joints_rad[-1]) >= _ENDING_WRIST_ROOM_RAD:
+            room = self._wrist_room(path.joints_rad[-1])
+            if room >= _ENDING_WRIST_ROOM_RAD:
                 return path
-            if best is None or self._wrist_room(path.joints_rad[-1]) > self._wrist_room(best.joints_rad[-1]):
-                best = path
+            if room > best_room:
+                best, best_room = path, room
         if best is None:
             raise first_error
         return best

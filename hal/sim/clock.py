@@ -9,8 +9,8 @@ from hal.sim.world import SimWorld
 class PhysicsClock(Clock):
     """The cell's clock: seconds of physics time plus the planning time measured on the wall clock.
 
-    The physics runs in whole timesteps; `physics_now()` is the time asked for, which the physics trails by
-    less than one step, so many short sleeps equal one long one. Planning time (`add_compute_time`) counts
+    The physics runs in whole timesteps; `physics_now()` is the time asked for, which the physics keeps within
+    half a step of (either side), so many short sleeps equal one long one. Planning time (`add_compute_time`) counts
     on `now()` (PPH includes it) but is not physics time: nothing moves while the cell plans, and a run
     comes out the same however fast this machine plans (stepping through the measured time made every run
     of a seed differ from the second attempt on). The devices run on `device_time()`, physics time.

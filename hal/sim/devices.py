@@ -16,7 +16,8 @@ GRAVITY_M_S2 = 9.81
 
 
 class SimGripper(Gripper):
-    """Closing takes `gripper_close_time_s`; at its end the fingers weld to whatever lies between them."""
+    """Closing takes `gripper_close_time_s`; in the physics step nearest its end the fingers weld to whatever
+    lies between them."""
 
     name = "gripper"
 
