@@ -78,11 +78,11 @@ class ClearOfBin(MoveArm):
 
 
 def place_or_recover(arm, gripper, geometry, bin_center_xy_m, recovery_enabled: bool) -> py_trees.behaviour.Behaviour:
-    """Selector: nothing held -> clear of the bin; entangled and recovery on -> put back, clear of the bin;
-    otherwise place."""
+    """Selector: nothing held -> open, clear of the bin; entangled and recovery on -> put back, clear of the
+    bin; otherwise place."""
     dropped = py_trees.composites.Sequence("dropped", memory=True, children=[
         NothingHeld("dropped?"),
-        OpenGripper(gripper, name="release"),  # the verdict is the wrist's: what the fingers may still hold stays
+        OpenGripper(gripper, name="release"),  # a wrist verdict: what the fingers may still hold falls back in
         ClearOfBin(arm, geometry),
     ])
     recover = py_trees.composites.Sequence("recover", memory=True, children=[
