@@ -193,14 +193,20 @@ def test_cables_slide_on_the_bin_at_its_own_friction_when_one_is_set():
     assert slippery == {"cable-cable": {SimConfig().friction}, "cable-bin": {0.4}}
 
 
+def filled_alike(**motion_only):
+    """The same pile with and without options of the motions only, as filled (the rest before a capture runs
+    under the motions' options: none here); they must lie exactly alike."""
+    as_filled = {"sleep": False, "rest_time_max_s": 0.0}
+    default, changed = make(4, seed=3, **as_filled), make(4, seed=3, **motion_only, **as_filled)
+    np.testing.assert_array_equal(default.world.data.qpos, changed.world.data.qpos)
+    return default, changed
+
+
 def test_contacts_take_the_motion_impedance_while_the_bin_is_filled_at_its_own():
     """`contact_impedance` hardens the contacts of motions only: the pile is filled at `settle_contact_impedance`,
-    so it lies exactly as at the default (the rest before a capture runs under the motions' options: none here),
-    and its live contacts then carry the harder impedance."""
+    so it lies exactly as at the default, and its live contacts then carry the harder impedance."""
     hard = (0.99, 0.99, 0.002)
-    as_filled = {"sleep": False, "rest_time_max_s": 0.0}
-    default, harder = make(4, seed=3, **as_filled), make(4, seed=3, contact_impedance=hard, **as_filled)
-    np.testing.assert_array_equal(default.world.data.qpos, harder.world.data.qpos)
+    default, harder = filled_alike(contact_impedance=hard)
     for backend, expected in ((default, SimConfig().contact_impedance), (harder, hard)):
         m, d = backend.world.model, backend.world.data
         mujoco.mj_forward(m, d)
@@ -209,9 +215,7 @@ def test_contacts_take_the_motion_impedance_while_the_bin_is_filled_at_its_own()
 
 
 def test_noslip_is_off_while_a_bin_is_filled_so_the_pile_is_filled_as_at_the_default():
-    as_filled = {"sleep": False, "rest_time_max_s": 0.0}
-    default, noslip = make(4, seed=3, **as_filled), make(4, seed=3, noslip_iterations=10, **as_filled)
-    np.testing.assert_array_equal(default.world.data.qpos, noslip.world.data.qpos)
+    default, noslip = filled_alike(noslip_iterations=10)
     assert (default.world.model.opt.noslip_iterations, noslip.world.model.opt.noslip_iterations) == (0, 10)
     with pytest.raises(ValueError, match="noslip_iterations: must be >= 0"):
         SimConfig(noslip_iterations=-1)

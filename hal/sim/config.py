@@ -130,9 +130,9 @@ class SimConfig:
     # MuJoCo's noslip post-solver (iterations; 0: off) in the motions and the rests before captures, not while a
     # bin is dropped, stirred and settled: it removes the creep of soft frictional contacts, so a loaded hook holds
     # as static friction holds a real one. Table I at 10 on seed 10's 48 piles (filled the same; 46 grasped the
-    # same part): dl 50, tfs 67 % against 71 / 85 % (dl lost 14 piles, won 4; tfs lost
-    # 10, won 1; 7 direct lifts slipped in the place), at 1.2 times the wall time. Hooks that hold hold against
-    # the helix too: kept off (benchmarks/results/sim_actions_seed10_noslip10.jsonl)
+    # same part): dl 50, tfs 67 % against 71 / 85 % (dl lost 14 piles, won 4; tfs lost 10, won 1; 7 direct lifts
+    # slipped in the place), at 1.2 times the wall time. Hooks that hold hold against the helix too: kept off
+    # (benchmarks/results/sim_actions_seed10_noslip10.jsonl)
     noslip_iterations: int = 0
     solver_tolerance: float = 1e-4  # during motions (and grasps)
     settle_solver_tolerance: float = 1e-4  # while a fresh bin settles: how the pile lies and holds
