@@ -34,11 +34,11 @@ def test_a_whole_task_plans_and_plays_every_motion():
 
 
 def test_grasps_the_arm_cannot_plan_are_passed_over_and_the_task_still_completes():
-    # seed 5, 4 harnesses: the best FGE grasp of the first two attempts lies where the arm cannot descend
-    # (or spin) from the output bin; the policy takes the next one instead of stopping the cell
+    # seed 9, 4 harnesses: the best FGE grasp of one attempt has no timing within the joint limits (the
+    # elbow held at its limit, the path bends off it); the policy takes the next one instead of stopping
     config = dry_run_config(objects=4)
     skipped = []
-    runner = CellRunner(config, make_backend(config, 5), make_policy(config, 5), view=SilentView(), seed=5,
+    runner = CellRunner(config, make_backend(config, 9), make_policy(config, 9), view=SilentView(), seed=9,
                         attempt_listeners=[lambda record, frame, plan: skipped.extend(plan.unreachable)])
     result = runner.run()
     assert result.fault is None, result.summary["stop_reason"]

@@ -240,6 +240,32 @@ def test_branch_jump_between_neighbours_is_an_error():
     assert caught.value.waypoint_index == 1
 
 
+def test_a_jump_halved_into_small_steps_passes_and_one_that_stays_a_jump_does_not():
+    ur5 = _example_robot("robots/ur_description/urdf/ur5_robot.urdf")
+    ik = DlsIkSolver(ur5, ur5.getFrameId("tool0"), list(ur5.names)[1:], params=IkParams(max_iterations=200))
+    q_a = np.array([0.0, -1.2, 1.2, -1.0, -1.5, 0.3])
+    q_b = q_a + np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # the straight line between the two is followable
+    targets = [ik.forward(q_a), ik.forward(q_b)]
+    poses, source, rows = ik.solve_refined_path(targets, q_a, max_halvings=3)
+    assert len(poses) == len(source) == len(rows) > 2 and source[0] == 0 and set(source[1:]) == {1}
+    assert poses[-1] is targets[-1]
+    np.testing.assert_allclose(rows[-1], q_b, atol=1e-4)
+    assert np.max(np.abs(np.diff(np.vstack((q_a, rows)), axis=0))) <= 0.35
+    for pose, q in zip(poses, rows):  # the inserted poses lie on the line, and are reached
+        reached = ik.forward(q).translation
+        assert np.linalg.norm(reached - pose.translation) < 1e-4
+        assert _distance_to_line(reached, targets) < 1e-4
+    with pytest.raises(Unreachable, match="jumps") as caught:  # one halving leaves steps of about 0.5 rad
+        ik.solve_refined_path(targets, q_a, max_halvings=1)
+    assert caught.value.waypoint_index == 1
+
+
+def _distance_to_line(point: np.ndarray, poses) -> float:
+    a, b = poses[0].translation, poses[-1].translation
+    t = np.clip((point - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    return float(np.linalg.norm(point - (a + t * (b - a))))
+
+
 def test_redundant_chain_weights_and_posture_keep_the_spare_joint_still():
     model, tcp_id = load_arm_model(0.17)
     joints = ("CHEST_JOINT0",) + LARM_JOINT_NAMES

@@ -14,7 +14,7 @@ from hal.errors import DeviceFault, Unreachable
 from hal.geometry import BinGeometry
 from hal.nextage import trajectory as trajectory_module
 from hal.nextage.model import NextageConfig, chest_assisted_config
-from hal.nextage.planner import NextagePlanner
+from hal.nextage.planner import NextagePlanner, densify
 from hal.nextage.trajectory import JointLimits, TimingParams, check_trajectory, time_parametrize
 from hal.types import Motion, TcpPose
 from policy.actions import ACTIONS, action_by_name
@@ -396,3 +396,24 @@ def test_a_place_from_a_wrist_at_its_limit_turns_so_that_the_next_approach_plans
     monkeypatch.setattr(planner_module, "_ENDING_TURNS_RAD", (0.0,))  # the grasp yaw kept, as before
     with pytest.raises(Unreachable):
         next_approach(chest.plan(place, q_lifted).end)
+
+
+def test_an_approach_past_the_elbow_limit_plans_in_smaller_steps_where_the_wrist_turns_fast():
+    # a ring's grasp in the sim's hand-built scenes, in the bin's near row: on the way down the elbow meets its
+    # limit and the wrist turns 0.43 rad between two 2 cm poses, which the branch check refused before
+    chest = NextagePlanner(chest_assisted_config())
+    geometry = primitives.PickGeometry()
+    grasp = TcpPose(0.3786, 0.0465, 0.0045, 3.3111)
+    motion = primitives.approach(chest.tcp_pose(chest.q_home), grasp, geometry)
+    path = chest.solve_motion(motion, chest.q_home)
+    poses, _ = densify(chest.tool_pose(chest.q_home), motion.waypoints, list(path.yaws_rad),
+                       chest.config.path_step_m, chest.config.path_step_rad)
+    assert len(path.poses) > len(poses)  # poses were put in between
+    assert np.max(np.abs(np.diff(path.joints_rad, axis=0))) <= chest.config.max_joint_step_rad
+    for pose, q in zip(path.poses, path.joints_rad[1:]):
+        assert np.linalg.norm(chest.tool_pose(q).translation - pose.translation) < 1e-3
+    chest.time(path)  # and it times within the limits
+    strict = NextagePlanner(dataclasses.replace(chest_assisted_config(), path_halvings=0))
+    with pytest.raises(Unreachable, match="changed branch"):
+        strict.solve_motion(motion, strict.q_home)
+

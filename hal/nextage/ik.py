@@ -131,24 +131,49 @@ class DlsIkSolver:
         joint jump above `max_joint_step_rad` from its neighbour (another IK branch), raises
         `Unreachable` with its index.
         """
+        return self.solve_refined_path(targets, q_start, max_halvings=0)[2]
+
+    def solve_refined_path(self, targets: Sequence[pin.SE3], q_start: np.ndarray, max_halvings: int
+                           ) -> tuple[list[pin.SE3], list[int], np.ndarray]:
+        """`solve_path`, but a jump between neighbours first halves the gap there, up to `max_halvings`
+        times: a joint that turns fast but continuously (one arm joint meets its limit and the others
+        make up for it) passes in small steps, a change of branch stays a jump at any step.
+
+        Returns the poses solved (the targets with any inserted between them), for each the index of
+        the target it leads to, and their joint vectors.
+        """
         q = np.clip(np.asarray(q_start, dtype=float), self.lower, self.upper)
-        path = np.empty((len(targets), self.n))
+        T_previous = self.forward(q)
+        poses, source, rows = [], [], []
         for i, target in enumerate(targets):
-            solution = self._iterate(target, q)
-            if not solution.converged:
-                raise Unreachable(self.device, f"waypoint {i} at {_describe(target)} not reached: residual "
-                                               f"{solution.position_error_m * 1000:.1f} mm, "
-                                               f"{math.degrees(solution.orientation_error_rad):.2f} deg "
-                                               f"after {solution.iterations} iterations", waypoint_index=i)
-            steps = np.abs(solution.q - q)
-            worst = int(np.argmax(steps))
-            if steps[worst] > self.params.max_joint_step_rad:
-                raise Unreachable(self.device, f"waypoint {i} at {_describe(target)}: {self.joint_names[worst]} "
-                                               f"jumps {steps[worst]:.2f} rad from the previous waypoint "
-                                               f"(limit {self.params.max_joint_step_rad} rad): the IK changed "
-                                               f"branch", waypoint_index=i)
-            path[i] = q = solution.q
-        return path
+            for pose, q in self._step_to(T_previous, target, q, i, max_halvings):
+                poses.append(pose)
+                source.append(i)
+                rows.append(q)
+            T_previous = target
+        return poses, source, np.array(rows).reshape(len(rows), self.n)
+
+    def _step_to(self, T_from: pin.SE3, T_to: pin.SE3, q: np.ndarray, index: int, halvings: int
+                 ) -> list[tuple[pin.SE3, np.ndarray]]:
+        """(pose, joints) from joints q at T_from to T_to, halving the way while a joint jumps."""
+        solution = self._iterate(T_to, q)
+        if not solution.converged:
+            raise Unreachable(self.device, f"waypoint {index} at {_describe(T_to)} not reached: residual "
+                                           f"{solution.position_error_m * 1000:.1f} mm, "
+                                           f"{math.degrees(solution.orientation_error_rad):.2f} deg "
+                                           f"after {solution.iterations} iterations", waypoint_index=index)
+        steps = np.abs(solution.q - q)
+        worst = int(np.argmax(steps))
+        if steps[worst] <= self.params.max_joint_step_rad:
+            return [(T_to, solution.q)]
+        if halvings == 0:
+            raise Unreachable(self.device, f"waypoint {index} at {_describe(T_to)}: {self.joint_names[worst]} "
+                                           f"jumps {steps[worst]:.2f} rad from the previous waypoint "
+                                           f"(limit {self.params.max_joint_step_rad} rad): the IK changed "
+                                           f"branch", waypoint_index=index)
+        T_middle = _halfway(T_from, T_to)
+        first = self._step_to(T_from, T_middle, q, index, halvings - 1)
+        return first + self._step_to(T_middle, T_to, first[-1][1], index, halvings - 1)
 
     def _iterate(self, target: pin.SE3, q: np.ndarray) -> IkSolution:
         p = self.params
@@ -210,6 +235,12 @@ class DlsIkSolver:
             if not free.any():
                 break
         return np.clip(q + step, self.lower, self.upper)
+
+
+def _halfway(a: pin.SE3, b: pin.SE3) -> pin.SE3:
+    """Halfway along the straight line from a to b, turned half of the way."""
+    return pin.SE3(a.rotation @ pin.exp3(0.5 * pin.log3(a.rotation.T @ b.rotation)),
+                   0.5 * (a.translation + b.translation))
 
 
 def _residual(solution: IkSolution) -> float:

@@ -111,7 +111,10 @@ class NextageConfig:
     ik_restarts: int = 8  # random restarts when one pose is solved from a cold seed (not along a path)
     path_step_m: float = 0.02  # Cartesian waypoints are interpolated this densely (position ...)
     path_step_rad: float = math.radians(5.0)  # (... and yaw)
-    max_joint_step_rad: float = 0.35  # a larger joint change between dense neighbours is an IK branch jump
+    max_joint_step_rad: float = 0.35  # a larger joint change between dense neighbours is an IK branch jump,
+    # once the gap there has been halved this many times: a joint that turns fast but continuously (the
+    # elbow meets its limit and the wrist makes up for it) passes in small steps; a change of branch does not
+    path_halvings: int = 3
     allow_yaw_flip: bool = True  # a top-down two-finger grasp is the same grasp turned by pi
 
     # --- time parametrisation ---
@@ -158,8 +161,9 @@ class NextageConfig:
         for name in ("ik_max_iterations", "toppra_min_grid_points"):
             if getattr(self, name) < 2:
                 bad(name, "must be at least 2")
-        if self.ik_restarts < 0:
-            bad("ik_restarts", "must be >= 0")
+        for name in ("ik_restarts", "path_halvings"):
+            if getattr(self, name) < 0:
+                bad(name, "must be >= 0")
         if self.toppra_max_grid_points < self.toppra_min_grid_points:
             bad("toppra_max_grid_points", f"must be >= toppra_min_grid_points={self.toppra_min_grid_points}")
         if not 0.0 <= self.limit_tolerance < 0.2:

@@ -257,14 +257,15 @@ class NextagePlanner:
         poses, owner = densify(T_start, motion.waypoints, yaws, self.config.path_step_m, self.config.path_step_rad)
         targets = [self.T_cell_base.actInv(T) for T in poses]
         try:
-            joints = self.ik.solve_path(targets, q_start)
+            solved, source, joints = self.ik.solve_refined_path(targets, q_start, self.config.path_halvings)
         except Unreachable as error:
             k = owner[error.waypoint_index]
             waypoint = motion.waypoints[k]
             raise Unreachable(DEVICE, f"{motion.kind} waypoint {k} {waypoint.as_list()} (yaw planned "
                                       f"{yaws[k]:.3f} rad): dense pose {error.waypoint_index} of {len(poses)}: "
                                       f"{error.message}", waypoint_index=k) from None
-        return JointPath(motion, tuple(poses), tuple(owner), np.vstack((q_start, joints)), tuple(yaws))
+        return JointPath(motion, tuple(self.T_cell_base * T for T in solved), tuple(owner[i] for i in source),
+                         np.vstack((q_start, joints)), tuple(yaws))
 
     def _grasp_preference(self, q: np.ndarray) -> tuple[int, float]:
         """(actions that can follow from q, wrist-roll room): the larger, the better a grasp configuration."""
