@@ -64,7 +64,7 @@ def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: s
             pile["objects_left"] = backend.world.objects_in_bin()
     except HalError as error:
         return {**pile, "skipped": f"the pile did not settle or diverged in its wear-in ({error})"}
-    grasp = grasp_pile(backend, pile["skipped_grasps"], avoid_parts)
+    grasp = grasp_pile(backend, pile["skipped_grasps"], avoid_parts, tuple(actions))
     if grasp is None:
         return {**pile, "skipped": "no grasp held one harness"}
     pile["grasp_on"] = backend.world.held_part()

@@ -149,7 +149,7 @@ def generate_scene(job: JobSpec, number: int) -> dict:
     skipped: list[str] = []
     before_grasp = backend.snapshot()
     try:
-        found = grasp_in_order(backend, grasps, [int(i) for i in order], skipped)
+        found = grasp_in_order(backend, grasps, [int(i) for i in order], skipped, actions=ACTION_NAMES)
     except HalError as error:
         return done("diverged", error=str(error))
     if found is None:

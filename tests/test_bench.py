@@ -315,7 +315,7 @@ def test_a_tiny_bench_on_the_sim_backend(tmp_path):
     row = read_csv(tmp_path / "table.csv")[0]
     assert row["method"] == "DL" and row["attempts"] == "1" and row["crashed_runs"] == "0"
     assert float(row["cell_time_s"]) > 5.0  # approach, descend, lift, place: simulated seconds
-    assert "sim arm trajectory source: cartesian" in (tmp_path / "table.md").read_text()
+    assert "sim arm trajectory source: nextage" in (tmp_path / "table.md").read_text()
     assert result.cells[("DL", "consecutive-2")].summaries[0]["backend"] == "sim"
 
 

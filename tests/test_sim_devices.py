@@ -140,7 +140,7 @@ def test_the_grasp_holds_what_the_fingers_closed_on_and_nothing_else():
     backend.restore(start)
     close_at(backend, TcpPose(0.52, 0.075, R, across))  # floor between the cables
     assert not backend.gripper.is_holding() and backend.world.held_part() is None
-    assert backend.gripper.width_m() == 0.0
+    assert backend.gripper.width_m() == pytest.approx(0.0, abs=1e-9)
 
     backend.restore(start)
     close_at(backend, TcpPose(0.52, 0.13, R + 0.01, across))  # tips above the cable: they close over it
@@ -249,6 +249,11 @@ class _RefusingSource(CartesianSource):
             raise Unreachable("arm", f"{motion.kind}: no IK solution")
         return super().plan(motion, start)
 
+    def pick_problem(self, pick):
+        if pick.grasp.x_m > self.max_x_m:
+            return "approach: no IK solution"
+        return "spin: no IK solution" if pick.action.has_spin else None
+
 
 def test_grasps_and_actions_the_arm_cannot_plan_are_passed_over_and_said_so():
     # a planned trajectory source (trajectory_source = "nextage") can refuse a motion: the protocol passes over
@@ -257,12 +262,19 @@ def test_grasps_and_actions_the_arm_cannot_plan_are_passed_over_and_said_so():
     backend = backend_with(HarnessLayout((line,), (), (), R), trajectory_source=_RefusingSource(max_x_m=0.55))
     far = GraspCandidate(0, 0, 0.0, 1.0, 0.60, 0.065, R, math.pi / 2)
     near = GraspCandidate(0, 0, 0.0, 0.5, 0.48, 0.065, R, math.pi / 2)
-    skipped = []
+    skipped, start = [], backend.snapshot()
     rank, pose = grasp_in_order(backend, [far, near], [0, 1], skipped)
     assert rank == 1 and skipped == ["unreachable"] and backend.gripper.is_holding()
     dl, tfs = run_actions(backend, pose, ["dl", "tfs"], judge="settled")
     assert dl["outcome"] == "single" and dl["success"]
     assert tfs["outcome"] == "unreachable" and not tfs["success"] and "spin: no IK solution" in tfs["error"]
+    # asked for actions that must all plan, it checks before anything moves
+    backend.restore(start)
+    home = backend.arm.tcp_pose()
+    skipped = []
+    assert grasp_in_order(backend, [far, near], [0, 1], skipped, actions=("dl", "tfs")) is None
+    assert skipped == ["unreachable", "unreachable"] and backend.arm.tcp_pose() == home
+    assert grasp_in_order(backend, [far, near], [0, 1], [], actions=("dl",))[0] == 1
 
 
 def test_planning_time_counts_on_the_clock_but_does_not_move_the_world():
@@ -338,7 +350,7 @@ def test_a_pull_beyond_the_grip_limit_slips():
 
 
 def test_arm_follows_waypoints_at_uniform_speed_and_stops():
-    backend = build_sim_backend(SimConfig(), CAMERA, BIN, HAND, 0, 0)
+    backend = build_sim_backend(SimConfig(trajectory_source="cartesian"), CAMERA, BIN, HAND, 0, 0)
     arm = backend.arm
     start = arm.tcp_pose()
     goal = TcpPose(start.x_m, start.y_m, start.z_m - 0.2, start.yaw_rad)
@@ -371,7 +383,8 @@ def test_unreachable_waypoints_move_nothing():
 
 
 def test_injected_faults_raise_the_typed_errors():
-    backend = build_sim_backend(SimConfig(), CAMERA, BIN, HAND, 0, 0)
+    # the uniform-speed arm: the fault lands at a known share of the motion
+    backend = build_sim_backend(SimConfig(trajectory_source="cartesian"), CAMERA, BIN, HAND, 0, 0)
     faults = backend.faults
     faults.inject("camera_timeout")
     with pytest.raises(DeviceTimeout):

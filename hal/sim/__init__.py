@@ -76,8 +76,8 @@ def build_sim_backend(config: SimConfig, camera: CameraModel, bin_geometry: BinG
                       trajectory_source: TrajectorySource | None = None) -> SimBackend:
     """A settled bin of `n_objects` harnesses and its devices.
 
-    `trajectory_source` overrides the config's (`cartesian`: uniform speed along the waypoints, as the
-    fake arm; `nextage`: the NEXTAGE planner's IK and timing, the gripper driven by forward kinematics).
+    `trajectory_source` overrides the config's (`nextage`: the NEXTAGE planner's IK and timing, the gripper
+    driven by forward kinematics; `cartesian`: uniform speed along the waypoints, as the fake arm).
     """
     faults = FaultInjector()
     world = SimWorld(config, bin_geometry, gripper, n_objects, seed)

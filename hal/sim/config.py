@@ -200,7 +200,10 @@ class SimConfig:
     gripper_mass_kg: float = 0.35  # hangs below the wrist sensor; set_bias removes its weight
 
     # --- arm ---
-    trajectory_source: str = "cartesian"  # cartesian: uniform speed along the waypoints; nextage: IK + timing
+    # nextage: the NEXTAGE planner's IK and toppra timing, the gripper on forward kinematics, as the robot
+    # moves; cartesian: uniform speed along the waypoints over the per-kind durations below (the fake arm's,
+    # reaching every pose in the reach box; the earlier default: the results recorded with it say so)
+    trajectory_source: str = "nextage"
     home_pose: tuple[float, float, float, float] = (0.45, 0.0, 0.45, 0.0)  # x, y, z, yaw at start
     reach_min_m: tuple[float, float, float] = (0.0, -0.6, -0.005)  # reach box in the cell frame
     reach_max_m: tuple[float, float, float] = (1.0, 0.6, 0.8)

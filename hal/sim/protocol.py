@@ -96,17 +96,20 @@ def close_on(backend, candidate: GraspCandidate) -> int:
     return len(backend.world.held_ids())
 
 
-def grasp_in_order(backend, grasps, order, skipped: list | None = None,
-                   avoid_parts: tuple[str, ...] = ()) -> tuple[int, TcpPose] | None:
+def grasp_in_order(backend, grasps, order, skipped: list | None = None, avoid_parts: tuple[str, ...] = (),
+                   actions: tuple[str, ...] = ()) -> tuple[int, TcpPose] | None:
     """Close on `grasps[i]` for i in `order` (each from the same state) until the fingers hold exactly one
     harness: (i, pose), the gripper closed on it. Grasps that close on nothing or on two harnesses at once
     are tried no further (no action can make those a single pick) and noted in `skipped`, as are grasps the
-    arm cannot plan its way to ("unreachable": the refused motion did not move) and grasps whose held part
+    arm cannot plan its way to, or plan one of `actions` from ("unreachable", checked before anything
+    moves: every action of a trial runs from the same grasp), and grasps whose held part
     (`SimWorld.held_part`) is one of `avoid_parts` (a sim-only reference, not the protocol)."""
     start = backend.snapshot()
     for i in order:
         backend.restore(start)
         try:
+            if any(backend.arm.pick_problem(pick_steps(grasps[i], name)) for name in actions):
+                raise Unreachable("arm", "an action of the trial does not plan from this grasp")
             held = close_on(backend, grasps[i])
         except Unreachable:
             if skipped is not None:
@@ -120,16 +123,24 @@ def grasp_in_order(backend, grasps, order, skipped: list | None = None,
     return None
 
 
-def grasp_pile(backend, skipped: list | None = None, avoid_parts: tuple[str, ...] = ()) -> TcpPose | None:
+def grasp_pile(backend, skipped: list | None = None, avoid_parts: tuple[str, ...] = (),
+               actions: tuple[str, ...] = ()) -> TcpPose | None:
     """Capture, then close on FGE grasps best first (at most MAX_GRASP_TRIES, or every candidate when some
-    parts are avoided) until one holds exactly one harness, by none of `avoid_parts`."""
+    parts are avoided) until one holds exactly one harness, by none of `avoid_parts`, from which every one
+    of `actions` plans."""
     try:
         _, grasps = capture_grasps(backend)
     except NoGraspFound:
         return None
     tries = len(grasps) if avoid_parts else min(MAX_GRASP_TRIES, len(grasps))
-    found = grasp_in_order(backend, grasps, range(tries), skipped, avoid_parts)
+    found = grasp_in_order(backend, grasps, range(tries), skipped, avoid_parts, actions)
     return None if found is None else found[1]
+
+
+def pick_steps(candidate: GraspCandidate, action_name: str) -> primitives.PickSteps:
+    """The whole attempt of one action from one grasp, as the cell would plan it."""
+    return primitives.PickSteps(primitives.pose_of(candidate), action_by_name(action_name), HELIX, PICK,
+                                (BIN.center_x_m, BIN.center_y_m))
 
 
 # ---------------------------------------------------------------------------- judging
@@ -342,10 +353,10 @@ def wear_in(backend, max_picks: int, seed: int, actions) -> list[dict]:
     rng = np.random.default_rng([seed, 31])
     done = []
     for _ in range(int(rng.integers(0, max_picks + 1))):
-        pose = grasp_pile(backend)
+        name = str(rng.choice(actions))
+        pose = grasp_pile(backend, actions=(name,))
         if pose is None:
             break
-        name = str(rng.choice(actions))
         record = run_action(backend, pose, name, judge="place")
         done.append({"action": name, "outcome": record["outcome"], "placed": record["placed"]})
     backend.world.come_to_rest()

@@ -1,10 +1,11 @@
 """Where the gripper is at each moment of a motion: the pluggable source of the arm's path.
 
-`CartesianSource` (default) moves the TCP through the motion's waypoints at uniform speed over the
-motion's nominal duration (or the configured per-kind one), exactly as the fake arm does, through the
-fake's own `MotionPath`. `NextageSource` runs each motion through the NEXTAGE planner
+`NextageSource` (default) runs each motion through the NEXTAGE planner
 (`hal.nextage.planner.NextagePlanner`: IK plus time parametrisation under the arm's limits) and drives
-the gripper by forward kinematics of the joint trajectory, so that the sim sees the robot's own timing.
+the gripper by forward kinematics of the joint trajectory, so that the sim sees the robot's own timing
+and reach. `CartesianSource` moves the TCP through the motion's waypoints at uniform speed over the
+motion's nominal duration (or the configured per-kind one), exactly as the fake arm does, through the
+fake's own `MotionPath`.
 Any object with `plan(motion, start) -> TcpTrajectory` can be passed to `SimArm` instead.
 """
 
