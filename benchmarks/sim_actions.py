@@ -178,7 +178,7 @@ def real_time_factor(config: SimConfig, n_objects: int, seed: int) -> str:
     wall = time.perf_counter()
     backend.camera.render_clean()
     capture_wall = time.perf_counter() - wall
-    grasp = grasp_pile(backend)
+    grasp = grasp_pile(backend, actions=("tfs",))
     if grasp is None:
         return f"{n_objects} objects: no grasp held"
     outcome = run_action(backend, grasp, "tfs")
