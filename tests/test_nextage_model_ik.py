@@ -15,6 +15,7 @@ from hal.nextage.ik import DlsIkSolver, IkParams
 from hal.nextage.model import (LARM_JOINT_NAMES, TCP_FRAME_NAME, URDF_PATH, WRIST_FRAME_NAME, NextageConfig,
                                load_arm_model, reference_configuration, tcp_pose_of, tool_target, tool_tilt_rad)
 from hal.types import TcpPose
+from tests.test_nextage_trajectory import _polyline_distance
 
 # The README's joint table: parent offset xyz, rpy, axis, limits.
 README_TABLE = {
@@ -254,16 +255,10 @@ def test_a_jump_halved_into_small_steps_passes_and_one_that_stays_a_jump_does_no
     for pose, q in zip(poses, rows):  # the inserted poses lie on the line, and are reached
         reached = ik.forward(q).translation
         assert np.linalg.norm(reached - pose.translation) < 1e-4
-        assert _distance_to_line(reached, targets) < 1e-4
+        assert _polyline_distance(reached[None], np.array([t.translation for t in targets]))[0] < 1e-4
     with pytest.raises(Unreachable, match="jumps") as caught:  # one halving leaves steps of about 0.5 rad
         ik.solve_refined_path(targets, q_a, max_halvings=1)
     assert caught.value.waypoint_index == 1
-
-
-def _distance_to_line(point: np.ndarray, poses) -> float:
-    a, b = poses[0].translation, poses[-1].translation
-    t = np.clip((point - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
-    return float(np.linalg.norm(point - (a + t * (b - a))))
 
 
 def test_redundant_chain_weights_and_posture_keep_the_spare_joint_still():
