@@ -34,9 +34,12 @@ def test_a_whole_task_plans_and_plays_every_motion():
 
 
 def test_grasps_the_arm_cannot_plan_are_passed_over_and_the_task_still_completes():
-    # seed 9, 4 harnesses: the best FGE grasp of one attempt has no timing within the joint limits (the
-    # elbow held at its limit, the path bends off it); the policy takes the next one instead of stopping
+    # seed 9, 4 harnesses, the IK's path halvings off: the best FGE grasp's approach is refused as a change of
+    # IK branch (the elbow at its limit, the wrist turning fast); the policy takes the next one instead of
+    # stopping. With them on, no grasp of seeds 0-15 or 17-21 is refused any more.
     config = dry_run_config(objects=4)
+    nextage = dataclasses.replace(config.backend.nextage, path_halvings=0)
+    config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, nextage=nextage))
     skipped = []
     runner = CellRunner(config, make_backend(config, 9), make_policy(config, 9), view=SilentView(), seed=9,
                         attempt_listeners=[lambda record, frame, plan: skipped.extend(plan.unreachable)])

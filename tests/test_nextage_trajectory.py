@@ -77,6 +77,37 @@ def test_a_path_that_turns_back_at_a_joint_limit_stays_inside_it():
     assert np.abs(trajectory.velocities_rad_s[turn]).max() < 0.05  # it stops at the turn
 
 
+def _path_into_a_held_limit() -> np.ndarray:
+    """Joint a runs fast into 1.98 (an IK margin inside its 2.0 limit) and stays there while c turns fast:
+    the kink a cubic spline through these rows swings past the limit (as the NEXTAGE elbow into the bin's
+    near row, where the wrist turns to make up for it)."""
+    run_in = np.linspace([0.5, 0.0, -1.5], [1.98, 0.1, -1.4], 11)
+    held = run_in[-1] + np.arange(1, 8)[:, None] * np.array([0.0, 0.01, 0.3])
+    return np.vstack((run_in, held))
+
+
+def test_a_joint_held_at_its_limit_after_a_fast_run_in_stays_inside_the_range(monkeypatch):
+    path = _path_into_a_held_limit()
+    trajectory = time_parametrize(path, NAMES, LIMITS)
+    _assert_within(trajectory, LIMITS)
+    np.testing.assert_allclose(trajectory.start, path[0], atol=1e-9)
+    np.testing.assert_allclose(trajectory.end, path[-1], atol=1e-9)
+    # the rows added are midpoints of the path's own rows, near the kink only
+    rows, _, _ = trajectory_module._spline_inside_range(path, LIMITS)
+    added = [q for q in rows if not np.any(np.all(np.isclose(path, q), axis=1))]
+    assert 0 < len(added) <= 6
+    for q in added:
+        i = int(np.argmin(np.linalg.norm(path - q, axis=1)))
+        assert 8 <= i <= 13  # around row 10, where the joint reaches its limit
+    # a path the spline keeps inside the range comes back as it was
+    np.testing.assert_array_equal(trajectory_module._spline_inside_range(_cornered_path(), LIMITS)[0],
+                                  _cornered_path())
+    # without the added rows the spline swings past the limit, and the timing is refused
+    monkeypatch.setattr(trajectory_module, "_MAX_KNOT_ROUNDS", 0)
+    with pytest.raises(DeviceFault, match="a position"):
+        time_parametrize(path, NAMES, LIMITS)
+
+
 def test_limits_hold_between_the_returned_samples_too():
     timed_params = TimingParams(sample_period_s=0.02, check_period_s=0.005)
     trajectory = time_parametrize(_bent_path(), NAMES, LIMITS, timed_params)

@@ -30,6 +30,8 @@ _MAX_REFINEMENTS = 6  # rounds of splitting the grid intervals where a tick brok
 # past their end values where the path bends, and headroom is far cheaper than a finer grid
 _TOPPRA_HEADROOM = 0.95
 _SPLIT = 3  # points added inside each such interval per round
+_MAX_KNOT_ROUNDS = 4  # rounds of adding knots where the spline swings out of the joint range
+_RANGE_SAMPLES = 16  # the spline is checked against the joint range at this many points inside each interval
 
 
 @dataclass(frozen=True)
@@ -146,9 +148,7 @@ def _pieces_between_turns(path_rad: np.ndarray) -> list[tuple[int, int]]:
 def _time_piece(path_rad: np.ndarray, joint_names: tuple[str, ...], limits: JointLimits, params: TimingParams,
                 device: str) -> ConstAccelTrajectory:
     """toppra's timing of one stretch, its grid refined until every controller tick keeps the limits."""
-    # chord-length parameter: the spline then moves about evenly between waypoints
-    ss = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path_rad, axis=0), axis=1))))
-    spline = toppra.SplineInterpolator(ss, path_rad)
+    path_rad, ss, spline = _spline_inside_range(path_rad, limits)
     gridpoints = _initial_grid(ss, path_rad, params)
     for _ in range(_MAX_REFINEMENTS + 1):
         timed = ConstAccelTrajectory(spline, gridpoints, _toppra_path_velocities(spline, gridpoints, limits, device))
@@ -164,6 +164,32 @@ def _time_piece(path_rad: np.ndarray, joint_names: tuple[str, ...], limits: Join
     violation = _first_violation(tuple(joint_names), check_times, q, qd, qdd, limits, params.tolerance)
     raise DeviceFault(device, f"timed trajectory breaks the joint limits after refining toppra's grid to "
                               f"{len(gridpoints)} points: {violation}")
+
+
+def _spline_inside_range(path_rad: np.ndarray, limits: JointLimits):
+    """(path, chord-length parameter, spline) for one stretch, the spline kept inside the joint range.
+
+    A joint that runs fast into the limit the IK holds it at (its margin inside the range) makes a kink the
+    cubic spline swings past, by more than that margin where the rows are far apart. Where the spline leaves
+    the range between two rows, the joint-space midpoints of that interval and its neighbours are added
+    as rows, which pulls the spline towards the path there. On the NEXTAGE paths that needed it the added
+    rows lie within 2.4 mm of the straight TCP path between their neighbours, as close as the spline keeps
+    to it elsewhere on those paths (2.5 mm). A path it never leaves is returned as it came, with the same
+    spline. What is still outside after `_MAX_KNOT_ROUNDS` rounds is
+    left to the tick check, which refuses it.
+    """
+    for knot_round in range(_MAX_KNOT_ROUNDS + 1):
+        # chord-length parameter: the spline then moves about evenly between waypoints
+        ss = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path_rad, axis=0), axis=1))))
+        spline = toppra.SplineInterpolator(ss, path_rad)
+        inner = np.arange(1, _RANGE_SAMPLES + 1) / (_RANGE_SAMPLES + 1)
+        q = spline((ss[:-1, None] + np.diff(ss)[:, None] * inner[None, :]).ravel())
+        q = q.reshape(len(ss) - 1, _RANGE_SAMPLES, -1)
+        outside = np.any((q < limits.lower_rad) | (q > limits.upper_rad), axis=(1, 2))
+        if not outside.any() or knot_round == _MAX_KNOT_ROUNDS:
+            return path_rad, ss, spline
+        widened = np.flatnonzero(np.convolve(outside, np.ones(3), mode="same") > 0)
+        path_rad = np.insert(path_rad, widened + 1, 0.5 * (path_rad[widened] + path_rad[widened + 1]), axis=0)
 
 
 class PiecewiseTrajectory:
