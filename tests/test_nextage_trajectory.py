@@ -99,6 +99,10 @@ def test_a_joint_held_at_its_limit_after_a_fast_run_in_stays_inside_the_range(mo
     for q in added:
         i = int(np.argmin(np.linalg.norm(path - q, axis=1)))
         assert 8 <= i <= 13  # around row 10, where the joint reaches its limit
+    # a path of three rows, whose spline swings out between its two intervals, is mended the same way
+    short = np.array([[0.0, 0.0, 0.0], [1.98, 0.2, 0.0], [1.98, 1.8, 0.0]])
+    _assert_within(time_parametrize(short, NAMES, LIMITS), LIMITS)
+    assert len(trajectory_module._spline_inside_range(short, LIMITS)[0]) > 3
     # a path the spline keeps inside the range comes back as it was
     np.testing.assert_array_equal(trajectory_module._spline_inside_range(_cornered_path(), LIMITS)[0],
                                   _cornered_path())

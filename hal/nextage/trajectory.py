@@ -175,8 +175,7 @@ def _spline_inside_range(path_rad: np.ndarray, limits: JointLimits):
     as rows, which pulls the spline towards the path there. On the NEXTAGE paths that needed it the added
     rows lie within 2.4 mm of the straight TCP path between their neighbours, as close as the spline keeps
     to it elsewhere on those paths (2.5 mm). A path it never leaves is returned as it came, with the same
-    spline. What is still outside after `_MAX_KNOT_ROUNDS` rounds is
-    left to the tick check, which refuses it.
+    spline. What is still outside after `_MAX_KNOT_ROUNDS` rounds is left to the tick check, which refuses it.
     """
     for knot_round in range(_MAX_KNOT_ROUNDS + 1):
         # chord-length parameter: the spline then moves about evenly between waypoints
@@ -188,8 +187,11 @@ def _spline_inside_range(path_rad: np.ndarray, limits: JointLimits):
         outside = np.any((q < limits.lower_rad) | (q > limits.upper_rad), axis=(1, 2))
         if not outside.any() or knot_round == _MAX_KNOT_ROUNDS:
             return path_rad, ss, spline
-        widened = np.flatnonzero(np.convolve(outside, np.ones(3), mode="same") > 0)
-        path_rad = np.insert(path_rad, widened + 1, 0.5 * (path_rad[widened] + path_rad[widened + 1]), axis=0)
+        widened = outside.copy()
+        widened[1:] |= outside[:-1]
+        widened[:-1] |= outside[1:]
+        at = np.flatnonzero(widened)
+        path_rad = np.insert(path_rad, at + 1, 0.5 * (path_rad[at] + path_rad[at + 1]), axis=0)
 
 
 class PiecewiseTrajectory:
