@@ -8,7 +8,7 @@ after the place (single, multiple, dragged). For each file it prints:
 - the confusion of `behaviors.force_check.judge_force` at the default `ForceCheckParams` against that outcome.
   Only the hold criterion is scored: the records keep no force trace, so the end-of-action rise criterion is
   left out. At the defaults it adds a verdict only where the load fell from above 2.3 N (one weight + 1.5 N)
-  at the end of the action to below 1.28 N within the 0.5 s hold after it;
+  at the end of the action to below the hold threshold (2.0 N) within the 0.5 s hold after it;
 - the ROC AUC with which a larger hold load (and peak pull) marks a failure, overall and per action;
 - the hold threshold swept: failures caught, singles flagged (each one a needless put-back), and the share of
   put-backs that were needed;
@@ -33,7 +33,7 @@ from benchmarks.held_features import failure_auc  # noqa: E402
 from hal.sim.protocol import UNJUDGED_OUTCOMES  # noqa: E402
 from policy.actions import ACTION_NAMES  # noqa: E402
 
-SWEEP_N = (1.0, 1.28, 1.6, 2.0, 2.4, 3.0)
+SWEEP_N = (1.0, 1.28, 1.6, 2.0, 2.4, 3.0)  # 1.28 N: the default before, 2.0 N: now
 PLACE_SHARES = (0.05, 0.15, 0.3, 0.5, 0.7)
 
 

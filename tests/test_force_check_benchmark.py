@@ -24,12 +24,12 @@ def test_verdicts_and_sweep_count_caught_failures_and_needless_put_backs(tmp_pat
                         record("f", 9.9, "diverged")])
     rows = force_check_sim.read_records(path)
     assert len(rows) == 5  # the diverged one is left out
-    # defaults: entangled above 1.6 x 0.8 N = 1.28 N, dropped below 0.32 N
-    assert [r["verdict"] for r in rows] == ["entangled", "free", "entangled", "free", "dropped"]
+    # defaults: entangled above 2.5 x 0.8 N = 2.0 N, dropped below 0.32 N
+    assert [r["verdict"] for r in rows] == ["entangled", "free", "free", "free", "dropped"]
     # (threshold, caught, failures, flagged, singles) over the 4 held rows: 2 failures, 2 singles
     assert force_check_sim.sweep(rows, (1.0, 2.0, 3.0)) == [(1.0, 2, 2, 1, 2), (2.0, 1, 2, 0, 2), (3.0, 0, 2, 0, 2)]
     text = force_check_sim.report(path)
-    assert "entangled/failure 1, entangled/single 1" in text and "free/failure 1" in text
+    assert "entangled/failure 1, free/failure 1, free/single 2" in text
     assert "hold 0.75" in text  # failures (2.5, 1.1) against singles (1.5, 0.9): 3 of 4 pairs ordered
 
 
@@ -49,7 +49,7 @@ def test_the_load_on_the_way_is_read_at_a_share_of_the_place(tmp_path):
     assert force_check_sim.load_at_share(trace, 0.6) == 3.0
     assert force_check_sim.load_at_share(trace, 0.9) is None  # the run never got there
     path = write_piles(tmp_path / "traced.jsonl",
-                       [{**record("dl", 1.0, "multiple"), "place_load": [[0.5, 2.0, 0, 0]]},
+                       [{**record("dl", 1.0, "multiple"), "place_load": [[0.5, 2.5, 0, 0]]},
                         {**record("tfs", 1.0, "single"), "place_load": [[0.5, 0.8, 0, 0]]}])
     text = force_check_sim.report(path)
     assert "2 traced places" in text and "0.50: AUC 1.00, 1/1 failures, 0/1 singles" in text
