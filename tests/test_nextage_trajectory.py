@@ -92,7 +92,7 @@ def test_a_joint_held_at_its_limit_after_a_fast_run_in_stays_inside_the_range(mo
     _assert_within(trajectory, LIMITS)
     np.testing.assert_allclose(trajectory.start, path[0], atol=1e-9)
     np.testing.assert_allclose(trajectory.end, path[-1], atol=1e-9)
-    # the rows added are midpoints of the path's own rows, near the kink only
+    # rows are added near the kink only
     rows, _, _ = trajectory_module._spline_inside_range(path, LIMITS)
     added = [q for q in rows if not np.any(np.all(np.isclose(path, q), axis=1))]
     assert 0 < len(added) <= 6
