@@ -333,11 +333,15 @@ def resolve_models(model_im: str | Path | None, model_fm: str | Path | None) -> 
 
 def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_im: str | Path | None = None,
               model_fm: str | Path | None = None, workers: int | None = None,
-              emit: Callable[[str], None] = print, run_missing: bool = True) -> BenchResult:
+              emit: Callable[[str], None] = print, run_missing: bool = True,
+              table_of: Protocol | None = None) -> BenchResult:
     """Run every (method, setting, seed) of the protocol, write table.md / table.csv / runs.csv / table.png.
 
     With `run_missing` off, nothing is run: the table is written from the finished runs in `out_dir` that
-    fit the protocol (a cell with fewer seeds pools the ones it has; the notes list what is missing)."""
+    fit the protocol (a cell with fewer seeds pools the ones it has; the notes list what is missing).
+    `table_of` (a wider protocol, such as the whole of Table V) adds its rows and columns that `out_dir`
+    holds finished runs of, at this protocol's seeds and conditions, to the table: a bench of one row into a
+    folder of several keeps the others in its table."""
     if base.backend.name not in BENCH_BACKENDS:
         raise ConfigError(f"bench backend {base.backend.name!r}: the bench runs on {', '.join(BENCH_BACKENDS)}")
     if not protocol.seeds:
@@ -345,19 +349,21 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     workers = (os.cpu_count() or 1) if workers is None else workers
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
+    out_dir = Path(out_dir)
+    previous = records.read_records(out_dir)
+    asked = protocol
+    protocol = _widened(asked, table_of, previous)
     models, skipped = resolve_models(model_im, model_fm)
     skipped = {label: why for label, why in skipped.items() if label in {m.label for m in protocol.methods}}
     for label, why in skipped.items():
         emit(f"{label}: skipped, {why}")
     methods = [m for m in protocol.methods if m.label not in skipped]
     for method in methods:  # load each checkpoint once here: a bad one is an error now, not in every run
-        if method.model:
+        if method.model and method in asked.methods:
             _learned_policy(method_config(base, method, protocol.settings[0], protocol.settings[0].objects_min,
                                           models[method.model]))
-    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
 
-    cells = {(m.label, s.key): Cell(m, s) for m in methods for s in protocol.settings}
     jobs = []
     for method in methods:
         config = base if not method.model else dataclasses.replace(
@@ -368,16 +374,19 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     conditions = {job.key: records.conditions(method_config(job.config, job.method, job.setting,
                                                             job.setting.objects_min),
                                               job.setting, bool(job.method.model)) for job in jobs}
-    previous = records.read_records(out_dir)
-    taken = [r for r in (records.reusable(previous, job.key, conditions[job.key], out_dir) for job in jobs) if r]
+    is_asked = {job.key: job.method in asked.methods and job.setting in asked.settings for job in jobs}
+    taken = [r for r in (_finished_run(previous, job.key, conditions[job.key], out_dir, is_asked[job.key])
+                         for job in jobs) if r]
+    protocol, methods = _without_empty_extras(asked, protocol, methods, taken)
+    cells = {(m.label, s.key): Cell(m, s) for m in methods for s in protocol.settings}
     for record in taken:
         cells[(record["method"], record["setting"])].runs.append(record)
     taken_keys = {records.run_key(r) for r in taken}
-    jobs = [job for job in jobs if job.key not in taken_keys]
+    jobs = [job for job in jobs if job.key not in taken_keys and (job.method.label, job.setting.key) in cells]
     missing = [job.key for job in sorted(jobs, key=lambda j: (methods.index(j.method),
                                                              protocol.settings.index(j.setting), j.seed))]
-    if not run_missing:
-        jobs = []
+    # only what was asked runs; the rest of the table is the folder's
+    jobs = [job for job in jobs if is_asked[job.key]] if run_missing else []
     emit(f"bench: {base.backend.name} backend, {protocol.describe()}; {len(methods)} methods, "
          f"{len(jobs)} runs on {min(workers, max(1, len(jobs)))} worker process(es)")
     if taken:
@@ -394,12 +403,18 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     for cell in cells.values():
         cell.runs.sort(key=lambda r: r["seed"])
     result = BenchResult(protocol, base.backend.name, cells, skipped, wall_s, out_dir, taken=len(taken))
-    if not run_missing and missing:
+    left, why = (missing, "not run (table only)") if not run_missing else (
+        [key for key in missing if not is_asked[key]], "not asked for this time")
+    if left:
         seeds_left: dict[tuple[str, str], list[str]] = {}
-        for label, key, seed in missing:
+        for label, key, seed in left:
             seeds_left.setdefault((label, key), []).append(str(seed))
-        result.notes.append("not run (table only), so these cells pool fewer seeds: " + ", ".join(
+        result.notes.append(f"{why}, so these cells pool fewer seeds: " + ", ".join(
             f"{label} {key} (seeds {' '.join(seeds)})" for (label, key), seeds in seeds_left.items()))
+    extras = [f"{m.label} {s.key}" for m in methods for s in protocol.settings
+              if m not in asked.methods or s not in asked.settings]
+    if extras:
+        result.notes.append("tabled from the folder's earlier runs, not asked for this time: " + ", ".join(extras))
     if base.backend.name == "sim":
         result.notes.append(f"sim arm trajectory source: {base.backend.sim.trajectory_source}")
     result.notes.append("code version of the runs: " + _runs_per_value(cells, "code", "unknown"))
@@ -408,6 +423,38 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     write_outputs(result)
     emit(f"bench done in {wall_s:.0f} s wall; wrote {out_dir / 'table.md'}, table.csv, runs.csv, table.png")
     return result
+
+
+def _widened(asked: Protocol, table_of: Protocol | None, previous: dict) -> Protocol:
+    """`asked` with the rows and columns of `table_of` that the folder holds a run of at one of its seeds."""
+    if table_of is None:
+        return asked
+    held = [(label, key) for label, key, seed in previous if seed in asked.seeds]
+    labels = {label for label, _ in held} | {m.label for m in asked.methods}
+    keys = {key for _, key in held} | {s.key for s in asked.settings}
+    return dataclasses.replace(asked, methods=tuple(m for m in table_of.methods if m.label in labels),
+                               settings=tuple(s for s in table_of.settings if s.key in keys))
+
+
+def _finished_run(previous: dict, key: tuple[str, str, int], expected: dict, out_dir: Path,
+                  asked: bool) -> dict | None:
+    """The folder's finished run to take; a run of another experiment is an error where it was asked for,
+    and only left out of the table where it was not."""
+    try:
+        return records.reusable(previous, key, expected, out_dir)
+    except ConfigError:
+        if asked:
+            raise
+        return None
+
+
+def _without_empty_extras(asked: Protocol, widened: Protocol, methods: list[Method],
+                          taken: list[dict]) -> tuple[Protocol, list[Method]]:
+    """The widened table less the rows and columns not asked for that no finished run fills."""
+    filled = {(r["method"], r["setting"]) for r in taken}
+    kept = tuple(m for m in widened.methods if m in asked.methods or any(label == m.label for label, _ in filled))
+    settings = tuple(s for s in widened.settings if s in asked.settings or any(key == s.key for _, key in filled))
+    return dataclasses.replace(widened, methods=kept, settings=settings), [m for m in methods if m in kept]
 
 
 def _runs_per_value(cells: dict, key: str, missing: str) -> str:
@@ -659,17 +706,14 @@ def run_bench_command(args) -> int:
         raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    if args.quick:
-        protocol = quick(args.seeds or QUICK_SEEDS)
-    else:
-        protocol = table_v(args.seeds or DEFAULT_SEEDS)
-    protocol = part_of(protocol, args.methods, args.settings)
+    whole = quick(args.seeds or QUICK_SEEDS) if args.quick else table_v(args.seeds or DEFAULT_SEEDS)
     out = args.out or Path(config.run.runs_dir) / (f"bench-{time.strftime('%Y%m%d-%H%M%S')}-{backend}"
                                                     f"{'-quick' if args.quick else ''}")
     if args.table_only and not args.out:
         raise ConfigError("--table-only writes the table of the runs in a folder: name it with --out")
-    result = run_bench(protocol, config, out, args.model_im, args.model_fm, args.workers,
-                       emit=lambda line: print(line, flush=True), run_missing=not args.table_only)
+    result = run_bench(part_of(whole, args.methods, args.settings), config, out, args.model_im, args.model_fm,
+                       args.workers, emit=lambda line: print(line, flush=True), run_missing=not args.table_only,
+                       table_of=whole)
     print((result.out_dir / "table.md").read_text())
     return 0 if not any(c.errors for c in result.cells.values()) else 1
 

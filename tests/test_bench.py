@@ -411,6 +411,29 @@ def test_table_only_writes_the_table_of_the_runs_there_and_runs_nothing(tmp_path
     assert "name it with --out" in capsys.readouterr().err
 
 
+def test_a_bench_of_some_rows_keeps_the_other_rows_the_folder_holds_in_its_table(tmp_path, monkeypatch):
+    monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
+    out = tmp_path / "out"
+    column = TINY_SETTINGS[0].key
+    common = ["bench", "--backend", "fake", "--quick", "--workers", "1", "--out", str(out), "--settings", column]
+    assert main([*common, "--seeds", "2", "--methods", "DL"]) == 0
+    dl = read_csv(out / "table.csv")[0]
+    assert main([*common, "--seeds", "3", "--methods", "RAND"]) == 0
+    rows = {r["method"]: r for r in read_csv(out / "table.csv")}
+    assert set(rows) == {"DL", "RAND"} and rows["RAND"]["seeds"] == "0 1 2"
+    assert rows["DL"]["seeds"] == "0 1" and rows["DL"]["successes"] == dl["successes"]  # DL did not run again
+    text = (out / "table.md").read_text()
+    assert f"tabled from the folder's earlier runs, not asked for this time: DL {column}" in text
+    assert f"not asked for this time, so these cells pool fewer seeds: DL {column} (seeds 2)" in text
+    assert TINY_SETTINGS[1].key not in text  # a column the folder holds no run of stays out
+
+    # the folder's runs of another experiment stay out of a table that did not ask for them, and are no error
+    other = tmp_path / "other.toml"
+    other.write_text("[policy]\np_thld = 0.7\n")
+    assert main([*common, "--seeds", "1", "--methods", "TFS", "--config", str(other)]) == 0
+    assert [r["method"] for r in read_csv(out / "table.csv")] == ["TFS"]
+
+
 def test_bench_compare_tells_the_runs_that_came_out_the_same_from_the_others(tmp_path, monkeypatch):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     from bench_compare import compare
