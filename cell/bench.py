@@ -412,7 +412,7 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
         result.notes.append(f"{why}, so these cells pool fewer seeds: " + ", ".join(
             f"{label} {key} (seeds {' '.join(seeds)})" for (label, key), seeds in seeds_left.items()))
     extras = [f"{m.label} {s.key}" for m in methods for s in protocol.settings
-              if m not in asked.methods or s not in asked.settings]
+              if (m not in asked.methods or s not in asked.settings) and cells[(m.label, s.key)].runs]
     if extras:
         result.notes.append("tabled from the folder's earlier runs, not asked for this time: " + ", ".join(extras))
     if base.backend.name == "sim":

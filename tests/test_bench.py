@@ -426,6 +426,9 @@ def test_a_bench_of_some_rows_keeps_the_other_rows_the_folder_holds_in_its_table
     assert f"tabled from the folder's earlier runs, not asked for this time: DL {column}" in text
     assert f"not asked for this time, so these cells pool fewer seeds: DL {column} (seeds 2)" in text
     assert TINY_SETTINGS[1].key not in text  # a column the folder holds no run of stays out
+    assert main([*common[:-1], TINY_SETTINGS[1].key, "--seeds", "1", "--methods", "DL"]) == 0
+    tabled = next(line for line in (out / "table.md").read_text().splitlines() if "tabled from" in line)
+    assert tabled.endswith(f"not asked for this time: DL {column}, RAND {column}.")  # not RAND's empty new cell
 
     # the folder's runs of another experiment stay out of a table that did not ask for them, and are no error
     other = tmp_path / "other.toml"
