@@ -352,11 +352,13 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     out_dir = Path(out_dir)
     previous = records.read_records(out_dir)
     asked = protocol
-    protocol = _widened(asked, table_of, previous)
+    # every row and column the table may show; those not asked for and not filled by the folder are pruned below
+    protocol = dataclasses.replace(table_of, seeds=asked.seeds) if table_of else asked
     models, skipped = resolve_models(model_im, model_fm)
     skipped = {label: why for label, why in skipped.items() if label in {m.label for m in protocol.methods}}
     for label, why in skipped.items():
-        emit(f"{label}: skipped, {why}")
+        if label in {m.label for m in asked.methods}:
+            emit(f"{label}: skipped, {why}")
     methods = [m for m in protocol.methods if m.label not in skipped]
     for method in methods:  # load each checkpoint once here: a bad one is an error now, not in every run
         if method.model and method in asked.methods:
@@ -425,17 +427,6 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     return result
 
 
-def _widened(asked: Protocol, table_of: Protocol | None, previous: dict) -> Protocol:
-    """`asked` with the rows and columns of `table_of` that the folder holds a run of at one of its seeds."""
-    if table_of is None:
-        return asked
-    held = [(label, key) for label, key, seed in previous if seed in asked.seeds]
-    labels = {label for label, _ in held} | {m.label for m in asked.methods}
-    keys = {key for _, key in held} | {s.key for s in asked.settings}
-    return dataclasses.replace(asked, methods=tuple(m for m in table_of.methods if m.label in labels),
-                               settings=tuple(s for s in table_of.settings if s.key in keys))
-
-
 def _finished_run(previous: dict, key: tuple[str, str, int], expected: dict, out_dir: Path,
                   asked: bool) -> dict | None:
     """The folder's finished run to take; a run of another experiment is an error where it was asked for,
@@ -451,9 +442,9 @@ def _finished_run(previous: dict, key: tuple[str, str, int], expected: dict, out
 def _without_empty_extras(asked: Protocol, widened: Protocol, methods: list[Method],
                           taken: list[dict]) -> tuple[Protocol, list[Method]]:
     """The widened table less the rows and columns not asked for that no finished run fills."""
-    filled = {(r["method"], r["setting"]) for r in taken}
-    kept = tuple(m for m in widened.methods if m in asked.methods or any(label == m.label for label, _ in filled))
-    settings = tuple(s for s in widened.settings if s in asked.settings or any(key == s.key for _, key in filled))
+    labels, keys = {r["method"] for r in taken}, {r["setting"] for r in taken}
+    kept = tuple(m for m in widened.methods if m in asked.methods or m.label in labels)
+    settings = tuple(s for s in widened.settings if s in asked.settings or s.key in keys)
     return dataclasses.replace(widened, methods=kept, settings=settings), [m for m in methods if m in kept]
 
 
