@@ -677,7 +677,8 @@ def add_bench_command(commands) -> None:
                        help=f"only these columns ({' '.join(s.key for s in TABLE_V_SETTINGS)}; default all)")
     bench.add_argument("--table-only", action="store_true",
                        help="run nothing: write the table from the finished runs in --out (cells pool the seeds "
-                            "they have; the notes list the missing runs)")
+                            "they have; the notes list the missing runs); rows and columns not named by --methods "
+                            "/ --settings show where the folder holds runs")
 
 
 def _shown(path: Path) -> str:
@@ -702,7 +703,14 @@ def run_bench_command(args) -> int:
                                                     f"{'-quick' if args.quick else ''}")
     if args.table_only and not args.out:
         raise ConfigError("--table-only writes the table of the runs in a folder: name it with --out")
-    result = run_bench(part_of(whole, args.methods, args.settings), config, out, args.model_im, args.model_fm,
+    if args.table_only and not records.read_records(Path(out)):
+        raise ConfigError(f"--table-only: {out} holds no finished bench runs ({records.RECORDS_FILE}) to table: "
+                          "run the bench into it first")
+    asked = part_of(whole, args.methods, args.settings)
+    if args.table_only:  # the folder's table: rows and columns not named show only where its runs fill them
+        asked = dataclasses.replace(asked, methods=asked.methods if args.methods else (),
+                                    settings=asked.settings if args.settings else ())
+    result = run_bench(asked, config, out, args.model_im, args.model_fm,
                        args.workers, emit=lambda line: print(line, flush=True), run_missing=not args.table_only,
                        table_of=whole)
     print((result.out_dir / "table.md").read_text())

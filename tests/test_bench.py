@@ -399,7 +399,7 @@ def test_table_only_writes_the_table_of_the_runs_there_and_runs_nothing(tmp_path
                  "--methods", "DL", "--settings", dl_column]) == 0
     monkeypatch.setattr(bench, "run_job", lambda job: pytest.fail(f"--table-only ran {job.key}"))
     assert main(["bench", "--backend", "fake", "--quick", "--seeds", "3", "--out", str(out),
-                 "--methods", "DL", "RAND", "--table-only"]) == 0
+                 "--methods", "DL", "RAND", "--settings", dl_column, rand_column, "--table-only"]) == 0
     rows = {(r["method"], r["setting"]): r for r in read_csv(out / "table.csv")}
     assert rows[("DL", dl_column)]["seeds"] == "0 1" and rows[("RAND", rand_column)]["runs"] == "0"
     text = (out / "table.md").read_text()
@@ -409,6 +409,20 @@ def test_table_only_writes_the_table_of_the_runs_there_and_runs_nothing(tmp_path
             f"DL {rand_column} (seeds 0 1 2), RAND {dl_column} (seeds 0 1 2)") in text
     assert main(["bench", "--backend", "fake", "--table-only"]) == 2
     assert "name it with --out" in capsys.readouterr().err
+
+
+def test_table_only_without_methods_or_settings_tables_what_the_folder_holds(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
+    out, column = tmp_path / "out", TINY_SETTINGS[0].key
+    assert main(["bench", "--backend", "fake", "--quick", "--workers", "1", "--out", str(out),
+                 "--methods", "DL", "--settings", column]) == 0
+    assert main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only"]) == 0
+    assert [(r["method"], r["setting"]) for r in read_csv(out / "table.csv")] == [("DL", column)]
+    assert "no run" not in (out / "table.md").read_text()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["bench", "--backend", "fake", "--out", str(empty), "--table-only"]) == 2
+    assert "holds no finished bench runs" in capsys.readouterr().err
 
 
 def test_a_bench_of_some_rows_keeps_the_other_rows_the_folder_holds_in_its_table(tmp_path, monkeypatch):
