@@ -1,17 +1,28 @@
-"""How well does what the physics knows of a grasped harness tell an action's outcome? (sim data sets)
+"""How well does what the physics knows of a grasped harness, or what the depth image shows of it, tell an
+action's outcome? (sim data sets)
 
-    .venv/bin/python benchmarks/held_features.py --data data-sim/
+    .venv/bin/python benchmarks/held_features.py --data data-sim/ [--data more/ ...]
 
-Reads a `cell datagen` data set whose samples carry `extra.held` (`hal/sim/held_features.py`: contacts
-with other harnesses, harnesses touched, covered share). For every action and feature it prints the ROC AUC
-with which a larger value marks a failure: 0.5 is no signal and 1.0 separates them fully. One value per scene
-(every action of a scene shares its grasp). Data sets made before the features were recorded have none.
+Reads `cell datagen` data sets. For every action and feature it prints the ROC AUC with which a larger value
+marks a failure: 0.5 is no signal, 1.0 (or 0.0) separates them fully. One value per scene (every action of a
+scene shares its grasp), over the scenes that tried all seven actions.
+
+- Held (`extra.held`, `hal/sim/held_features.py`): only the physics knows these: the grasped harness's
+  contacts with other harnesses, how many it touches, the share of it that another one covers. Data sets made
+  before they were recorded have none.
+- Seen: what the camera shows, or the cell knows, before the action: the object count, the share of the
+  workspace that the pile fills, the height of the grasp point, the share of a 25 mm disc around it that lies
+  more than 4 mm above it (what covers it), the FGE score. If these cannot tell dl's failures apart, an image
+  model trained on a few hundred piles is unlikely to either.
+The last row of each table, dl on the piles where tfs works, is Module III's question: which piles would a cheap
+action fail on? It also prints each action's success by object count, and how often dl fails where tfs works.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -19,9 +30,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from policy.actions import ACTION_NAMES  # noqa: E402
-from policy.dataset import Dataset  # noqa: E402
+from policy.dataset import Dataset, SampleRecord  # noqa: E402
 
-FEATURES = ("contacts", "touching_harnesses", "covered_share")
+HELD_FEATURES = ("contacts", "touching_harnesses", "covered_share")
+SEEN_FEATURES = ("objects", "filled_share", "grasp_height_m", "covering_share", "fge_score")
+FILLED_ABOVE_M = 0.005  # a pixel of the workspace higher than this above the floor holds a harness
+COVER_RADIUS_M = 0.025  # about two cable widths each side of the grasp
+COVER_ABOVE_M = 0.004  # half a cable above the grasp point: another cable lies over it
+DL_WHERE_TFS_WORKS = "dl|tfs ok"  # the table's row of dl on the piles where tfs works
 
 
 def failure_auc(values, failed) -> float | None:
@@ -35,41 +51,104 @@ def failure_auc(values, failed) -> float | None:
     return float((greater + 0.5 * ties) / (len(bad) * len(good)))
 
 
+def seen_features(data: Dataset, record: SampleRecord) -> dict[str, float]:
+    """What the depth frame (and the cell's object count) shows of the pile and the grasp before the action."""
+    frame = data.frame(record)
+    heights = np.nan_to_num(frame.heights_cell(), nan=0.0)
+    camera = frame.camera
+    if record.workspace_xy_m is not None:
+        x0, x1, y0, y1 = record.workspace_xy_m
+        points = camera.points_cell(np.nan_to_num(frame.depth_m, nan=1.0))
+        inside = (points[..., 0] >= x0) & (points[..., 0] <= x1) & (points[..., 1] >= y0) & (points[..., 1] <= y1)
+    else:
+        inside = np.ones(heights.shape, bool)
+    u = int(np.clip(round(record.grasp.u_px), 0, heights.shape[1] - 1))
+    v = int(np.clip(round(record.grasp.v_px), 0, heights.shape[0] - 1))
+    grasp_height = float(heights[max(v - 1, 0):v + 2, max(u - 1, 0):u + 2].max())
+    depth = float(np.nan_to_num(frame.depth_m[v, u], nan=np.nanmedian(frame.depth_m)))
+    radius_px = COVER_RADIUS_M / camera.metres_per_pixel(depth)
+    rows, cols = np.ogrid[:heights.shape[0], :heights.shape[1]]
+    disc = (rows - v) ** 2 + (cols - u) ** 2 <= radius_px ** 2
+    return {"objects": float(record.objects if record.objects is not None else np.nan),
+            "filled_share": float((heights[inside] > FILLED_ABOVE_M).mean()) if inside.any() else np.nan,
+            "grasp_height_m": grasp_height,
+            "covering_share": float((heights[disc] > grasp_height + COVER_ABOVE_M).mean()),
+            "fge_score": float(record.grasp.fge_score if record.grasp.fge_score is not None else np.nan)}
+
+
 def scene_table(data: Dataset) -> list[dict]:
-    """One row per scene with held features: {feature: value, ..., "successes": {action: 0/1}}."""
-    rows = {}
+    """One row per scene that tried all seven actions: its held features (when recorded), its seen features,
+    "objects" and "successes" ({action: 0/1})."""
+    first, successes = {}, defaultdict(dict)
     for record in data:
-        held = record.extra.get("held")
-        if held:
-            row = rows.setdefault(record.scene_id, {**held, "successes": {}})
-            row["successes"][record.action] = int(record.success)
-    return list(rows.values())
+        first.setdefault(record.scene_id, record)
+        successes[record.scene_id][record.action] = int(record.success)
+    rows = []
+    for scene, record in first.items():
+        if len(successes[scene]) < len(ACTION_NAMES):
+            continue
+        held = record.extra.get("held") or {}
+        rows.append({**{f: held[f] for f in HELD_FEATURES if f in held}, **seen_features(data, record),
+                     "successes": successes[scene]})
+    return rows
 
 
-def auc_table(rows: list[dict]) -> dict[str, tuple[int, dict[str, float | None]]]:
-    """{action: (failures, {feature: AUC})} over the scenes that tried the action."""
+def auc_table(rows: list[dict], features=HELD_FEATURES) -> dict[str, tuple[int, dict[str, float | None]]]:
+    """{action: (failures, {feature: AUC})} over the rows that hold every feature (NaN-free)."""
+    rows = [r for r in rows if all(f in r and np.isfinite(r[f]) for f in features)]
     table = {}
     for action in ACTION_NAMES:
-        tried = [r for r in rows if action in r["successes"]]
-        failed = [not r["successes"][action] for r in tried]
-        table[action] = sum(failed), {f: failure_auc([r[f] for r in tried], failed) for f in FEATURES}
+        failed = [not r["successes"][action] for r in rows]
+        table[action] = sum(failed), {f: failure_auc([r[f] for r in rows], failed) for f in features}
+    # Module III's question: of the piles where tfs works, on which would dl fail too?
+    rows = [r for r in rows if r["successes"]["tfs"]]
+    failed = [not r["successes"]["dl"] for r in rows]
+    table[DL_WHERE_TFS_WORKS] = sum(failed), {f: failure_auc([r[f] for r in rows], failed) for f in features}
     return table
+
+
+def print_auc_table(title: str, rows: list[dict], features) -> None:
+    print(title)
+    print(f"{'action':10s}{'failures':>9s}" + "".join(f"{f:>20s}" for f in features))
+    for action, (failures, by_feature) in auc_table(rows, features).items():
+        cells = "".join(f"{'-' if auc is None else f'{auc:.3f}':>20s}" for auc in by_feature.values())
+        print(f"{action:10s}{failures:>9d}{cells}")
+
+
+def print_success_by_objects(rows: list[dict]) -> None:
+    by_count = defaultdict(list)
+    for r in rows:
+        by_count[int(r["objects"]) if np.isfinite(r["objects"]) else -1].append(r["successes"])
+    print("success % of each action by object count:")
+    print(f"{'objects':>8s}{'scenes':>7s}" + "".join(f"{a:>6s}" for a in ACTION_NAMES))
+    for count in sorted(by_count):
+        group = by_count[count]
+        print(f"{count if count >= 0 else '?':>8}{len(group):>7d}"
+              + "".join(f"{100 * np.mean([s[a] for s in group]):6.0f}" for a in ACTION_NAMES))
+    everything = [r["successes"] for r in rows]
+    print(f"{'all':>8s}{len(rows):>7d}" + "".join(f"{100 * np.mean([s[a] for s in everything]):6.0f}"
+                                                  for a in ACTION_NAMES))
+    matters = [r for r in rows if not r["successes"]["dl"] and r["successes"]["tfs"]]
+    print(f"dl fails where tfs works: {len(matters)} of {len(rows)} scenes")
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True, help="a cell datagen data set folder")
+    parser.add_argument("--data", type=Path, required=True, action="append",
+                        help="a cell datagen data set folder (again for more)")
     args = parser.parse_args(argv)
-    rows = scene_table(Dataset(args.data))
+    rows = scene_table(Dataset.merged(args.data) if len(args.data) > 1 else Dataset(args.data[0]))
     if not rows:
-        print(f"{args.data}: no sample carries extra.held (made before cell datagen recorded it); "
-              "generate a new data set with cell datagen", file=sys.stderr)
+        print(f"{', '.join(map(str, args.data))}: no scene tried all seven actions (not a cell datagen data set?)",
+              file=sys.stderr)
         return 1
-    print(f"{len(rows)} scenes with held-harness features; ROC AUC of a larger value marking a failure:")
-    print(f"{'action':8s}{'failures':>9s}" + "".join(f"{f:>20s}" for f in FEATURES))
-    for action, (failures, by_feature) in auc_table(rows).items():
-        cells = "".join(f"{'-' if auc is None else f'{auc:.3f}':>20s}" for auc in by_feature.values())
-        print(f"{action:8s}{failures:>9d}{cells}")
+    print(f"{len(rows)} fully labelled scenes; ROC AUC of a larger value marking a failure:")
+    if any(all(f in r for f in HELD_FEATURES) for r in rows):
+        print_auc_table("held (physics only)", rows, HELD_FEATURES)
+    else:
+        print("held (physics only): no scene carries extra.held (made before cell datagen recorded it)")
+    print_auc_table("seen (depth image, object count, FGE)", rows, SEEN_FEATURES)
+    print_success_by_objects(rows)
     return 0
 
 

@@ -316,7 +316,13 @@ def test_the_held_features_benchmark_reads_one_row_per_scene_and_scores_by_rank(
     rows = held_features.scene_table(Dataset(root))
     assert len(rows) == summary.scenes_done and all(len(r["successes"]) == 7 for r in rows)
     assert held_features.main(["--data", str(root)]) == 0
-    assert "scenes with held-harness features" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "held (physics only)\n" in out and "seen (depth image" in out and "dl fails where tfs works" in out
+    table = held_features.auc_table(rows, held_features.SEEN_FEATURES)
+    assert set(table) == {*ACTION_NAMES, held_features.DL_WHERE_TFS_WORKS}
+    assert table["dl"][0] == sum(1 for r in rows if not r["successes"]["dl"])
+    features = held_features.seen_features(Dataset(root), Dataset(root).records[0])
+    assert 0.0 < features["filled_share"] < 1.0 and 0.0 < features["grasp_height_m"] < 0.12
     # the AUC is the share of (failure, success) pairs ordered the failure's way, ties half
     assert held_features.failure_auc([3, 2, 1, 0], [True, True, False, False]) == 1.0
     assert held_features.failure_auc([1, 1, 0], [True, False, False]) == 0.75
