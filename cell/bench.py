@@ -377,8 +377,13 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
                                                             job.setting.objects_min),
                                               job.setting, bool(job.method.model)) for job in jobs}
     is_asked = {job.key: job.method in asked.methods and job.setting in asked.settings for job in jobs}
-    taken = [r for r in (_finished_run(previous, job.key, conditions[job.key], out_dir, is_asked[job.key])
-                         for job in jobs) if r]
+    taken, other_conditions = [], Counter()
+    for job in jobs:
+        record = _finished_run(previous, job.key, conditions[job.key], out_dir, is_asked[job.key])
+        if record:
+            taken.append(record)
+        elif job.key in previous and not previous[job.key].get("error"):
+            other_conditions[f"{job.method.label} {job.setting.key}"] += 1
     protocol, methods = _without_empty_extras(asked, protocol, methods, taken)
     cells = {(m.label, s.key): Cell(m, s) for m in methods for s in protocol.settings}
     for record in taken:
@@ -417,6 +422,11 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
               if (m not in asked.methods or s not in asked.settings) and cells[(m.label, s.key)].runs]
     if extras:
         result.notes.append("tabled from the folder's earlier runs, not asked for this time: " + ", ".join(extras))
+    if other_conditions:
+        result.notes.append("left out, as the folder holds them under other conditions than this bench's (another "
+                            "config or checkpoint; name its row and column with --methods and --settings to see "
+                            "which): " + ", ".join(
+                                f"{cell} ({n} runs)" for cell, n in other_conditions.items()))
     if base.backend.name == "sim":
         result.notes.append(f"sim arm trajectory source: {base.backend.sim.trajectory_source}")
     result.notes.append("code version of the runs: " + _runs_per_value(cells, "code", "unknown"))

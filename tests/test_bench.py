@@ -419,6 +419,14 @@ def test_table_only_without_methods_or_settings_tables_what_the_folder_holds(tmp
     assert main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only"]) == 0
     assert [(r["method"], r["setting"]) for r in read_csv(out / "table.csv")] == [("DL", column)]
     assert "no run" not in (out / "table.md").read_text()
+    other = tmp_path / "other.toml"
+    other.write_text("[force_check]\nentangled_ratio = 2.0\n")
+    assert main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only", "--config", str(other)]) == 0
+    assert "under other conditions than this bench's" in (out / "table.md").read_text()
+    assert f"DL {column} (1 runs)" in (out / "table.md").read_text()
+    assert main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only", "--config", str(other),
+                 "--methods", "DL", "--settings", column]) == 2
+    assert "force_check.entangled_ratio" in capsys.readouterr().err
     empty = tmp_path / "empty"
     empty.mkdir()
     assert main(["bench", "--backend", "fake", "--out", str(empty), "--table-only"]) == 2
