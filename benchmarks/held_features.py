@@ -15,7 +15,8 @@ scene shares its grasp), over the scenes that tried all seven actions.
   more than 4 mm above it (what covers it), the FGE score. If these cannot tell dl's failures apart, an image
   model trained on a few hundred piles is unlikely to either.
 The last row of each table, dl on the piles where tfs works, is Module III's question: which piles would a cheap
-action fail on? It also prints each action's success by object count, and how often dl fails where tfs works.
+action fail on? Then what choosing dl or tfs by each feature alone would win, against a blind mix at the same share
+of tfs; each action's success by object count; and how often dl fails where tfs works.
 """
 
 from __future__ import annotations
@@ -115,6 +116,35 @@ def print_auc_table(title: str, rows: list[dict], features) -> None:
         print(f"{action:10s}{failures:>9d}{cells}")
 
 
+def choice_by_feature(rows: list[dict], feature: str, tfs_share: float) -> tuple[float, float, float] | None:
+    """Module III choosing dl or tfs by one feature: tfs on the `tfs_share` of piles where the feature points
+    most to a dl failure, dl on the rest. (share of piles given tfs, success of that choice, success of a blind
+    mix with the same share), or None where no pile has the feature."""
+    rows = [r for r in rows if feature in r and np.isfinite(r[feature])]
+    if not rows:
+        return None
+    values = np.array([r[feature] for r in rows], float)
+    dl = np.array([r["successes"]["dl"] for r in rows], float)
+    tfs = np.array([r["successes"]["tfs"] for r in rows], float)
+    if (failure_auc(values, dl < 0.5) or 0.5) < 0.5:
+        values = -values  # the feature's small values mark dl's failures
+    use_tfs = values > np.quantile(values, 1.0 - tfs_share)
+    share = float(use_tfs.mean())
+    return share, float(np.where(use_tfs, tfs, dl).mean()), float((1 - share) * dl.mean() + share * tfs.mean())
+
+
+def print_choice_table(rows: list[dict], features) -> None:
+    print("dl or tfs chosen by one feature: success % with tfs on about a quarter, half, three quarters of the "
+          "piles (a blind mix with the same share in brackets)")
+    for feature in features:
+        cells = []
+        for share in (0.25, 0.5, 0.75):
+            choice = choice_by_feature(rows, feature, share)
+            cells.append("-" if choice is None else
+                         f"tfs {100 * choice[0]:3.0f} %: {100 * choice[1]:5.1f} ({100 * choice[2]:5.1f})")
+        print(f"  {feature:20s}" + "   ".join(cells))
+
+
 def print_success_by_objects(rows: list[dict]) -> None:
     by_count = defaultdict(list)
     for r in rows:
@@ -148,6 +178,7 @@ def main(argv=None) -> int:
     else:
         print("held (physics only): no scene carries extra.held (made before cell datagen recorded it)")
     print_auc_table("seen (depth image, object count, FGE)", rows, SEEN_FEATURES)
+    print_choice_table(rows, [f for f in (*HELD_FEATURES, *SEEN_FEATURES) if any(f in r for r in rows)])
     print_success_by_objects(rows)
     return 0
 

@@ -321,6 +321,8 @@ def test_the_held_features_benchmark_reads_one_row_per_scene_and_scores_by_rank(
     table = held_features.auc_table(rows, held_features.SEEN_FEATURES)
     assert set(table) == {*ACTION_NAMES, held_features.DL_WHERE_TFS_WORKS}
     assert table["dl"][0] == sum(1 for r in rows if not r["successes"]["dl"])
+    share, chosen, blind = held_features.choice_by_feature(rows, "grasp_height_m", 1.0)
+    assert share == 1.0 and chosen == blind == np.mean([r["successes"]["tfs"] for r in rows])
     features = held_features.seen_features(Dataset(root), Dataset(root).records[0])
     assert 0.0 < features["filled_share"] < 1.0 and 0.0 < features["grasp_height_m"] < 0.12
     # the AUC is the share of (failure, success) pairs ordered the failure's way, ties half
