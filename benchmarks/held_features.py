@@ -128,14 +128,15 @@ def choice_by_feature(rows: list[dict], feature: str, tfs_share: float) -> tuple
     tfs = np.array([r["successes"]["tfs"] for r in rows], float)
     if (failure_auc(values, dl < 0.5) or 0.5) < 0.5:
         values = -values  # the feature's small values mark dl's failures
-    use_tfs = values > np.quantile(values, 1.0 - tfs_share)
+    use_tfs = np.zeros(len(rows), bool)  # the largest values; ties in the data set's order
+    use_tfs[np.argsort(-values, kind="stable")[:round(tfs_share * len(rows))]] = True
     share = float(use_tfs.mean())
     return share, float(np.where(use_tfs, tfs, dl).mean()), float((1 - share) * dl.mean() + share * tfs.mean())
 
 
 def print_choice_table(rows: list[dict], features) -> None:
-    print("dl or tfs chosen by one feature: success % with tfs on about a quarter, half, three quarters of the "
-          "piles (a blind mix with the same share in brackets)")
+    print("dl or tfs chosen by one feature: success % with tfs on a quarter, half, three quarters of the piles "
+          "(a blind mix with the same share in brackets)")
     for feature in features:
         cells = []
         for share in (0.25, 0.5, 0.75):
