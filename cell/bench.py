@@ -351,6 +351,9 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     out_dir = Path(out_dir)
     previous = records.read_records(out_dir)
+    if not run_missing and not previous:
+        raise ConfigError(f"--table-only: {out_dir} holds no finished bench runs ({records.RECORDS_FILE}) to "
+                          "table: run the bench into it first")
     asked = protocol
     # every row and column the table may show; those not asked for and not filled by the folder are pruned below
     protocol = dataclasses.replace(table_of, seeds=asked.seeds) if table_of else asked
@@ -379,10 +382,11 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
     is_asked = {job.key: job.method in asked.methods and job.setting in asked.settings for job in jobs}
     taken, other_conditions = [], Counter()
     for job in jobs:
-        record = _finished_run(previous, job.key, conditions[job.key], out_dir, is_asked[job.key])
+        record, of_other_conditions = _finished_run(previous, job.key, conditions[job.key], out_dir,
+                                                    is_asked[job.key])
         if record:
             taken.append(record)
-        elif job.key in previous and not previous[job.key].get("error"):
+        if of_other_conditions:
             other_conditions[f"{job.method.label} {job.setting.key}"] += 1
     protocol, methods = _without_empty_extras(asked, protocol, methods, taken)
     cells = {(m.label, s.key): Cell(m, s) for m in methods for s in protocol.settings}
@@ -438,15 +442,15 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
 
 
 def _finished_run(previous: dict, key: tuple[str, str, int], expected: dict, out_dir: Path,
-                  asked: bool) -> dict | None:
-    """The folder's finished run to take; a run of another experiment is an error where it was asked for,
-    and only left out of the table where it was not."""
+                  asked: bool) -> tuple[dict | None, bool]:
+    """(the folder's finished run to take or None, whether it was left out as a run of another experiment):
+    such a run is an error where it was asked for, and only left out of the table where it was not."""
     try:
-        return records.reusable(previous, key, expected, out_dir)
+        return records.reusable(previous, key, expected, out_dir), False
     except ConfigError:
         if asked:
             raise
-        return None
+        return None, True
 
 
 def _without_empty_extras(asked: Protocol, widened: Protocol, methods: list[Method],
@@ -713,9 +717,6 @@ def run_bench_command(args) -> int:
                                                     f"{'-quick' if args.quick else ''}")
     if args.table_only and not args.out:
         raise ConfigError("--table-only writes the table of the runs in a folder: name it with --out")
-    if args.table_only and not records.read_records(Path(out)):
-        raise ConfigError(f"--table-only: {out} holds no finished bench runs ({records.RECORDS_FILE}) to table: "
-                          "run the bench into it first")
     asked = part_of(whole, args.methods, args.settings)
     if args.table_only:  # the folder's table: rows and columns not named show only where its runs fill them
         asked = dataclasses.replace(asked, methods=asked.methods if args.methods else (),
