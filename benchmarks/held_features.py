@@ -31,6 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from policy.actions import ACTION_NAMES  # noqa: E402
+from policy.baselines import workspace_mask  # noqa: E402
 from policy.dataset import Dataset, SampleRecord  # noqa: E402
 
 HELD_FEATURES = ("contacts", "touching_harnesses", "covered_share")
@@ -56,18 +57,13 @@ def seen_features(data: Dataset, record: SampleRecord) -> dict[str, float]:
     """What the depth frame (and the cell's object count) shows of the pile and the grasp before the action."""
     frame = data.frame(record)
     heights = np.nan_to_num(frame.heights_cell(), nan=0.0)
-    camera = frame.camera
-    if record.workspace_xy_m is not None:
-        x0, x1, y0, y1 = record.workspace_xy_m
-        points = camera.points_cell(np.nan_to_num(frame.depth_m, nan=1.0))
-        inside = (points[..., 0] >= x0) & (points[..., 0] <= x1) & (points[..., 1] >= y0) & (points[..., 1] <= y1)
-    else:
-        inside = np.ones(heights.shape, bool)
+    inside = (np.ones(heights.shape, bool) if record.workspace_xy_m is None
+              else workspace_mask(frame, record.workspace_xy_m))
     u = int(np.clip(round(record.grasp.u_px), 0, heights.shape[1] - 1))
     v = int(np.clip(round(record.grasp.v_px), 0, heights.shape[0] - 1))
     grasp_height = float(heights[max(v - 1, 0):v + 2, max(u - 1, 0):u + 2].max())
     depth = float(np.nan_to_num(frame.depth_m[v, u], nan=np.nanmedian(frame.depth_m)))
-    radius_px = COVER_RADIUS_M / camera.metres_per_pixel(depth)
+    radius_px = COVER_RADIUS_M / frame.camera.metres_per_pixel(depth)
     rows, cols = np.ogrid[:heights.shape[0], :heights.shape[1]]
     disc = (rows - v) ** 2 + (cols - u) ** 2 <= radius_px ** 2
     return {"objects": float(record.objects if record.objects is not None else np.nan),
@@ -168,7 +164,7 @@ def main(argv=None) -> int:
     parser.add_argument("--data", type=Path, required=True, action="append",
                         help="a cell datagen data set folder (again for more)")
     args = parser.parse_args(argv)
-    rows = scene_table(Dataset.merged(args.data) if len(args.data) > 1 else Dataset(args.data[0]))
+    rows = scene_table(Dataset.merged(args.data))
     if not rows:
         print(f"{', '.join(map(str, args.data))}: no scene tried all seven actions (not a cell datagen data set?)",
               file=sys.stderr)
