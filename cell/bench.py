@@ -424,7 +424,7 @@ def run_bench(protocol: Protocol, base: CellConfig, out_dir: str | Path, model_i
             f"{label} {key} (seeds {' '.join(seeds)})" for (label, key), seeds in seeds_left.items()))
     extras = [f"{m.label} {s.key}" for m in methods for s in protocol.settings
               if (m not in asked.methods or s not in asked.settings) and cells[(m.label, s.key)].runs]
-    if extras:
+    if extras and run_missing:  # with --table-only every cell is the folder's; the wall-time note says so
         result.notes.append("tabled from the folder's earlier runs, not asked for this time: " + ", ".join(extras))
     if other_conditions:
         result.notes.append("left out, as the folder holds them under other conditions than this bench's (another "

@@ -419,6 +419,7 @@ def test_table_only_without_methods_or_settings_tables_what_the_folder_holds(tmp
     assert main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only"]) == 0
     assert [(r["method"], r["setting"]) for r in read_csv(out / "table.csv")] == [("DL", column)]
     assert "no run" not in (out / "table.md").read_text()
+    assert "not asked for this time" not in (out / "table.md").read_text()  # nothing is, with --table-only
     other = tmp_path / "other.toml"
     other.write_text("[force_check]\nentangled_ratio = 2.0\n")
     assert main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only", "--config", str(other)]) == 0
