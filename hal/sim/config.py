@@ -46,7 +46,9 @@ class SimConfig:
     # and 69 piles: dl 65 / 70 %, tfs 89 / 84 %)
     segment_length_m: float = 0.06
     # EI of the bundle; joint stiffness is EI / segment length. Stiffer rings keep their loops when lifted and
-    # hook more (0.01: few picks succeed by any action), softer ones drape and slide off (0.002: most do)
+    # hook more (0.01: few picks succeed by any action), softer ones drape and slide off (0.002: most do). At the
+    # NEXTAGE default, 6e-3 gave dl 73, tfs 79 % on seed 10's 48 piles against 75 / 85 % (the piles settle
+    # differently, so not pile for pile; benchmarks/results/sim_actions_seed10_nextage_stiffness_6e-3.jsonl)
     bending_stiffness_nm2: float = 4e-3
     joint_damping_nms: float = 2e-4  # per ball joint, N m s / rad
     joint_armature_kgm2: float = 2e-6  # per ball joint: keeps 3 g segments stable at 4 ms
