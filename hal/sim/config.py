@@ -39,6 +39,10 @@ class SimConfig:
     harness_kind: str = "training"  # one of HARNESS_KINDS
     cable_radius_min_m: float = 0.004  # per harness radius drawn in [min, max]: 8-10 mm bundles
     cable_radius_max_m: float = 0.005
+    # Branches of 0.2-0.3 m, Table I dl / tfs at the NEXTAGE default (48 piles each; the piles differ, not pile for
+    # pile): seed 10 60 / 85 % against 75 / 85 %, seed 12 65 / 73 % against 69 / 75 %; the 96 together 62 / 79 %
+    # against 72 / 80 %: the one knob so far that lowers dl more than tfs, not yet past the noise of 48 piles
+    # (benchmarks/results/sim_actions_seed1{0,2}_nextage_{branches_20_30cm,default}.jsonl). Not changed yet
     branch_length_min_m: float = 0.10
     branch_length_max_m: float = 0.20
     # capsule length; shorter is smoother and slower. At 4 cm a tfs action ran at 1.8 x real time with 10 objects
