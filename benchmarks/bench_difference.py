@@ -19,24 +19,28 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cell.bench_records import read_records  # noqa: E402
+from cell.bench_records import RECORDS_FILE, read_records  # noqa: E402
 
 
-def picks_by_seed(folders: list[Path], method: str, setting: str) -> dict[int, tuple[int, int]]:
+def records_of(folders: list[Path]) -> dict[tuple[str, str, int], dict]:
+    """Every run record of the folders, read once; where two hold the same run, the first folder's."""
+    merged: dict[tuple[str, str, int], dict] = {}
+    for folder in reversed(folders):
+        merged.update(read_records(folder))
+    return merged
+
+
+def picks_by_seed(runs: dict[tuple[str, str, int], dict], method: str, setting: str) -> dict[int, tuple[int, int]]:
     """{seed: (successes, placing attempts)} of a method's finished runs in one setting."""
-    found: dict[int, tuple[int, int]] = {}
-    for folder in folders:
-        for (m, s, seed), record in read_records(folder).items():
-            summary = record.get("summary")
-            if m == method and s == setting and summary and not record.get("error") and seed not in found:
-                found[seed] = (int(summary["successes"]), int(summary["placing_attempts"]))
-    return found
+    return {seed: (int(r["summary"]["successes"]), int(r["summary"]["placing_attempts"]))
+            for (m, s, seed), r in runs.items()
+            if m == method and s == setting and r.get("summary") and not r.get("error")}
 
 
-def pooled_rate(picks: np.ndarray) -> float:
-    """picks: (n, 2) successes and placing attempts."""
-    attempts = picks[:, 1].sum()
-    return float(picks[:, 0].sum() / attempts) if attempts else float("nan")
+def pooled_rates(picks: np.ndarray) -> np.ndarray:
+    """picks: (..., n, 2) successes and placing attempts -> (...) pooled success rates (NaN without attempts)."""
+    successes, attempts = picks[..., 0].sum(axis=-1), picks[..., 1].sum(axis=-1)
+    return np.divide(successes, attempts, out=np.full(np.shape(attempts), np.nan), where=attempts > 0)
 
 
 def rate_difference(first: dict[int, tuple[int, int]], second: dict[int, tuple[int, int]],
@@ -48,16 +52,13 @@ def rate_difference(first: dict[int, tuple[int, int]], second: dict[int, tuple[i
         raise ValueError("the two methods share no seed: nothing to compare")
     a = np.array([first[s] for s in seeds], float)
     b = np.array([second[s] for s in seeds], float)
-    rng = np.random.default_rng(seed)
-    samples = np.empty(draws)
-    for i in range(draws):
-        drawn = rng.integers(0, len(seeds), len(seeds))
-        samples[i] = pooled_rate(a[drawn]) - pooled_rate(b[drawn])
+    drawn = np.random.default_rng(seed).integers(0, len(seeds), (draws, len(seeds)))
+    samples = pooled_rates(a[drawn]) - pooled_rates(b[drawn])
     samples = samples[np.isfinite(samples)]
     low, high = np.quantile(samples, [0.025, 0.975])
-    return {"seeds": seeds, "first_rate": pooled_rate(a), "second_rate": pooled_rate(b),
-            "difference": pooled_rate(a) - pooled_rate(b), "low": float(low), "high": float(high),
-            "samples": samples}
+    first_rate, second_rate = float(pooled_rates(a)), float(pooled_rates(b))
+    return {"seeds": seeds, "first_rate": first_rate, "second_rate": second_rate,
+            "difference": first_rate - second_rate, "low": float(low), "high": float(high), "samples": samples}
 
 
 def main(argv=None) -> int:
@@ -71,10 +72,11 @@ def main(argv=None) -> int:
     parser.add_argument("--draws", type=int, default=20000)
     args = parser.parse_args(argv)
     for folder in args.runs:
-        if not (folder / "runs.jsonl").is_file():
-            parser.error(f"{folder} holds no runs.jsonl: give a cell bench --out folder")
-    first = picks_by_seed(args.runs, args.first, args.setting)
-    second = picks_by_seed(args.runs, args.second, args.setting)
+        if not (folder / RECORDS_FILE).is_file():
+            parser.error(f"{folder} holds no {RECORDS_FILE}: give a cell bench --out folder")
+    runs = records_of(args.runs)
+    first = picks_by_seed(runs, args.first, args.setting)
+    second = picks_by_seed(runs, args.second, args.setting)
     try:
         result = rate_difference(first, second, args.draws)
     except ValueError as error:

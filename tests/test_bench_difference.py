@@ -28,8 +28,9 @@ def test_pooled_difference_over_shared_seeds_and_first_folder_wins(tmp_path):
                                         ("FM", "c5", 0, 0, 5)])  # another setting
     second = write_runs(tmp_path / "b", [("FM", "c15", 1, 0, 10),  # already in the first folder: not taken
                                          ("FM", "c15", 3, None, None), ("DL", "c15", 3, 4, 8)])  # crashed: left out
-    fm = bench_difference.picks_by_seed([first, second], "FM", "c15")
-    dl = bench_difference.picks_by_seed([first, second], "DL", "c15")
+    runs = bench_difference.records_of([first, second])
+    fm = bench_difference.picks_by_seed(runs, "FM", "c15")
+    dl = bench_difference.picks_by_seed(runs, "DL", "c15")
     assert fm == {0: (8, 10), 1: (9, 10)}
     assert dl == {0: (5, 10), 1: (3, 10), 2: (0, 10), 3: (4, 8)}
     result = bench_difference.rate_difference(fm, dl, draws=2000)
@@ -42,8 +43,9 @@ def test_pooled_difference_over_shared_seeds_and_first_folder_wins(tmp_path):
 def test_identical_methods_differ_by_nothing(tmp_path):
     runs = [(m, "c15", s, k, 10) for s, k in enumerate((2, 7, 9, 5)) for m in ("FM", "DL")]
     folder = write_runs(tmp_path / "a", runs)
-    result = bench_difference.rate_difference(bench_difference.picks_by_seed([folder], "FM", "c15"),
-                                              bench_difference.picks_by_seed([folder], "DL", "c15"), draws=500)
+    runs = bench_difference.records_of([folder])
+    result = bench_difference.rate_difference(bench_difference.picks_by_seed(runs, "FM", "c15"),
+                                              bench_difference.picks_by_seed(runs, "DL", "c15"), draws=500)
     assert result["difference"] == 0.0 and result["low"] == 0.0 and result["high"] == 0.0
 
 
