@@ -39,10 +39,10 @@ class SimConfig:
     harness_kind: str = "training"  # one of HARNESS_KINDS
     cable_radius_min_m: float = 0.004  # per harness radius drawn in [min, max]: 8-10 mm bundles
     cable_radius_max_m: float = 0.005
-    # Branches of 0.2-0.3 m, Table I dl / tfs at the NEXTAGE default (48 piles each; the piles differ, not pile for
-    # pile): seed 10 60 / 85 % against 75 / 85 %, seed 12 65 / 73 % against 69 / 75 %; the 96 together 62 / 79 %
-    # against 72 / 80 %: the one knob so far that lowers dl more than tfs, not yet past the noise of 48 piles
-    # (benchmarks/results/sim_actions_seed1{0,2}_nextage_{branches_20_30cm,default}.jsonl). Not changed yet
+    # Longer branches, Table I dl / tfs at the NEXTAGE default (48 piles a seed; the piles settle differently, so
+    # not pile for pile): 0.2-0.3 m gave 60 / 85, 65 / 73, 69 / 83 % on seeds 10, 12, 14 against the default's 75 /
+    # 85, 69 / 75, 75 / 90 % (144 piles: 65 / 81 % against 73 / 83 %); 0.25-0.35 m on seed 14 gave 79 / 85 %: no
+    # trend with length, within the noise (benchmarks/results/sim_actions_seed1{0,2,4}_nextage_*.jsonl). Kept
     branch_length_min_m: float = 0.10
     branch_length_max_m: float = 0.20
     # capsule length; shorter is smoother and slower. At 4 cm a tfs action ran at 1.8 x real time with 10 objects
