@@ -31,6 +31,7 @@ HARNESS_KINDS: dict[str, HarnessKind] = {
 }
 
 TRAJECTORY_SOURCES = ("cartesian", "nextage")
+DROP_PACKINGS = ("interleave", "weave")
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,12 @@ class SimConfig:
     loop_wave_max_m: float = 0.03  # rest shape: up-and-down waves along the main line (1.5-3 per turn)
 
     # --- how a bin is filled: rings dropped in random tilted poses, packed at the lowest free height ---
+    # interleave: each rigid ring lowered into the pile as a whole (`hal.sim.drop`); weave: rings laid flat, each
+    # crossing drawn over or under at random (`hal.sim.weave`), a mat like the paper's bins
+    drop_packing: str = "interleave"
+    # weave: each harness's layer value is a level drawn in [0, 1] plus a wave of this amplitude along its cable
+    # (0.3-0.6 m long); the higher cable goes over at a crossing. 0: a stack of flat rings in a random order
+    weave_layer_wave: float = 0.2
     drop_tilt_max_rad: float = 1.3  # tilt of each ring from the horizontal; tilted rings thread into others
     drop_clearance_m: float = 0.004  # gap kept between harnesses in the initial packing
     drop_gap_m: float = 0.01  # extra height above the packing each harness falls from
@@ -257,6 +264,8 @@ class SimConfig:
 
         if self.harness_kind not in HARNESS_KINDS:
             bad("harness_kind", f"must be one of {', '.join(HARNESS_KINDS)}")
+        if self.drop_packing not in DROP_PACKINGS:
+            bad("drop_packing", f"must be one of {', '.join(DROP_PACKINGS)}")
         if self.trajectory_source not in TRAJECTORY_SOURCES:
             bad("trajectory_source", f"must be one of {', '.join(TRAJECTORY_SOURCES)}")
         for lo, hi in (("cable_radius_min_m", "cable_radius_max_m"), ("branch_length_min_m", "branch_length_max_m")):
@@ -281,7 +290,7 @@ class SimConfig:
             bad("extra_weld_torquescale", "must be in [0, 1]")
         if not 0.0 <= self.drop_tilt_max_rad <= math.pi / 2:
             bad("drop_tilt_max_rad", "must be in [0, pi/2]")
-        for name in ("shuffle_turns", "rest_time_max_s", "bin_friction", "noslip_iterations"):
+        for name in ("shuffle_turns", "rest_time_max_s", "bin_friction", "noslip_iterations", "weave_layer_wave"):
             if getattr(self, name) < 0:
                 bad(name, "must be >= 0")
         if not 0.0 < self.shuffle_circle_share < 0.5:

@@ -24,6 +24,7 @@ from hal.sim.drop import pack
 from hal.sim.harness import make_layout
 from hal.sim.scene import ALL_BITS, STIRRER_PARKED_M, HarnessIndex, Placement, Scene, build_scene
 from hal.sim.shuffle import stir_path
+from hal.sim.weave import weave
 from hal.types import TcpPose
 
 HELD_PARTS = ("connector", "clip", "cable")  # what a grasp can hold (`SimWorld.held_part`), most rigid first
@@ -114,7 +115,8 @@ class SimWorld:
     def reload(self, n_objects: int) -> None:
         """A fresh bin of `n_objects` harnesses, dropped, settled and shuffled; the gripper lets go of anything."""
         layouts = [make_layout(self._rng, self.config) for _ in range(int(n_objects))]
-        self.load(pack(self._rng, layouts, self.config, self.bin_geometry), settle=False)
+        packing = weave if self.config.drop_packing == "weave" else pack
+        self.load(packing(self._rng, layouts, self.config, self.bin_geometry), settle=False)
         self.settle_time_s = self.settle()
         if self.config.shuffle_turns > 0:
             self.settle_time_s += self.shuffle()
