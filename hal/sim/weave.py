@@ -286,9 +286,10 @@ def _clusters(a: _Parts, b: _Parts, pairs, hops_a, hops_b, layers, offsets, harn
 
 
 def _longest_paths(start: np.ndarray, slopes, crossings: list[_Crossing], ceiling: float,
-                   max_passes: int = 5000):
-    """The least z >= start meeting every z[dst] >= z[src] + w (Bellman-Ford, one vectorised pass at a time),
-    and None; or None and the crossings on a positive cycle, when z climbs past `ceiling` or never settles."""
+                   max_passes: int = 5000, look_every: int = 8):
+    """The least z >= start meeting every z[dst] >= z[src] + w (Bellman-Ford, one vectorised pass at a time)
+    and no crossings; or None and the crossings on a positive cycle: a loop in the chain of the constraints that
+    last raised each vertex (looked for every `look_every` passes), or z past `ceiling`, or no end."""
     parts = slopes + [c.constraints() for c in crossings]
     owner = np.concatenate([np.full(len(p[0]), -1) for p in slopes] +
                            [np.full(len(p[0]), k) for k, p in enumerate(parts[len(slopes):])])
@@ -298,7 +299,7 @@ def _longest_paths(start: np.ndarray, slopes, crossings: list[_Crossing], ceilin
     targets, starts = np.unique(dst, return_index=True)
     group = np.repeat(np.arange(len(targets)), np.diff(np.append(starts, len(dst))))
     z, last_raise = start.copy(), np.full(len(start), -1)
-    for _ in range(max_passes):
+    for n in range(1, max_passes + 1):
         candidate = z[src] + w
         best = np.maximum.reduceat(candidate, starts)
         raised = best > z[targets] + 1e-9
@@ -309,21 +310,24 @@ def _longest_paths(start: np.ndarray, slopes, crossings: list[_Crossing], ceilin
         _, first_win = np.unique(dst[winners], return_index=True)
         last_raise[dst[winners[first_win]]] = winners[first_win]
         z[targets] = np.maximum(z[targets], best)
-        if z.max() > ceiling:
-            break
-    return None, _cycle(int(np.argmax(z)), last_raise, src, owner, crossings)
+        if n % look_every == 0 or z.max() > ceiling:
+            loop = _loop(int(targets[np.argmax(np.where(raised, best, -np.inf))]), last_raise, src)
+            if loop and w[loop].sum() > 1e-9:
+                return None, [crossings[k] for k in dict.fromkeys(int(owner[e]) for e in loop if owner[e] >= 0)]
+            if z.max() > ceiling:
+                break
+    raise RuntimeError("the woven bin's heights found no end and no cycle: check the crossings")
 
 
-def _cycle(vertex: int, last_raise, src, owner, crossings) -> list[_Crossing]:
-    """The crossings on the cycle that the chain of last raises from `vertex` runs into."""
+def _loop(vertex: int, last_raise, src) -> list[int]:
+    """The constraints of the loop that the chain of last raises from `vertex` runs into (empty: none)."""
     seen: dict[int, int] = {}
     path = []
     while vertex not in seen and last_raise[vertex] >= 0:
         seen[vertex] = len(path)
-        path.append(last_raise[vertex])
+        path.append(int(last_raise[vertex]))
         vertex = int(src[last_raise[vertex]])
-    loop = path[seen[vertex]:] if vertex in seen else path
-    return [crossings[k] for k in dict.fromkeys(int(owner[e]) for e in loop if owner[e] >= 0)]
+    return path[seen[vertex]:] if vertex in seen else []
 
 
 def _placement(layout: HarnessLayout, xy: np.ndarray, z: np.ndarray) -> Placement:
