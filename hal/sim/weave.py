@@ -1,18 +1,18 @@
-"""A woven fresh bin: rings laid flat, each crossing of two cables drawn over or under at random.
+"""A woven fresh bin: rings laid flat, each crossing of two cables over or under by the harnesses' layers.
 
-`hal.sim.drop.pack` lowers each rigid ring into the pile as a whole, so a ring placed later mostly lies on
-the ones before it and a lifted top ring seldom has another lying on it. The paper's bins (the real depth
-images in shared/data/real-depth) are mats of flat rings that pass over one ring and under the next, which
-a vertical pull drags along and a pull from the side slides out from under. Here every harness keeps its
-plan shape (yawed, maybe turned over), every pair of cables or blocks that overlap in plan is one crossing,
-a crossing (with its neighbours along both cables) gets a random order, and each harness's height along
-its cable is the lowest that keeps every ordered pair apart, rises no steeper than `_SLOPE_MAX` and stays
-above the floor: a system of difference constraints, solved as a longest path (Bellman-Ford, vectorised).
-A set of orders that cannot be met (three cables at one spot, each over the next) flips its least clear
-crossing, until none is left.
+`hal.sim.drop.pack` lowers each rigid, tilted ring into the pile as a whole. The paper's bins (the real depth
+images in shared/data/real-depth) are mats of flat, nested rings, each passing over some and under others,
+which a vertical pull drags along and a pull from the side slides out from under. Here every harness keeps
+its plan shape (yawed, turned over half the time); every pair of its cables or blocks that overlaps another
+harness's in plan belongs to a crossing (the pairs that neighbour along both cables); the cable with the
+higher layer value there goes over (a level per harness plus a wave along its cable, `weave_layer_wave`);
+and each harness's height along its cable is the lowest that keeps every ordered pair apart, rises no
+steeper than `_SLOPE_MAX` and stays above the floor: a system of difference constraints, solved as longest
+paths (Bellman-Ford, vectorised). Orders that cannot all be met (three cables at one spot, each over the
+next) flip the newest harness's least clear crossing until they can.
 
 The harness's rest shape is the woven shape (its joints rest as laid), as the dropped rings rest tilted
-and waved; each harness's plan is scaled so that its cable keeps its length.
+and waved; each harness's plan is scaled so that its cable keeps its length (within a few per cent).
 """
 
 from __future__ import annotations
