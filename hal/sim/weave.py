@@ -197,13 +197,19 @@ class _Crossing:
     k_over: bool  # harness k's parts on top (of a crossing of k with itself: the ones nearer its first vertex)
     flipped: bool = False
 
+    def __post_init__(self):
+        self._constraints = None
+
     def flip(self) -> None:
         self.over, self.under, self.k_over, self.flipped = self.under, self.over, not self.k_over, True
+        self._constraints = None
 
     def constraints(self):
-        """z[over] >= z[under] + gap for both vertices of either part."""
-        return (np.repeat(self.under, 2, axis=1).ravel(), np.tile(self.over, 2).ravel(),
-                np.repeat(self.gaps, 4))
+        """z[over] >= z[under] + gap for both vertices of either part (src, dst, w)."""
+        if self._constraints is None:
+            self._constraints = (np.repeat(self.under, 2, axis=1).ravel(), np.tile(self.over, 2).ravel(),
+                                 np.repeat(self.gaps, 4))
+        return self._constraints
 
 
 def _solve(plans, layouts, config: SimConfig, b: BinGeometry, layers) -> list[np.ndarray]:
@@ -221,6 +227,7 @@ def _solve(plans, layouts, config: SimConfig, b: BinGeometry, layers) -> list[np
         run = np.linalg.norm(xy[edges[:, 1]] - xy[edges[:, 0]], axis=1) * _SLOPE_MAX
         u, v = edges[:, 0] + first[k], edges[:, 1] + first[k]
         slopes += [(u, v, -run), (v, u, -run)]  # |z_u - z_v| <= slope * run
+    slopes = tuple(np.concatenate(x) for x in zip(*slopes))
     z, crossings = lower.copy(), []
     for k in range(len(plans)):
         for j in range(k + 1):
@@ -290,9 +297,8 @@ def _longest_paths(start: np.ndarray, slopes, crossings: list[_Crossing], ceilin
     """The least z >= start meeting every z[dst] >= z[src] + w (Bellman-Ford, one vectorised pass at a time)
     and no crossings; or None and the crossings on a positive cycle: a loop in the chain of the constraints that
     last raised each vertex (looked for every `look_every` passes), or z past `ceiling`, or no end."""
-    parts = slopes + [c.constraints() for c in crossings]
-    owner = np.concatenate([np.full(len(p[0]), -1) for p in slopes] +
-                           [np.full(len(p[0]), k) for k, p in enumerate(parts[len(slopes):])])
+    parts = [slopes] + [c.constraints() for c in crossings]
+    owner = np.repeat(np.arange(-1, len(crossings)), [len(p[0]) for p in parts])  # -1: a slope
     src, dst, w = (np.concatenate(x) for x in zip(*parts))
     order = np.argsort(dst, kind="stable")
     src, dst, w, owner = src[order], dst[order], w[order], owner[order]
