@@ -98,16 +98,23 @@ class SimConfig:
     loop_pitch_max_m: float = 0.03  # rest shape: a coil rises up to this much per turn (rings are not flat)
     loop_wave_max_m: float = 0.03  # rest shape: up-and-down waves along the main line (1.5-3 per turn)
 
-    # --- how a bin is filled: rings dropped in random tilted poses, packed at the lowest free height ---
-    # interleave: each rigid ring lowered into the pile as a whole (`hal.sim.drop`); weave: rings laid flat, each
-    # crossing drawn over or under at random (`hal.sim.weave`), a mat like the paper's bins
-    drop_packing: str = "interleave"
-    # weave: each harness's layer value is a level drawn in [0, 1] plus a wave of this amplitude along its cable
-    # (0.3-0.6 m long); the higher cable goes over at a crossing. 0: a stack of flat rings in a random order
-    weave_layer_wave: float = 0.2
-    drop_tilt_max_rad: float = 1.3  # tilt of each ring from the horizontal; tilted rings thread into others
+    # --- how a bin is filled: rings laid out in the bin, let fall, settled, stirred and rested ---
+    # weave: rings laid flat, each crossing over or under by the two harnesses' layer values (`hal.sim.weave`),
+    # a mat of nested rings as in the paper's depth images; interleave: each rigid, tilted ring lowered into the
+    # pile as a whole (`hal.sim.drop`, the default before). Table I dl / tfs at the NEXTAGE default (48 piles a
+    # seed, sim_actions --trials 12; the piles differ between packings): interleave 75 / 85 and 69 / 75 % on
+    # seeds 10 and 12 (and 75 / 90 % on 14); weave at weave_layer_wave 0: 67 / 88 and 75 / 88 %, 0.2: 71 / 90 and
+    # 62 / 85 %, 0.5: 60 / 90 and 50 / 83 %, 1.0: 60 / 81 % on seed 10. Flat rigid rings (interleave at
+    # drop_tilt_max_rad 0) gave 71 / 75 % on seed 10: the draped mat frees the helix, not the flat rings
+    # (benchmarks/results/sim_actions_seed1{0,2}_nextage_*.jsonl)
+    drop_packing: str = "weave"
+    # each harness's layer value is a level drawn in [0, 1] plus a wave of this amplitude along its cable (0.3-0.6 m
+    # long): a harness goes over some cables and under others, and two cross both ways. 0: flat rings stacked
+    weave_layer_wave: float = 0.5
+    # interleave only: tilt of each ring from the horizontal; tilted rings thread into others
+    drop_tilt_max_rad: float = 1.3
     drop_clearance_m: float = 0.004  # gap kept between harnesses in the initial packing
-    drop_gap_m: float = 0.01  # extra height above the packing each harness falls from
+    drop_gap_m: float = 0.01  # interleave only: extra height above the packing each harness falls from
     settle_time_max_s: float = 3.0  # simulated seconds a fresh bin may take to come to rest
     settle_speed_m_s: float = 0.01  # ... it is at rest when no point moves faster than this
     settle_speculative: bool = True  # speculative contacts while settling: falling cables do not tunnel

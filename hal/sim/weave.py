@@ -12,7 +12,8 @@ paths (Bellman-Ford, vectorised). Orders that cannot all be met (three cables at
 next) flip the newest harness's least clear crossing until they can.
 
 The harness's rest shape is the woven shape (its joints rest as laid), as the dropped rings rest tilted
-and waved; each harness's plan is scaled so that its cable keeps its length (within a few per cent).
+and waved; each harness's plan is scaled so that its cable keeps its length (on average; each within a few per cent:
+the scaled plan crosses a little differently).
 """
 
 from __future__ import annotations
