@@ -130,16 +130,22 @@ def detect_grasps(frame: DepthFrame, params: FgeParams = FgeParams(),
     angles = np.arange(params.n_rotations) * (math.pi / params.n_rotations)
     scores = np.empty((len(angles),) + grid.shape, np.float32)
     z_maps = np.empty_like(scores)
-    for r, angle in enumerate(angles):
-        contact, z_maps[r] = _graspability_at_angle(grid, hand, slices, angle, params)
-        contact *= alignment.weight(angle)
-        scores[r] = _smooth(contact, smoothing_cells) * (contact > 0)
-
-    candidates = _pick_candidates(scores, grid, params, allowed_px)
-    if not candidates:
-        raise NoGraspFound(f"no collision-free grasp scores above {params.min_score} "
-                           f"({params.n_rotations} rotations, {slices.size} slices)")
-    return [_to_grasp(frame, grid, c, angles, z_maps) for c in candidates]
+    # the slices reach n_slices * step below the scene's top; where nothing there is graspable (a harness
+    # stood up against a wall tops a flat pile by more than that) the next sweep goes on below, to the floor
+    sweep_m, below_top_m, swept = params.n_slices * params.slice_step_mm * 1e-3, 0.0, 0
+    while slices.size:
+        for r, angle in enumerate(angles):
+            contact, z_maps[r] = _graspability_at_angle(grid, hand, slices, angle, params)
+            contact *= alignment.weight(angle)
+            scores[r] = _smooth(contact, smoothing_cells) * (contact > 0)
+        candidates = _pick_candidates(scores, grid, params, allowed_px)
+        if candidates:
+            return [_to_grasp(frame, grid, c, angles, z_maps) for c in candidates]
+        swept += slices.size
+        below_top_m += sweep_m
+        slices = _Slices.build(grid, params, below_top_m)
+    raise NoGraspFound(f"no collision-free grasp scores above {params.min_score} "
+                       f"({params.n_rotations} rotations, {swept} slices down to the floor)")
 
 
 # ---------------------------------------------------------------------------- working grid
@@ -243,14 +249,15 @@ class _Slices:
         return self.tip_m.size
 
     @staticmethod
-    def build(grid: _WorkingGrid, params: FgeParams) -> "_Slices":
+    def build(grid: _WorkingGrid, params: FgeParams, below_top_m: float = 0.0) -> "_Slices":
+        """`n_slices` from `below_top_m` under the top of the scene down (fewer where the floor comes first)."""
         # top of the scene ignoring specks under 3x3 cells (sensor outliers), which would
         # otherwise pull every slice up; they stay obstacles in the collision test
         opened = cv2.morphologyEx(grid.measured, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         known = opened > _NO_CONTACT_M / 2
         if not known.any():
             return _Slices(np.empty(0, np.float32), np.empty(0, np.float32))
-        top = opened[known].max()
+        top = opened[known].max() - np.float32(below_top_m)
         contact = top - np.arange(params.n_slices, dtype=np.float32) * np.float32(params.slice_step_mm * 1e-3)
         tip = contact - np.float32(params.min_insertion_mm * 1e-3)
         keep = tip >= 0.0

@@ -165,6 +165,16 @@ def test_a_sensor_speck_above_everything_does_not_hide_the_scene():
     assert grasps and all(abs(g.v_px - 210) <= CABLE_MM / 2 / MM_PER_PX for g in grasps)
 
 
+def test_a_cable_further_below_the_top_than_the_slices_reach_is_found_by_a_deeper_sweep():
+    params = FgeParams()
+    heights = add_cable(np.zeros((420, 480), np.float32), (330, 210), math.pi / 2)  # flat on the floor
+    reach_m = params.n_slices * params.slice_step_mm * 1e-3
+    heights[:, :140] = reach_m + 0.05  # a tall block wider than the opening (a harness stood up against a wall)
+    grasps = detect_grasps(frame_from_heights(heights), params)
+    assert grasps and all(abs(g.u_px - 330) <= CABLE_MM / 2 / MM_PER_PX for g in grasps)
+    assert all(g.z_m < 0.01 for g in grasps)
+
+
 def test_empty_floor_raises_no_grasp_found():
     with pytest.raises(NoGraspFound):
         detect_grasps(frame_from_heights(np.zeros((300, 320), np.float32)))
