@@ -106,8 +106,11 @@ class SimConfig:
     # seeds 10 and 12 (and 75 / 90 % on 14); weave at weave_layer_wave 0: 67 / 88 and 75 / 88 %, 0.2: 71 / 90 and
     # 62 / 85 %, 0.5: 60 / 90 and 50 / 83 %, 1.0: 60 / 81 % on seed 10. Flat rigid rings (interleave at
     # drop_tilt_max_rad 0) gave 71 / 75 % on seed 10: the draped mat frees the helix, not the flat rings
-    # (benchmarks/results/sim_actions_seed1{0,2}_nextage_*.jsonl)
-    drop_packing: str = "weave"
+    # (benchmarks/results/sim_actions_seed1{0,2}_nextage_*.jsonl). But Table V at 15 consecutive objects, seeds 0-15,
+    # with the shipped model (trained on interleaved piles): DL 66.0 / 243, TFS 81.5 / 128, FM 78.3 / 149, FM - DL
+    # +12.3 against interleave's +24.0 (benchmarks/results/table_v_sim_nextage_weave/). Kept at interleave until
+    # a model trained on woven piles is measured: the shipped models, their data and every table are interleave's
+    drop_packing: str = "interleave"
     # each harness's layer value is a level drawn in [0, 1] plus a wave of this amplitude along its cable (0.3-0.6 m
     # long): a harness goes over some cables and under others, and two cross both ways. 0: flat rings stacked
     weave_layer_wave: float = 0.5
