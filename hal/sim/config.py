@@ -110,7 +110,8 @@ class SimConfig:
     # in Table I's order (the paper: 39, 59, 75, 81, 82, 88, 90), which the interleaved piles never kept
     # (benchmarks/results/sim_actions_seed1{0,2}_nextage_*.jsonl). But Table V at 15 consecutive objects, seeds 0-15,
     # with the shipped model (trained on interleaved piles): DL 66.0 / 243, TFS 81.5 / 128, FM 78.3 / 149, FM - DL
-    # +12.3 against interleave's +24.0 (benchmarks/results/table_v_sim_nextage_weave/). Kept at interleave until
+    # +12.3 against interleave's +24.0 (benchmarks/results/table_v_sim_nextage_weave/): picks loosen a woven mat
+    # (worn in by up to 6 picks, seed 10: dl 68, tfs 86 % against 60 / 90 % fresh). Kept at interleave until
     # a model trained on woven piles is measured: the shipped models, their data and every table are interleave's
     drop_packing: str = "interleave"
     # each harness's layer value is a level drawn in [0, 1] plus a wave of this amplitude along its cable (0.3-0.6 m
