@@ -215,7 +215,7 @@ class _Crossing:
 
 def _solve(plans, layouts, config: SimConfig, b: BinGeometry, layers) -> list[np.ndarray]:
     """The heights of every harness's vertices (see the module doc), adding one harness's crossings at a time;
-    a cycle of orders (three cables at one spot, say) flips its least clear crossing until none is left."""
+    while its orders hold a cycle (three cables at one spot, say), its least clear crossing on the cycle flips."""
     clearance = config.drop_clearance_m
     parts = [_parts(layout, xy, edges) for layout, (xy, edges) in zip(layouts, plans)]
     hops = [_hops(len(xy), edges) for xy, edges in plans]
