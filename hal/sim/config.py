@@ -106,8 +106,8 @@ class SimConfig:
     # seeds 10 and 12 (and 75 / 90 % on 14); weave at weave_layer_wave 0: 67 / 88 and 75 / 88 %, 0.2: 71 / 90 and
     # 62 / 85 %, 0.5: 60 / 90 and 50 / 83 %, 1.0: 60 / 81 % on seed 10. Flat rigid rings (interleave at
     # drop_tilt_max_rad 0) gave 71 / 75 % on seed 10: the draped mat frees the helix, not the flat rings. All
-    # seven actions on woven piles at 0.5, seeds 10 and 12 (96 piles): dl 54, h 66, hs 71, f 75, fs 79, tf 83, tfs 85 %,
-    # in Table I's order (the paper: 39, 59, 75, 81, 82, 88, 90), which the interleaved piles never kept
+    # seven actions on woven piles at 0.5, seeds 10, 12 and 14 (144 piles): dl 60, h 68, hs 74, f 76, fs 80, tf 83, tfs
+    # 87 %, in Table I's order on each seed (the paper: 39, 59, 75, 81, 82, 88, 90), which interleaved piles never kept
     # (benchmarks/results/sim_actions_seed1{0,2}_nextage_*.jsonl). But Table V at 15 consecutive objects, seeds 0-15,
     # with the shipped model (trained on interleaved piles): DL 66.0 / 243, TFS 81.5 / 128, FM 78.3 / 149, FM - DL
     # +12.3 against interleave's +24.0 (benchmarks/results/table_v_sim_nextage_weave/): picks loosen a woven mat
