@@ -87,14 +87,20 @@ def _random_rotation(rng: np.random.Generator, tilt_max_rad: float) -> np.ndarra
 
 def _plan_offset(rng: np.random.Generator, p: np.ndarray, margin_m: np.ndarray, b: BinGeometry) -> np.ndarray:
     """A plan offset keeping the points (each with its margin) inside the walls where they fit (else centred)."""
+    return rng.uniform(*plan_offset_range(p, margin_m, b))
+
+
+def plan_offset_range(p: np.ndarray, margin_m, b: BinGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of the plan offsets that keep the points (with a margin each, or one for all) inside the walls;
+    on an axis where they do not fit, both are the offset that centres them."""
+    margin = np.broadcast_to(np.asarray(margin_m, float), (len(p),))[:, None]
     centre = np.array([b.center_x_m, b.center_y_m])
     half = np.array([b.size_x_m, b.size_y_m]) / 2
-    low = (p[:, :2] - margin_m[:, None]).min(axis=0)
-    high = (p[:, :2] + margin_m[:, None]).max(axis=0)
+    low = (p[:, :2] - margin).min(axis=0)
+    high = (p[:, :2] + margin).max(axis=0)
     lo, hi = centre - half - low, centre + half - high
     mid = (lo + hi) / 2
-    lo, hi = np.minimum(lo, mid), np.maximum(hi, mid)
-    return rng.uniform(lo, hi)
+    return np.minimum(lo, mid), np.maximum(hi, mid)
 
 
 def _free_height(p: np.ndarray, r: np.ndarray, q: np.ndarray, rq: np.ndarray, floor_z: float,

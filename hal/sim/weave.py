@@ -25,6 +25,7 @@ import numpy as np
 
 from hal.geometry import BinGeometry
 from hal.sim.config import SimConfig
+from hal.sim.drop import plan_offset_range
 from hal.sim.harness import HarnessLayout
 from hal.sim.scene import Placement
 
@@ -97,11 +98,7 @@ def _reach(layout: HarnessLayout, config: SimConfig) -> float:
 def _inside(xy: np.ndarray, reach: float, b: BinGeometry, rng: np.random.Generator | None = None) -> np.ndarray:
     """`xy` moved to a random place (or the nearest, without `rng`) that keeps it `reach` inside the walls
     (centred on an axis where it does not fit)."""
-    low, high = xy.min(axis=0) - reach, xy.max(axis=0) + reach
-    centre, half = np.array([b.center_x_m, b.center_y_m]), np.array([b.size_x_m, b.size_y_m]) / 2
-    lo, hi = centre - half - low, centre + half - high
-    mid = (lo + hi) / 2
-    lo, hi = np.minimum(lo, mid), np.maximum(hi, mid)
+    lo, hi = plan_offset_range(xy, reach, b)
     return xy + (rng.uniform(lo, hi) if rng is not None else np.clip(0.0, lo, hi))
 
 
