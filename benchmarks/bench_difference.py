@@ -22,19 +22,24 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from cell.bench_records import RECORDS_FILE, read_records  # noqa: E402
 
 
+def finished(record: dict) -> bool:
+    return bool(record.get("summary")) and not record.get("error")
+
+
 def records_of(folders: list[Path]) -> dict[tuple[str, str, int], dict]:
-    """Every run record of the folders, read once; where two hold the same run, the first folder's."""
+    """Every run record of the folders, read once; where two hold the same run, the first folder's that finished."""
     merged: dict[tuple[str, str, int], dict] = {}
-    for folder in reversed(folders):
-        merged.update(read_records(folder))
+    for folder in folders:
+        for key, record in read_records(folder).items():
+            if key not in merged or not finished(merged[key]):
+                merged[key] = record
     return merged
 
 
 def picks_by_seed(runs: dict[tuple[str, str, int], dict], method: str, setting: str) -> dict[int, tuple[int, int]]:
     """{seed: (successes, placing attempts)} of a method's finished runs in one setting."""
     return {seed: (int(r["summary"]["successes"]), int(r["summary"]["placing_attempts"]))
-            for (m, s, seed), r in runs.items()
-            if m == method and s == setting and r.get("summary") and not r.get("error")}
+            for (m, s, seed), r in runs.items() if m == method and s == setting and finished(r)}
 
 
 def pooled_rates(picks: np.ndarray) -> np.ndarray:

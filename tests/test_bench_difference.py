@@ -25,14 +25,16 @@ def write_runs(folder: Path, runs) -> Path:
 def test_pooled_difference_over_shared_seeds_and_first_folder_wins(tmp_path):
     first = write_runs(tmp_path / "a", [("FM", "c15", 0, 8, 10), ("FM", "c15", 1, 9, 10), ("DL", "c15", 0, 5, 10),
                                         ("DL", "c15", 1, 3, 10), ("DL", "c15", 2, 0, 10),  # FM lacks seed 2
-                                        ("FM", "c5", 0, 0, 5)])  # another setting
+                                        ("FM", "c5", 0, 0, 5),  # another setting
+                                        ("DL", "c15", 4, None, None)])  # crashed here, finished in the second
     second = write_runs(tmp_path / "b", [("FM", "c15", 1, 0, 10),  # already in the first folder: not taken
-                                         ("FM", "c15", 3, None, None), ("DL", "c15", 3, 4, 8)])  # crashed: left out
+                                         ("FM", "c15", 3, None, None), ("DL", "c15", 3, 4, 8),  # crashed: left out
+                                         ("DL", "c15", 4, 6, 10)])
     runs = bench_difference.records_of([first, second])
     fm = bench_difference.picks_by_seed(runs, "FM", "c15")
     dl = bench_difference.picks_by_seed(runs, "DL", "c15")
     assert fm == {0: (8, 10), 1: (9, 10)}
-    assert dl == {0: (5, 10), 1: (3, 10), 2: (0, 10), 3: (4, 8)}
+    assert dl == {0: (5, 10), 1: (3, 10), 2: (0, 10), 3: (4, 8), 4: (6, 10)}
     result = bench_difference.rate_difference(fm, dl, draws=2000)
     assert result["seeds"] == [0, 1]
     assert result["difference"] == pytest.approx(17 / 20 - 8 / 20)
