@@ -110,9 +110,10 @@ class SimConfig:
     # 87 %, in Table I's order on each seed (the paper: 39, 59, 75, 81, 82, 88, 90), which interleaved piles never kept
     # (benchmarks/results/sim_actions_seed1{0,2}_nextage_*.jsonl). But Table V at 15 consecutive objects, seeds 0-15,
     # with the shipped model (trained on interleaved piles): DL 66.0 / 243, TFS 81.5 / 128, FM 78.3 / 149, FM - DL
-    # +12.3 against interleave's +24.0 (benchmarks/results/table_v_sim_nextage_weave/): picks loosen a woven mat
-    # (worn in by up to 6 picks, seed 10: dl 68, tfs 86 % against 60 / 90 % fresh). Kept at interleave until
-    # a model trained on woven piles is measured: the shipped models, their data and every table are interleave's
+    # +12.3 against interleave's +23.4 on the same seeds (benchmarks/results/table_v_sim_nextage_weave/): picks
+    # loosen a woven mat (worn in by up to 6 picks, seed 10: dl 68, tfs 86 % against 60 / 90 % fresh). A model
+    # trained on 200 woven scenes did no better there (FM 75.6 / 144, benchmarks/results/training_weave/), so it stays
+    # at interleave: the shipped models, their data and every table are interleave's
     drop_packing: str = "interleave"
     # each harness's layer value is a level drawn in [0, 1] plus a wave of this amplitude along its cable (0.3-0.6 m
     # long): a harness goes over some cables and under others, and two cross both ways. 0: flat rings stacked
