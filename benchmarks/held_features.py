@@ -34,7 +34,7 @@ from policy.actions import ACTION_NAMES  # noqa: E402
 from policy.baselines import workspace_mask  # noqa: E402
 from policy.dataset import Dataset, SampleRecord  # noqa: E402
 
-HELD_FEATURES = ("contacts", "touching_harnesses", "covered_share")
+HELD_FEATURES = ("contacts", "touching_harnesses", "covered_share", "linking_sum", "linking_max")
 SEEN_FEATURES = ("objects", "filled_share", "grasp_height_m", "covering_share", "fge_score")
 FILLED_ABOVE_M = 0.005  # a pixel of the workspace higher than this above the floor holds a harness
 COVER_RADIUS_M = 0.025  # about two cable widths each side of the grasp

@@ -27,11 +27,14 @@ def test_a_harness_with_another_lying_across_it_is_touched_and_covered():
     assert features["touching_harnesses"] == 1 and features["contacts"] >= 1
     # ACROSS is one 9 mm cable over a 25 cm one: a few of its test points lie under it
     assert 0.0 < features["covered_share"] < 0.3
+    assert 0.3 < features["linking_max"] == features["linking_sum"] < 0.6  # one crossing: about half a turn
 
 
 def test_a_harness_lying_alone_is_neither_touched_nor_covered():
     features = held_harness_features(grasped(UNDER, ASIDE).world)
-    assert features == {"contacts": 0, "touching_harnesses": 0, "covered_share": 0.0}
+    assert {k: features[k] for k in ("contacts", "touching_harnesses", "covered_share")} == {
+        "contacts": 0, "touching_harnesses": 0, "covered_share": 0.0}
+    assert features["linking_max"] < 0.05  # parallel cables 10 cm apart barely wind about each other
 
 
 def test_measuring_leaves_the_world_state_as_it_was():

@@ -4,7 +4,8 @@ Measured once the fingers have closed, before any action. They are not inputs of
 has none of them); `cell datagen` records them with every sample so that what decides an outcome in the sim
 can be studied, and used as extra training targets. On 198 piles of 6-18 harnesses (a direct lift failed
 on 58), they separated direct-lift failures from successes only a little, as ROC AUC: contacts 0.64, covered
-share 0.62, harnesses touched 0.60. What decides an outcome lies deeper in how the harnesses interlock.
+share 0.62, harnesses touched 0.60. What decides an outcome lies deeper in how the harnesses interlock,
+so it also measures how far the held harness winds around each other one (`hal.sim.entanglement`).
 Features of the depth image around the grasp did worse: none that we tried came above 0.56.
 """
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from hal.sim.entanglement import chains, harness_linking
 from hal.sim.world import SimWorld
 
 _POINTS_PER_SEGMENT = (0.25, 0.5, 0.75)  # where along each segment the covered test looks up
@@ -25,7 +27,9 @@ def held_harness_features(world: SimWorld) -> dict | None:
     - contacts: contact points between it and other harnesses now;
     - touching_harnesses: how many other harnesses it touches;
     - covered_share: share of points along its axis with another harness straight above them (what lies
-      on it, whether or not it shows in the depth image).
+      on it, whether or not it shows in the depth image);
+    - linking_sum, linking_max: the sum and the largest of |Gauss linking| between its segment axes and each
+      other harness's in the bin (a cable lying across it adds about 0.5, a ring threaded on it about 1).
     """
     held = world.held_indices()
     if len(held) != 1:
@@ -41,8 +45,19 @@ def held_harness_features(world: SimWorld) -> dict | None:
     finally:
         m.opt.enableflags = flags
     partners = world.contact_partners(index, d)
+    linking = _linking(world, d, index)
     return {"contacts": len(partners), "touching_harnesses": len(set(partners.tolist())),
-            "covered_share": round(_covered_share(world, d, index), 4)}
+            "covered_share": round(_covered_share(world, d, index), 4),
+            "linking_sum": round(float(np.sum(linking)), 4), "linking_max": round(float(np.max(linking, initial=0.0)), 4)}
+
+
+def _linking(world: SimWorld, d: mujoco.MjData, index: int) -> np.ndarray:
+    """|Gauss linking| of the held harness with each other harness in the bin."""
+    def tree(k):
+        return world.segment_ends(k, d), chains([segment.parent for segment in world.harness(k).segments])
+
+    held = tree(index)
+    return np.array([harness_linking(*held, *tree(other)) for other in world.in_bin_indices() if other != index])
 
 
 def _covered_share(world: SimWorld, d: mujoco.MjData, index: int) -> float:
