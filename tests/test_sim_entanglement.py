@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hal.sim.entanglement import chains, gauss_linking, harness_linking
+from hal.sim.entanglement import gauss_linking, harness_lines, harness_linking
 
 
 def closed(points):
@@ -44,19 +44,25 @@ def test_two_cables_lying_across_each_other_wind_under_half_a_turn():
         -gauss_linking(*open_line(under), *open_line(over)))
 
 
-def test_a_tree_splits_into_chains_that_each_run_one_way():
-    # root siblings 0 and 3 run apart; 6 branches off segment 1, whose chain goes on to 2
-    assert chains([-1, 0, 1, -1, 3, 4, 1, 6]) == [[0, 1, 2], [3, 4, 5], [6, 7]]
+def test_a_tree_is_rebuilt_into_its_main_line_end_to_end_and_its_branch_outward():
+    main = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]])
+    branch = np.array([[1.0, 0, 0], [1, 1, 0], [1, 2, 0]])
+    # rooted at main point 1, as `segment_tree` roots a harness at its junction: 1->2, 2->3, 1->0, then the branch
+    segments = [(main[1], main[2]), (main[2], main[3]), (main[1], main[0]), (branch[0], branch[1]),
+                (branch[1], branch[2])]
+    lines = harness_lines(main, [branch], segments)
+    assert [list(indices) for indices, _ in lines] == [[2, 0, 1], [3, 4]]
+    assert [list(backwards) for _, backwards in lines] == [[True, False, False], [False, False]]
 
 
-def test_a_line_crossed_at_a_tree_root_still_counts_the_crossing():
-    # a main line built as two chains running apart from its middle, as a harness tree is: their signed
-    # terms cancel, the chain-wise magnitudes do not
-    steps = np.linspace(0.0, 0.125, 4)
-    halves = [np.column_stack([0 * steps, s * steps, 0 * steps + 0.009]) for s in (1.0, -1.0)]
-    starts = np.concatenate([h[:-1] for h in halves])
-    ends = np.concatenate([h[1:] for h in halves])
+def test_a_line_crossed_at_a_tree_root_counts_the_crossing_once():
+    # a main line rooted at its middle runs as two halves pointing apart; rebuilt end to end it crosses once
+    points = np.column_stack([np.zeros(7), np.linspace(-0.125, 0.125, 7), np.full(7, 0.009)])
+    segments = [(points[3 + k], points[4 + k]) for k in range(3)] + [(points[3 - k], points[2 - k]) for k in range(3)]
+    starts, ends = np.array([s for s, _ in segments]), np.array([e for _, e in segments])
     under = open_line(np.column_stack([np.linspace(-0.125, 0.125, 6), np.zeros(6), np.zeros(6)]))
-    assert gauss_linking(*under, starts, ends) == pytest.approx(0.0, abs=1e-9)
-    tree = chains([-1, 0, 1, -1, 3, 4])
-    assert 0.4 < harness_linking(under, [[0, 1, 2, 3, 4]], (starts, ends), tree) < 0.5
+    assert gauss_linking(*under, starts, ends) == pytest.approx(0.0, abs=1e-9)  # the halves cancel when signed
+    line = [(np.arange(5), np.zeros(5, bool))]
+    value = harness_linking(under, line, (starts, ends), harness_lines(points, [], segments))
+    assert value == pytest.approx(abs(gauss_linking(*under, *open_line(points))))
+    assert 0.4 < value < 0.5

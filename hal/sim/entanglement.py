@@ -6,9 +6,10 @@ ring threaded on a long line, near 0 for cables that only lie across each other.
 measure the entanglement of open chains. Each segment pair's term is exact (the solid angle one segment
 subtends as seen along the other; Klenin and Langowski 2000), so no sampling is involved.
 
-The integral is signed by the cables' directions, and a harness tree has no one direction: its segments run
-outward from the root, so the main line is two chains pointing apart. `harness_linking` therefore sums the
-magnitudes over pairs of chains, each chain consistently directed.
+The integral is signed by the cables' directions, and a harness tree's segments run outward from its root, so
+its main line is two halves pointing apart. `harness_lines` therefore rebuilds the harness's lines (the main
+line end to end, each branch from its junction out), and `harness_linking` sums the magnitudes over pairs of
+lines: a line direction does not change a magnitude.
 """
 
 from __future__ import annotations
@@ -31,27 +32,45 @@ def gauss_linking(starts_a: np.ndarray, ends_a: np.ndarray, starts_b: np.ndarray
     return float(np.sum(np.where(degenerate, 0.0, angle * sign)) / (4 * np.pi))
 
 
-def chains(parents: list[int]) -> list[list[int]]:
-    """Split a tree of segments (each one's parent index, -1 for the root's) into chains: runs of segments
-    each hung on the one before, so each chain points one way. Every segment lies in exactly one chain."""
-    children: dict[int, list[int]] = {}
-    for index, parent in enumerate(parents):
-        children.setdefault(parent, []).append(index)
-    result = []
-    for start in range(len(parents)):
-        parent = parents[start]
-        if parent >= 0 and children[parent][0] == start:
-            continue  # continues its parent's chain
-        chain = [start]
-        while chain[-1] in children:
-            chain.append(children[chain[-1]][0])
-        result.append(chain)
-    return result
+
+Line = tuple[np.ndarray, np.ndarray]  # segment indices in order along the line, and whether each runs backwards
 
 
-def harness_linking(ends_a: tuple[np.ndarray, np.ndarray], chains_a: list[list[int]],
-                    ends_b: tuple[np.ndarray, np.ndarray], chains_b: list[list[int]]) -> float:
-    """Sum over chain pairs of |Gauss linking| between two harness trees, given as (starts, ends) of their
-    segments and their chains (`chains`)."""
-    (sa, ea), (sb, eb) = ends_a, ends_b
-    return sum(abs(gauss_linking(sa[a], ea[a], sb[b], eb[b])) for a in chains_a for b in chains_b)
+def harness_lines(main_points: np.ndarray, branches: list[np.ndarray], segment_ends: list[tuple]) -> list[Line]:
+    """The lines of a harness tree from its layout (the main line's points, each branch's points from its junction)
+    and its segments' rest (start, end): the main line end to end, then each branch outward."""
+    def point_index(points, p):
+        hits = np.flatnonzero(np.linalg.norm(points - p, axis=1) < 1e-9)
+        return int(hits[0]) if len(hits) else None
+
+    main_steps, branch_segments = {}, [[] for _ in branches]
+    for k, (start, end) in enumerate(segment_ends):
+        i, j = point_index(main_points, start), point_index(main_points, end)
+        if i is not None and j is not None and abs(i - j) == 1:
+            main_steps[min(i, j)] = (k, j < i)
+            continue
+        for b, points in enumerate(branches):
+            position = point_index(points[1:], end)
+            if position is not None:
+                branch_segments[b].append((position, k))
+                break
+    lines = [(np.array([main_steps[i][0] for i in sorted(main_steps)], int),
+              np.array([main_steps[i][1] for i in sorted(main_steps)], bool))]
+    for found in branch_segments:
+        if found:
+            order = [k for _, k in sorted(found)]
+            lines.append((np.array(order, int), np.zeros(len(order), bool)))
+    return lines
+
+
+def _directed(ends: tuple[np.ndarray, np.ndarray], line: Line) -> tuple[np.ndarray, np.ndarray]:
+    (starts, stops), (indices, backwards) = ends, line
+    s, e = starts[indices], stops[indices]
+    return np.where(backwards[:, None], e, s), np.where(backwards[:, None], s, e)
+
+
+def harness_linking(ends_a: tuple[np.ndarray, np.ndarray], lines_a: list[Line],
+                    ends_b: tuple[np.ndarray, np.ndarray], lines_b: list[Line]) -> float:
+    """Sum over line pairs of |Gauss linking| between two harness trees, given as (starts, ends) of their
+    segments now and their lines (`harness_lines`)."""
+    return sum(abs(gauss_linking(*_directed(ends_a, a), *_directed(ends_b, b))) for a in lines_a for b in lines_b)

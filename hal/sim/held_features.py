@@ -14,7 +14,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from hal.sim.entanglement import chains, harness_linking
+from hal.sim.entanglement import harness_lines, harness_linking
 from hal.sim.world import SimWorld
 
 _POINTS_PER_SEGMENT = (0.25, 0.5, 0.75)  # where along each segment the covered test looks up
@@ -53,11 +53,16 @@ def held_harness_features(world: SimWorld) -> dict | None:
 
 def _linking(world: SimWorld, d: mujoco.MjData, index: int) -> np.ndarray:
     """|Gauss linking| of the held harness with each other harness in the bin."""
-    def tree(k):
-        return world.segment_ends(k, d), chains([segment.parent for segment in world.harness(k).segments])
+    held = linking_shape(world, d, index)
+    return np.array([harness_linking(*held, *linking_shape(world, d, other))
+                     for other in world.in_bin_indices() if other != index])
 
-    held = tree(index)
-    return np.array([harness_linking(*held, *tree(other)) for other in world.in_bin_indices() if other != index])
+
+def linking_shape(world: SimWorld, d: mujoco.MjData, index: int):
+    """A harness's segment axes in `d` and its lines, as `harness_linking` takes them."""
+    h = world.harness(index)
+    lines = harness_lines(h.layout.lines[0], list(h.layout.lines[1:]), [(s.start, s.end) for s in h.segments])
+    return world.segment_ends(index, d), lines
 
 
 def _covered_share(world: SimWorld, d: mujoco.MjData, index: int) -> float:

@@ -1,0 +1,142 @@
+"""Which harnesses does a pick drag out with it, and were they wound around the held one before it? (sim only)
+
+    .venv/bin/python benchmarks/sim_drag_partners.py --seed 10 --trials 12 --actions dl tfs --workers 2 --out F.jsonl
+
+On the piles of `benchmarks/sim_actions.py` (the same seeds give the same piles and grasps), it measures every
+other harness's relation to the held one once the fingers have closed (|Gauss linking| of the two, their
+contacts; `hal.sim.entanglement`), runs each action to the end of its place (judge "place", so the referee
+parks what came out) from the same state, and records which harnesses came out with the held one. It prints,
+per action, how well each relation marks the harnesses that came out along (ROC AUC over harness pairs) and
+what share of them touched or wound around the held one: whether a failure is a tangle the camera could
+look for, or a harness swept along that had no hold on the target.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from held_features import failure_auc  # noqa: E402
+from sim_actions import pile_seed  # noqa: E402
+from hal.errors import HalError  # noqa: E402
+from hal.sim import SimConfig  # noqa: E402
+from hal.sim.entanglement import harness_linking  # noqa: E402
+from hal.sim.held_features import linking_shape  # noqa: E402
+from hal.sim.protocol import grasp_pile, ready_pile, run_action  # noqa: E402
+
+RELATIONS = ("linking", "contacts")
+WOUND = 0.3  # |linking| above this: more than a plain crossing's share of one (about 0.47 for a full one)
+
+
+def partner_relations(world) -> dict[int, dict]:
+    """Each other in-bin harness's |linking| with the held one and its contacts with it, now."""
+    held = world.held_indices()[0]
+    d = mujoco.MjData(world.model)
+    mujoco.mj_copyData(d, world.model, world.data)
+    mujoco.mj_forward(world.model, d)
+    partners = world.contact_partners(held, d).tolist()
+    shape = linking_shape(world, d, held)
+    return {k: {"linking": round(harness_linking(*shape, *linking_shape(world, d, k)), 4), "contacts": partners.count(k)}
+            for k in world.in_bin_indices() if k != held}
+
+
+def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions) -> dict:
+    pile = {"objects": n, "trial": trial, "pile_seed": pile_seed(seed, n, trial)}
+    try:
+        backend = ready_pile(config, n, pile["pile_seed"])
+    except HalError as error:
+        return {**pile, "skipped": f"the pile did not settle ({error})"}
+    grasp = grasp_pile(backend, [], (), tuple(actions))
+    if grasp is None:
+        return {**pile, "skipped": "no grasp held one harness"}
+    world = backend.world
+    held = world.held_indices()[0]
+    pile["partners"] = {str(k): v for k, v in partner_relations(world).items()}
+    saved = backend.snapshot()
+    pile["actions"] = {}
+    for name in actions:
+        backend.restore(saved)
+        try:
+            record = run_action(backend, grasp, name, judge="place")
+        except HalError as error:
+            pile["actions"][name] = {"outcome": "unjudged", "error": str(error)}
+            continue
+        came_out = sorted(k for k in world.parked if k != held)
+        pile["actions"][name] = {"outcome": record["outcome"], "success": record["success"], "came_out": came_out}
+    return pile
+
+
+def _task(args) -> dict:
+    return run_pile(*args)
+
+
+def pairs(piles: list[dict], action: str) -> tuple[list[dict], list[bool]]:
+    """Every (pile, other harness) pair of the piles where `action` was judged, and whether it came out."""
+    rows, out = [], []
+    for pile in piles:
+        result = pile.get("actions", {}).get(action)
+        if not result or "came_out" not in result:
+            continue
+        for k, relation in pile["partners"].items():
+            rows.append(relation)
+            out.append(int(k) in result["came_out"])
+    return rows, out
+
+
+def report(piles: list[dict], actions) -> None:
+    judged = [p for p in piles if "partners" in p]
+    print(f"{len(judged)} piles with a grasp of one harness ({len(piles) - len(judged)} skipped)")
+    for action in actions:
+        rows, out = pairs(judged, action)
+        came = [r for r, o in zip(rows, out) if o]
+        failures = sum(1 for p in judged if not p["actions"].get(action, {}).get("success", True))
+        if not came:
+            print(f"{action}: {failures} failures, no harness came out along")
+            continue
+        aucs = "  ".join(f"{name} AUC {failure_auc([r[name] for r in rows], out):.3f}" for name in RELATIONS)
+        touched = sum(r["contacts"] > 0 for r in came)
+        wound = sum(r["linking"] > WOUND for r in came)
+        rest = [r for r, o in zip(rows, out) if not o]
+        print(f"{action}: {failures} failed picks, {len(came)} harnesses came out along, of {len(rows)} pairs; {aucs}")
+        print(f"  of those that came out: {touched} touched the held one ({100 * touched / len(came):.0f} %), "
+              f"{wound} wound about it by more than {WOUND} ({100 * wound / len(came):.0f} %); of those left in: "
+              f"{100 * np.mean([r['contacts'] > 0 for r in rest]):.0f} % touched, "
+              f"{100 * np.mean([r['linking'] > WOUND for r in rest]):.0f} % wound")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", type=int, nargs="+", default=[6, 10, 12, 18])
+    parser.add_argument("--trials", type=int, default=12)
+    parser.add_argument("--seed", type=int, default=10)
+    parser.add_argument("--actions", nargs="+", default=["dl", "tfs"])
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--out", type=Path, help="write every pile's record to this JSON-lines file")
+    parser.add_argument("--read", type=Path, help="only report on an earlier --out file")
+    args = parser.parse_args(argv)
+    if args.read:
+        report([json.loads(line) for line in args.read.read_text().splitlines()], args.actions)
+        return 0
+    jobs = [(SimConfig(), n, t, args.seed, tuple(args.actions)) for n in args.objects for t in range(args.trials)]
+    with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
+        piles = []
+        for pile in pool.imap(_task, jobs):
+            piles.append(pile)
+            if args.out:
+                with open(args.out, "a") as f:
+                    f.write(json.dumps(pile) + "\n")
+    report(piles, args.actions)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
