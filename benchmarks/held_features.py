@@ -8,8 +8,9 @@ marks a failure: 0.5 is no signal, 1.0 (or 0.0) separates them fully. One value 
 scene shares its grasp), over the scenes that tried all seven actions.
 
 - Held (`extra.held`, `hal/sim/held_features.py`): only the physics knows these: the grasped harness's
-  contacts with other harnesses, how many it touches, the share of it that another one covers. Data sets made
-  before they were recorded have none.
+  contacts with other harnesses, how many it touches, the share of it that another one covers, the sum and the
+  largest of its |Gauss linking| with each other one (how far they wind about each other). Data sets made before
+  they were recorded have none (or no linking).
 - Seen: what the camera shows, or the cell knows, before the action: the object count, the share of the
   workspace that the pile fills, the height of the grasp point, the share of a 25 mm disc around it that lies
   more than 4 mm above it (what covers it), the FGE score. If these cannot tell dl's failures apart, an image
@@ -170,12 +171,15 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 1
     print(f"{len(rows)} fully labelled scenes; ROC AUC of a larger value marking a failure:")
-    if any(all(f in r for f in HELD_FEATURES) for r in rows):
-        print_auc_table("held (physics only)", rows, HELD_FEATURES)
+    held_rows = [r for r in rows if any(f in r for f in HELD_FEATURES)]
+    # the features every such scene has: data sets made before linking was recorded lack it
+    held = [f for f in HELD_FEATURES if held_rows and all(f in r for r in held_rows)]
+    if held:
+        print_auc_table("held (physics only)", rows, held)
     else:
         print("held (physics only): no scene carries extra.held (made before cell datagen recorded it)")
     print_auc_table("seen (depth image, object count, FGE)", rows, SEEN_FEATURES)
-    print_choice_table(rows, [f for f in (*HELD_FEATURES, *SEEN_FEATURES) if any(f in r for r in rows)])
+    print_choice_table(rows, [*held, *SEEN_FEATURES])
     print_success_by_objects(rows)
     return 0
 

@@ -34,19 +34,26 @@ from hal.sim.held_features import linking_shape  # noqa: E402
 from hal.sim.protocol import grasp_pile, ready_pile, run_action  # noqa: E402
 
 RELATIONS = ("linking", "contacts")
-WOUND = 0.3  # |linking| above this: more than a plain crossing's share of one (about 0.47 for a full one)
+WOUND = 1.0  # |linking| above this: wound about the held one as a ring threaded on it is (a crossing: about 0.47)
 
 
 def partner_relations(world) -> dict[int, dict]:
-    """Each other in-bin harness's |linking| with the held one and its contacts with it, now."""
+    """Each other in-bin harness's |linking| with the held one (all their lines, and the two main lines alone) and its
+    contacts with it, now."""
     held = world.held_indices()[0]
     d = mujoco.MjData(world.model)
     mujoco.mj_copyData(d, world.model, world.data)
     mujoco.mj_forward(world.model, d)
     partners = world.contact_partners(held, d).tolist()
-    shape = linking_shape(world, d, held)
-    return {k: {"linking": round(harness_linking(*shape, *linking_shape(world, d, k)), 4), "contacts": partners.count(k)}
-            for k in world.in_bin_indices() if k != held}
+    ends, lines = linking_shape(world, d, held)
+    relations = {}
+    for k in world.in_bin_indices():
+        if k != held:
+            other_ends, other_lines = linking_shape(world, d, k)
+            relations[k] = {"linking": round(harness_linking(ends, lines, other_ends, other_lines), 4),
+                            "linking_main": round(harness_linking(ends, lines[:1], other_ends, other_lines[:1]), 4),
+                            "contacts": partners.count(k)}
+    return relations
 
 
 def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions) -> dict:
@@ -108,9 +115,31 @@ def report(piles: list[dict], actions) -> None:
         rest = [r for r, o in zip(rows, out) if not o]
         print(f"{action}: {failures} failed picks, {len(came)} harnesses came out along, of {len(rows)} pairs; {aucs}")
         print(f"  of those that came out: {touched} touched the held one ({100 * touched / len(came):.0f} %), "
-              f"{wound} wound about it by more than {WOUND} ({100 * wound / len(came):.0f} %); of those left in: "
+              f"{wound} wound about it by more than {WOUND:g} ({100 * wound / len(came):.0f} %); of those left in: "
               f"{100 * np.mean([r['contacts'] > 0 for r in rest]):.0f} % touched, "
               f"{100 * np.mean([r['linking'] > WOUND for r in rest]):.0f} % wound")
+    print_pile_aucs(judged, actions)
+
+
+def print_pile_aucs(piles: list[dict], actions) -> None:
+    """Per pile, how well the held harness's largest and summed |linking| with the others mark a failed pick; with
+    dl and tfs both run, also dl's failures on the piles where tfs worked (which a policy would want to foresee)."""
+    def pile_value(pile, how):
+        values = [r["linking"] for r in pile["partners"].values()]
+        return how(values) if values else 0.0
+
+    def outcome(pile, action):
+        return pile["actions"].get(action, {}).get("success")
+
+    questions = [(a, [p for p in piles if outcome(p, a) is not None], a) for a in actions]
+    if {"dl", "tfs"} <= set(actions):
+        questions.append(("dl where tfs worked", [p for p in piles if outcome(p, "tfs") and outcome(p, "dl") is not None],
+                          "dl"))
+    for label, chosen, action in questions:
+        failed = [not outcome(p, action) for p in chosen]
+        aucs = [failure_auc([pile_value(p, how) for p in chosen], failed) for how in (max, sum)]
+        shown = "  ".join(f"{name} {'-' if auc is None else f'{auc:.3f}'}" for name, auc in zip(("max", "sum"), aucs))
+        print(f"pile AUC of the held harness's linking, {label} ({sum(failed)} failed of {len(chosen)}): {shown}")
 
 
 def main(argv=None) -> int:
@@ -121,10 +150,10 @@ def main(argv=None) -> int:
     parser.add_argument("--actions", nargs="+", default=["dl", "tfs"])
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", type=Path, help="write every pile's record to this JSON-lines file")
-    parser.add_argument("--read", type=Path, help="only report on an earlier --out file")
+    parser.add_argument("--read", type=Path, nargs="+", help="only report on earlier --out files, pooled")
     args = parser.parse_args(argv)
     if args.read:
-        report([json.loads(line) for line in args.read.read_text().splitlines()], args.actions)
+        report([json.loads(line) for path in args.read for line in path.read_text().splitlines()], args.actions)
         return 0
     jobs = [(SimConfig(), n, t, args.seed, tuple(args.actions)) for n in args.objects for t in range(args.trials)]
     with multiprocessing.get_context("spawn").Pool(args.workers) as pool:

@@ -31,5 +31,5 @@ def test_the_report_counts_failures_and_what_the_dragged_harnesses_touched(capsy
     out = capsys.readouterr().out
     assert "2 piles with a grasp of one harness (1 skipped)" in out
     assert "dl: 1 failed picks, 1 harnesses came out along, of 2 pairs; linking AUC 1.000  contacts AUC 1.000" in out
-    assert "1 touched the held one (100 %)" in out
+    assert "1 touched the held one (100 %), 1 wound about it by more than 1 (100 %)" in out
     assert "tfs: 0 failures, no harness came out along" in out
