@@ -19,7 +19,6 @@ import multiprocessing
 import sys
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -30,7 +29,7 @@ from sim_actions import pile_seed  # noqa: E402
 from hal.errors import HalError  # noqa: E402
 from hal.sim import SimConfig  # noqa: E402
 from hal.sim.entanglement import harness_linking  # noqa: E402
-from hal.sim.held_features import linking_shape  # noqa: E402
+from hal.sim.held_features import forward_copy, linking_shape  # noqa: E402
 from hal.sim.protocol import grasp_pile, ready_pile, run_action  # noqa: E402
 
 RELATIONS = ("linking", "contacts")
@@ -41,9 +40,7 @@ def partner_relations(world) -> dict[int, dict]:
     """Each other in-bin harness's |linking| with the held one (all their lines, and the two main lines alone) and its
     contacts with it, now."""
     held = world.held_indices()[0]
-    d = mujoco.MjData(world.model)
-    mujoco.mj_copyData(d, world.model, world.data)
-    mujoco.mj_forward(world.model, d)
+    d = forward_copy(world)
     partners = world.contact_partners(held, d).tolist()
     ends, lines = linking_shape(world, d, held)
     relations = {}

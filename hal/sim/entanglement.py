@@ -1,8 +1,8 @@
 """How much two cables wind around each other: the Gauss linking integral of their segment axes.
 
 For two closed loops it is their linking number, an integer; for open cables (a harness is a tree of open
-segments) it is a real number whose magnitude grows with how far one winds through the other: about 1 for a
-ring threaded on a long line, near 0 for cables that only lie across each other. Polymer physics uses it to
+segments) it is a real number whose magnitude grows with how far one winds about the other: near 0 for cables
+apart, about one half for two that lie across each other, about 1 for a ring threaded on a long line. Polymer physics uses it to
 measure the entanglement of open chains. Each segment pair's term is exact (the solid angle one segment
 subtends as seen along the other; Klenin and Langowski 2000), so no sampling is involved.
 
@@ -30,7 +30,6 @@ def gauss_linking(starts_a: np.ndarray, ends_a: np.ndarray, starts_b: np.ndarray
     angle = sum(np.arcsin(np.clip(np.sum(units[k] * units[(k + 1) % 4], axis=-1), -1.0, 1.0)) for k in range(4))
     sign = np.sign(np.sum(np.cross(p4 - p3, p2 - p1) * r13, axis=-1))
     return float(np.sum(np.where(degenerate, 0.0, angle * sign)) / (4 * np.pi))
-
 
 
 Line = tuple[np.ndarray, np.ndarray]  # segment indices in order along the line, and whether each runs backwards

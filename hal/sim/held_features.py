@@ -36,20 +36,27 @@ def held_harness_features(world: SimWorld) -> dict | None:
     if len(held) != 1:
         return None
     index = held[0]
-    m = world.model
-    d = mujoco.MjData(m)  # a copy: the world's own state (and which trees sleep) must not change
-    mujoco.mj_copyData(d, m, world.data)
-    flags = m.opt.enableflags
-    m.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)  # contacts of sleeping pairs as well
-    try:
-        mujoco.mj_forward(m, d)
-    finally:
-        m.opt.enableflags = flags
+    d = forward_copy(world)
     partners = world.contact_partners(index, d)
     linking = _linking(world, d, index)
     return {"contacts": len(partners), "touching_harnesses": len(set(partners.tolist())),
             "covered_share": round(_covered_share(world, d, index), 4),
             "linking_sum": round(float(np.sum(linking)), 4), "linking_max": round(float(np.max(linking, initial=0.0)), 4)}
+
+
+def forward_copy(world: SimWorld) -> mujoco.MjData:
+    """A copy of the world's state with every contact found, sleeping pairs' too; the world's own state (and which
+    trees sleep) does not change."""
+    m = world.model
+    d = mujoco.MjData(m)
+    mujoco.mj_copyData(d, m, world.data)
+    flags = m.opt.enableflags
+    m.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    try:
+        mujoco.mj_forward(m, d)
+    finally:
+        m.opt.enableflags = flags
+    return d
 
 
 def _linking(world: SimWorld, d: mujoco.MjData, index: int) -> np.ndarray:
