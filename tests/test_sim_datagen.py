@@ -68,8 +68,9 @@ def test_every_scene_has_all_seven_actions_and_a_consistent_full_label(generated
         assert np.isfinite(first).mean() > 0.9
         # the sim-only features of the held harness, measured once before the actions, on every sample
         held = records[0].extra["held"]
-        assert set(held) == {"contacts", "touching_harnesses", "covered_share"}
+        assert set(held) == {"contacts", "touching_harnesses", "covered_share", "linking_sum", "linking_max"}
         assert all(r.extra["held"] == held for r in records) and 0.0 <= held["covered_share"] <= 1.0
+        assert 0.0 <= held["linking_max"] <= held["linking_sum"]
         assert 0 <= held["touching_harnesses"] <= 2 and held["contacts"] >= held["touching_harnesses"]
     log = [json.loads(line) for line in (root / LOG_NAME).read_text().splitlines()]
     assert sorted(e["scene_id"] for e in log) == sorted({f"sim-training-s{SEED}", f"sim-training-s{SEED + 1}"})
