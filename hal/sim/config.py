@@ -159,7 +159,10 @@ class SimConfig:
     # as static friction holds a real one. Table I at 10 on seed 10's 48 piles (filled the same; 46 grasped the
     # same part): dl 50, tfs 67 % against 71 / 85 % (dl lost 14 piles, won 4; tfs lost 10, won 1; 7 direct lifts
     # slipped in the place), at 1.2 times the wall time. Hooks that hold hold against the helix too: kept off
-    # (benchmarks/results/sim_actions_seed10_noslip10.jsonl)
+    # (benchmarks/results/sim_actions_seed10_noslip10.jsonl). With noslip and less friction in the motions, so that
+    # only geometry holds a hook (NEXTAGE default, the first 41-42 of seed 10's 48 piles, stopped there; against 78-79
+    # / 85-86 % on the same piles): friction 0.6 gave dl 76, tfs 79 %; 0.4 dl 83, tfs 88 %: neither singles out dl
+    # (sim_actions_seed10_noslip10_friction0{6,4}.jsonl)
     noslip_iterations: int = 0
     solver_tolerance: float = 1e-4  # during motions (and grasps)
     settle_solver_tolerance: float = 1e-4  # while a fresh bin settles: how the pile lies and holds
