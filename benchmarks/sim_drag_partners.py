@@ -3,12 +3,12 @@
     .venv/bin/python benchmarks/sim_drag_partners.py --seed 10 --trials 12 --actions dl tfs --workers 2 --out F.jsonl
 
 On the piles of `benchmarks/sim_actions.py` (the same seeds give the same piles and grasps), it measures every
-other harness's relation to the held one once the fingers have closed (|Gauss linking| of the two, their
-contacts; `hal.sim.entanglement`), runs each action to the end of its place (judge "place", so the referee
-parks what came out) from the same state, and records which harnesses came out with the held one. It prints,
-per action, how well each relation marks the harnesses that came out along (ROC AUC over harness pairs) and
-what share of them touched or wound around the held one: whether a failure is a tangle the camera could
-look for, or a harness swept along that had no hold on the target.
+other harness's relation to the held one once the fingers have closed (|Gauss linking| of the two, and of
+their main lines alone; their contacts; `hal.sim.entanglement`), runs each action to the end of its place
+(judge "place", so the referee parks what came out) from the same state, and records which harnesses came out
+with the held one. It prints, per action, how well each relation marks the harnesses that came out along (ROC
+AUC over harness pairs) and what share of them touched or wound around the held one: whether a failure is a
+tangle the camera could look for, or a harness swept along that had no hold on the target.
 """
 
 from __future__ import annotations
@@ -28,8 +28,7 @@ from held_features import failure_auc  # noqa: E402
 from sim_actions import pile_seed  # noqa: E402
 from hal.errors import HalError  # noqa: E402
 from hal.sim import SimConfig  # noqa: E402
-from hal.sim.entanglement import harness_linking  # noqa: E402
-from hal.sim.held_features import forward_copy, linking_shape  # noqa: E402
+from hal.sim.held_features import forward_copy, linking_with_others  # noqa: E402
 from hal.sim.protocol import grasp_pile, ready_pile, run_action  # noqa: E402
 
 RELATIONS = ("linking", "contacts")
@@ -42,15 +41,10 @@ def partner_relations(world) -> dict[int, dict]:
     held = world.held_indices()[0]
     d = forward_copy(world)
     partners = world.contact_partners(held, d).tolist()
-    ends, lines = linking_shape(world, d, held)
-    relations = {}
-    for k in world.in_bin_indices():
-        if k != held:
-            other_ends, other_lines = linking_shape(world, d, k)
-            relations[k] = {"linking": round(harness_linking(ends, lines, other_ends, other_lines), 4),
-                            "linking_main": round(harness_linking(ends, lines[:1], other_ends, other_lines[:1]), 4),
-                            "contacts": partners.count(k)}
-    return relations
+    linking = linking_with_others(world, d, held)
+    main_lines = linking_with_others(world, d, held, main_lines_only=True)
+    return {k: {"linking": round(linking[k], 4), "linking_main": round(main_lines[k], 4), "contacts": partners.count(k)}
+            for k in linking}
 
 
 def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions) -> dict:
@@ -130,8 +124,8 @@ def print_pile_aucs(piles: list[dict], actions) -> None:
 
     questions = [(a, [p for p in piles if outcome(p, a) is not None], a) for a in actions]
     if {"dl", "tfs"} <= set(actions):
-        questions.append(("dl where tfs worked", [p for p in piles if outcome(p, "tfs") and outcome(p, "dl") is not None],
-                          "dl"))
+        tfs_worked = [p for p in piles if outcome(p, "tfs") and outcome(p, "dl") is not None]
+        questions.append(("dl where tfs worked", tfs_worked, "dl"))
     for label, chosen, action in questions:
         failed = [not outcome(p, action) for p in chosen]
         aucs = [failure_auc([pile_value(p, how) for p in chosen], failed) for how in (max, sum)]

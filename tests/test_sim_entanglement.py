@@ -1,4 +1,4 @@
-"""The Gauss linking integral of segment sets, and its chain-wise sum over harness trees."""
+"""The Gauss linking integral of segment sets, and its line-wise sum over harness trees."""
 
 from __future__ import annotations
 

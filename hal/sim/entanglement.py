@@ -1,10 +1,11 @@
 """How much two cables wind around each other: the Gauss linking integral of their segment axes.
 
 For two closed loops it is their linking number, an integer; for open cables (a harness is a tree of open
-segments) it is a real number whose magnitude grows with how far one winds about the other: near 0 for cables
-apart, about one half for two that lie across each other, about 1 for a ring threaded on a long line. Polymer physics uses it to
-measure the entanglement of open chains. Each segment pair's term is exact (the solid angle one segment
-subtends as seen along the other; Klenin and Langowski 2000), so no sampling is involved.
+segments) it is a real number whose magnitude grows with how far one winds about the other: near 0 for
+cables apart, about one half for two that lie across each other, about 1 for a ring threaded on a long line.
+Polymer physics uses it to measure the entanglement of open chains. Each segment pair's term is exact (the
+solid angle one segment subtends as seen along the other; Klenin and Langowski 2000), so no sampling is
+involved.
 
 The integral is signed by the cables' directions, and a harness tree's segments run outward from its root, so
 its main line is two halves pointing apart. `harness_lines` therefore rebuilds the harness's lines (the main

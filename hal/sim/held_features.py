@@ -38,10 +38,11 @@ def held_harness_features(world: SimWorld) -> dict | None:
     index = held[0]
     d = forward_copy(world)
     partners = world.contact_partners(index, d)
-    linking = _linking(world, d, index)
+    linking = np.array(list(linking_with_others(world, d, index).values()))
     return {"contacts": len(partners), "touching_harnesses": len(set(partners.tolist())),
             "covered_share": round(_covered_share(world, d, index), 4),
-            "linking_sum": round(float(np.sum(linking)), 4), "linking_max": round(float(np.max(linking, initial=0.0)), 4)}
+            "linking_sum": round(float(np.sum(linking)), 4),
+            "linking_max": round(float(np.max(linking, initial=0.0)), 4)}
 
 
 def forward_copy(world: SimWorld) -> mujoco.MjData:
@@ -59,18 +60,17 @@ def forward_copy(world: SimWorld) -> mujoco.MjData:
     return d
 
 
-def _linking(world: SimWorld, d: mujoco.MjData, index: int) -> np.ndarray:
-    """|Gauss linking| of the held harness with each other harness in the bin."""
-    held = linking_shape(world, d, index)
-    return np.array([harness_linking(*held, *linking_shape(world, d, other))
-                     for other in world.in_bin_indices() if other != index])
+def linking_with_others(world: SimWorld, d: mujoco.MjData, index: int,
+                        main_lines_only: bool = False) -> dict[int, float]:
+    """|Gauss linking| (`harness_linking`) of harness `index` with each other harness in the bin, in `d`; with
+    `main_lines_only`, of the two main lines alone."""
+    def shape(k):
+        h = world.harness(k)
+        lines = harness_lines(h.layout.lines[0], list(h.layout.lines[1:]), [(s.start, s.end) for s in h.segments])
+        return world.segment_ends(k, d), lines[:1] if main_lines_only else lines
 
-
-def linking_shape(world: SimWorld, d: mujoco.MjData, index: int):
-    """A harness's segment axes in `d` and its lines, as `harness_linking` takes them."""
-    h = world.harness(index)
-    lines = harness_lines(h.layout.lines[0], list(h.layout.lines[1:]), [(s.start, s.end) for s in h.segments])
-    return world.segment_ends(index, d), lines
+    held = shape(index)
+    return {other: harness_linking(*held, *shape(other)) for other in world.in_bin_indices() if other != index}
 
 
 def _covered_share(world: SimWorld, d: mujoco.MjData, index: int) -> float:
