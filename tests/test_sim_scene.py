@@ -136,6 +136,25 @@ def test_a_filled_bin_rests_until_every_harness_sleeps_before_the_cell_looks_at_
     assert midpoints_moved_m(rested, 1.0) == 0.0
 
 
+def test_a_plastic_set_moves_the_cable_springs_towards_the_shape_the_bin_left_them_in():
+    """With `rest_shape_set` 1 the springs hold each cable as it lies once the bin is filled (no spring torque);
+    at 0 they pull towards the made rings; the filling itself is the same."""
+    def spring_torque(world):
+        world.model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)  # a sleeping tree keeps stale forces
+        mujoco.mj_forward(world.model, world.data)
+        return np.abs(world.data.qfrc_spring).sum()
+
+    made = make(4, seed=5, rest_time_max_s=0.0).world
+    setting = make(4, seed=5, rest_time_max_s=0.0, rest_shape_set=1.0).world
+    np.testing.assert_array_equal(made.data.qpos, setting.data.qpos)  # the same fill, before any rest
+    assert spring_torque(made) > 1e-3
+    assert spring_torque(setting) < 1e-9 * spring_torque(made) + 1e-12
+    half = make(4, seed=5, rest_time_max_s=0.0, rest_shape_set=0.5).world
+    assert 0.3 * spring_torque(made) < spring_torque(half) < 0.7 * spring_torque(made)
+    with pytest.raises(ValueError, match="rest_shape_set"):
+        SimConfig(rest_shape_set=1.5)
+
+
 @pytest.mark.parametrize("rest_before_capture", [True, False])
 def test_a_pile_still_moving_comes_to_rest_before_a_capture_of_a_run(rest_before_capture):
     """A pile a pick disturbed creeps on under soft contacts; the camera lets it rest first, off the cell's

@@ -55,6 +55,10 @@ class SimConfig:
     # NEXTAGE default, 6e-3 gave dl 73, tfs 79 % on seed 10's 48 piles against 75 / 85 % (the piles settle
     # differently, so not pile for pile; benchmarks/results/sim_actions_seed10_nextage_stiffness_6e-3.jsonl)
     bending_stiffness_nm2: float = 4e-3
+    # plastic set: once a bin is filled, each cable's rest shape moves this share of the way (per joint) to the
+    # shape it lies in, as a taped bundle keeps the bends it was packed in; 0: every harness springs back to its
+    # made ring, 1: to how it lies, hooked round its neighbours
+    rest_shape_set: float = 0.0
     joint_damping_nms: float = 2e-4  # per ball joint, N m s / rad
     joint_armature_kgm2: float = 2e-6  # per ball joint: keeps 3 g segments stable at 4 ms
     cable_mass_per_m_kg: float = 0.08
@@ -303,6 +307,8 @@ class SimConfig:
         for name in ("out_of_bin_share", "dragged_share"):
             if not 0.0 < getattr(self, name) < 1.0:
                 bad(name, "must be in (0, 1)")
+        if not 0.0 <= self.rest_shape_set <= 1.0:
+            bad("rest_shape_set", "must be in [0, 1]")
         if not 0.0 <= self.extra_weld_torquescale <= 1.0:
             bad("extra_weld_torquescale", "must be in [0, 1]")
         if not 0.0 <= self.drop_tilt_max_rad <= math.pi / 2:

@@ -120,6 +120,8 @@ class SimWorld:
         self.settle_time_s = self.settle()
         if self.config.shuffle_turns > 0:
             self.settle_time_s += self.shuffle()
+        if self.config.rest_shape_set > 0:
+            self.set_rest_shapes(self.config.rest_shape_set)
         self.settle_time_s += self.come_to_rest()
 
     def load(self, placements: list[Placement], settle: bool = True) -> None:
@@ -173,6 +175,17 @@ class SimWorld:
             for _ in range(steps_per_check):
                 mujoco.mj_step(m, d)
         return self._rewind_to(start)
+
+    def set_rest_shapes(self, share: float) -> None:
+        """Move every cable joint's spring reference `share` of the way to its present bend (a plastic set)."""
+        m, d = self.model, self.data
+        for j in np.flatnonzero(m.jnt_type == int(mujoco.mjtJoint.mjJNT_BALL)):
+            a = m.jnt_qposadr[j]
+            made, now = m.qpos_spring[a:a + 4].copy(), d.qpos[a:a + 4].copy()
+            if np.dot(made, now) < 0:
+                now = -now  # the same rotation, on made's side of the sphere
+            blend = (1 - share) * made + share * now  # normalised lerp: the bends are small rotations
+            m.qpos_spring[a:a + 4] = blend / np.linalg.norm(blend)
 
     def bin_is_asleep(self) -> bool:
         """Every harness in the bin asleep (MuJoCo's sleep: a tree at rest drops out of the pipeline)."""
