@@ -57,7 +57,11 @@ class SimConfig:
     bending_stiffness_nm2: float = 4e-3
     # plastic set: once a bin is filled, each cable's rest shape moves this share of the way (per joint) to the
     # shape it lies in, as a taped bundle keeps the bends it was packed in; 0: every harness springs back to its
-    # made ring, 1: to how it lies, hooked round its neighbours
+    # made ring, 1: to how it lies, hooked round its neighbours. Table I at 1, dl / tfs on seeds 10, 12, 14 (144
+    # piles, filled the same as at 0): dl 72, tfs 88 % against 73 / 83 % (dl lost 18 piles and won 17, tfs lost 8
+    # and won 14): the helix frees set cables more often, the straight lift no less. Stiffening the set cables
+    # 2.5-fold besides (a local patch, seed 10) made every action harder: dl 48, tfs 67 %. Kept off
+    # (benchmarks/results/sim_actions_seed1{0,2,4}_nextage_rest_set1.jsonl)
     rest_shape_set: float = 0.0
     joint_damping_nms: float = 2e-4  # per ball joint, N m s / rad
     joint_armature_kgm2: float = 2e-6  # per ball joint: keeps 3 g segments stable at 4 ms
