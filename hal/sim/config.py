@@ -60,8 +60,10 @@ class SimConfig:
     # made ring, 1: to how it lies, hooked round its neighbours. Table I at 1, dl / tfs on seeds 10, 12, 14 (144
     # piles, filled the same as at 0): dl 72, tfs 88 % against 73 / 83 % (dl lost 18 piles and won 17, tfs lost 8
     # and won 14): the helix frees set cables more often, the straight lift no less. Stiffening the set cables
-    # 2.5-fold besides (a local patch, seed 10) made every action harder: dl 48, tfs 67 %. Kept off
-    # (benchmarks/results/sim_actions_seed1{0,2,4}_nextage_rest_set1.jsonl)
+    # 2.5-fold besides (a local patch, seed 10) made every action harder: dl 48, tfs 67 %. At 15 consecutive
+    # objects the set helped the direct lift most: DL 66.2 %, TFS 83.5 % (seeds 0-15 and 0-14) against 56.8 / 79.7 %
+    # at 0 on the same seeds, so TFS - DL fell from +22.9 to +17.3. Kept off
+    # (benchmarks/results/sim_actions_seed1{0,2,4}_nextage_rest_set1.jsonl, table_v_sim_nextage_rest_set1/)
     rest_shape_set: float = 0.0
     joint_damping_nms: float = 2e-4  # per ball joint, N m s / rad
     joint_armature_kgm2: float = 2e-6  # per ball joint: keeps 3 g segments stable at 4 ms
