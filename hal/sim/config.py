@@ -70,7 +70,11 @@ class SimConfig:
     cable_mass_per_m_kg: float = 0.08
     # along the cable, across, high. The real housings are about 30 x 21 mm in the paper's depth images.
     # Tuned on 8 piles of 10 (same seeds): at 20 x 15 x 12 mm dl, h and tfs all succeeded 4 of 8 times (a
-    # loop slides over a small block); at this size dl 2, h 2, tfs 6 of 8 (connectors catch on straight lifts)
+    # loop slides over a small block); at this size dl 2, h 2, tfs 6 of 8 (connectors catch on straight lifts).
+    # Larger still, 45 x 32 x 22 mm (Table I, seeds 10, 12, 14, 144 piles, filled differently): dl 63, tfs 81 %
+    # against 73 / 83 %, dl 56, 69, 65 % by seed: the lever that singles out the straight lift most of all those
+    # tried, but on blocks half as large again as the real ones, and dl stays above 50 %. Kept
+    # (benchmarks/results/sim_actions_seed1{0,2,4}_nextage_connector_45mm.jsonl)
     connector_size_m: tuple[float, float, float] = (0.035, 0.025, 0.018)
     clips_per_harness: int = 2  # clip tabs along the main line (the real harness has them); without, fewer tangles
     clip_size_m: tuple[float, float, float] = (0.012, 0.012, 0.008)  # along, sticking out, high
