@@ -83,6 +83,28 @@ def test_clip_heads_sit_across_the_outer_end_of_their_tabs_and_count_as_clips():
     assert all(plain.model.geom(g).name.endswith("p") for h in plain.harnesses for g in h.clip_geoms)
 
 
+def test_connector_latches_sit_on_top_of_the_far_end_of_their_housings_and_count_as_connectors():
+    latch = (0.015, 0.010, 0.006)
+    backend = make(2, connector_latch_size_m=latch)
+    model = backend.world.model
+    for h in backend.world.harnesses:
+        housings = [g for g in h.connector_geoms if model.geom(g).name.endswith("k")]
+        latches = [g for g in h.connector_geoms if model.geom(g).name.endswith("l")]
+        assert len(housings) == len(latches) == len(h.layout.connectors) > 0
+        assert not any(model.geom(g).name.endswith("l") for g in h.clip_geoms)
+        for housing, top in zip(housings, latches):
+            np.testing.assert_allclose(2 * model.geom_size[top], latch)
+            assert model.geom_bodyid[housing] == model.geom_bodyid[top]
+            (hx, _, hz), (lx, ly, lz) = model.geom_pos[housing], model.geom_pos[top]
+            assert lz - latch[2] / 2 == pytest.approx(hz + model.geom_size[housing][2], abs=1e-9)  # on its top
+            assert lx + latch[0] / 2 == pytest.approx(hx + model.geom_size[housing][0], abs=1e-9)  # flush, far end
+            assert ly == 0.0
+    plain = make(2).world
+    assert all(plain.model.geom(g).name.endswith("k") for h in plain.harnesses for g in h.connector_geoms)
+    with pytest.raises(ValueError, match="connector_latch_size_m"):
+        SimConfig(connector_latch_size_m=(0.01, 0.0, 0.005))
+
+
 def test_model_gives_each_harness_its_own_contact_bit():
     backend = make(3)
     model = backend.world.model

@@ -85,6 +85,9 @@ class SimConfig:
     # tfs 72 % (plain tabs, 72 piles: 51 / 79 %). A 12 N grip on top (same piles as seed 10's) lifted dl to
     # 54 % and left tfs at 75 %. Kept off
     clip_head_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # a locking latch on top of each connector (along, across, high), at its far end, as automotive housings have:
+    # a step a cable can catch on; zeros: a plain block
+    connector_latch_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     clip_mass_kg: float = 0.0005
     connector_mass_kg: float = 0.002  # a harness then weighs 0.74-0.87 N, as the force check expects
     # sliding friction of cables and connectors on each other and on the bin during motions (and grasps).
@@ -331,9 +334,12 @@ class SimConfig:
                 "side, so at 0.5 the rod would run along the wall")
         if self.clips_per_harness < 0:
             bad("clips_per_harness", "must be >= 0")
-        if any(v < 0 for v in self.clip_head_size_m) or (0 < sum(v > 0 for v in self.clip_head_size_m) < 3):
-            bad("clip_head_size_m", "must be three sizes > 0 (a head) or all 0 (none)")
-        for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("clip_head_size_m", 3), ("helix_center_xy_m", 2),
+        for name in ("clip_head_size_m", "connector_latch_size_m"):
+            sizes = getattr(self, name)
+            if any(v < 0 for v in sizes) or (0 < sum(v > 0 for v in sizes) < 3):
+                bad(name, "must be three sizes > 0 or all 0 (none)")
+        for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("clip_head_size_m", 3), ("connector_latch_size_m", 3),
+                        ("helix_center_xy_m", 2),
                         ("home_pose", 4), ("contact_impedance", 3), ("settle_contact_impedance", 3),
                         ("reach_min_m", 3), ("reach_max_m", 3), ("park_origin_m", 3)):
             if len(getattr(self, name)) != n:

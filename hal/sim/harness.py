@@ -30,6 +30,7 @@ class HarnessLayout:
     clips: tuple[tuple[int, float], ...] = ()  # (main-line point, side +-1): a clip tab on the segment leaving it
     clip_size_m: tuple[float, float, float] = (0.012, 0.012, 0.008)
     clip_head_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # zeros: no head
+    connector_latch_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # zeros: no latch
 
     @property
     def cable_length_m(self) -> float:
@@ -64,7 +65,7 @@ class Segment:
 class Block:
     """A rigid box on a segment (connector or clip), in the segment's frame."""
 
-    name: str  # "k" connector, "p" clip tab, "q" the tab's head
+    name: str  # "k" connector, "l" its latch, "p" clip tab, "q" the tab's head
     pos: np.ndarray
     half_size: np.ndarray
 
@@ -75,7 +76,12 @@ def blocks(segment: Segment, layout: HarnessLayout) -> list[Block]:
     out = []
     if segment.connector is not None:
         size = np.asarray(segment.connector.size_m, float)
-        out.append(Block("k", np.array([segment.length_m + 0.2 * size[0], 0.0, 0.0]), size / 2))
+        centre = segment.length_m + 0.2 * size[0]
+        out.append(Block("k", np.array([centre, 0.0, 0.0]), size / 2))
+        latch = np.asarray(layout.connector_latch_size_m, float)
+        if latch.all():  # on the top face, flush with the far end
+            out.append(Block("l", np.array([centre + (size[0] - latch[0]) / 2, 0.0, (size[2] + latch[2]) / 2]),
+                             latch / 2))
     if segment.clip_side:
         size = np.asarray(layout.clip_size_m, float)
         offset = layout.radius_m + 0.3 * size[1]  # mostly outside the cable, a tab to one side
@@ -126,7 +132,8 @@ def make_layout(rng: np.random.Generator, config: SimConfig) -> HarnessLayout:
     chosen = rng.choice(free, size=min(config.clips_per_harness, len(free)), replace=False) if free else []
     clips = tuple((int(i), float(rng.choice([-1.0, 1.0]))) for i in sorted(chosen))
     return HarnessLayout(tuple(line - centre for line in lines), tuple(starts), shape.connectors,
-                         shape.radius_m, clips, config.clip_size_m, config.clip_head_size_m)
+                         shape.radius_m, clips, config.clip_size_m, config.clip_head_size_m,
+                         config.connector_latch_size_m)
 
 
 def segment_tree(layout: HarnessLayout) -> list[Segment]:

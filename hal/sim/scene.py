@@ -21,6 +21,7 @@ from hal.sim.harness import HarnessLayout, Segment, blocks, segment_tree
 
 GRIPPER_GROUP = 3
 ALL_BITS = 0x7FFFFFFF
+CONNECTOR_BLOCKS = ("k", "l")  # `blocks` names that belong to a connector: the housing and its latch
 _Z_TO_X = np.array([math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])  # capsule axis z -> body x
 
 
@@ -81,9 +82,10 @@ def build_scene(config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGe
     for k, (placement, segments) in enumerate(zip(placements, names)):
         bodies = np.array([model.body(f"h{k}s{s.index}").id for s in segments])
         cable = np.array([model.geom(f"h{k}s{s.index}c").id for s in segments])
-        connectors = np.array([model.geom(f"h{k}s{s.index}k").id for s in segments if s.connector is not None], int)
-        clips = np.array([model.geom(f"h{k}s{s.index}{b.name}").id for s in segments
-                          for b in blocks(s, placement.layout) if b.name != "k"], int)
+        parts = [(b.name, model.geom(f"h{k}s{s.index}{b.name}").id) for s in segments
+                 for b in blocks(s, placement.layout)]
+        connectors = np.array([g for name, g in parts if name in CONNECTOR_BLOCKS], int)
+        clips = np.array([g for name, g in parts if name not in CONNECTOR_BLOCKS], int)
         welds = np.array([model.equality(f"h{k}s{s.index}w").id for s in segments])
         joint = model.body_jntadr[bodies[0]]
         tree_dofs = model.body_dofnum[bodies].sum()
