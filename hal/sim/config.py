@@ -86,7 +86,9 @@ class SimConfig:
     # 54 % and left tfs at 75 %. Kept off
     clip_head_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # a locking latch on top of each connector (along, across, high), at its far end, as automotive housings have:
-    # a step a cable can catch on; zeros: a plain block
+    # a step a cable can catch on; zeros: a plain block. A 15 x 10 x 6 mm latch on the default housings (Table I,
+    # seed 10's 48 piles, filled differently): dl 71, tfs 77 % against 75 / 85 %: both harder, as with clip heads.
+    # Kept off (benchmarks/results/sim_actions_seed10_nextage_connector_latch.jsonl)
     connector_latch_size_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     clip_mass_kg: float = 0.0005
     connector_mass_kg: float = 0.002  # a harness then weighs 0.74-0.87 N, as the force check expects
