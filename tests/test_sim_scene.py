@@ -64,13 +64,17 @@ def test_segment_tree_is_connected_parents_first_with_a_connector_on_every_end()
     assert all(0.5 < s.length_m / config.segment_length_m < 1.5 for s in segments)
 
 
+def named(model, geoms, block_name):
+    """The geoms among `geoms` of one kind of block (`hal.sim.harness.Block.name`), in order."""
+    return [g for g in geoms if model.geom(g).name.endswith(block_name)]
+
+
 def test_clip_heads_sit_across_the_outer_end_of_their_tabs_and_count_as_clips():
     head = (0.016, 0.004, 0.008)
     backend = make(2, clip_head_size_m=head)
     model = backend.world.model
     for h in backend.world.harnesses:
-        tabs = [g for g in h.clip_geoms if model.geom(g).name.endswith("p")]
-        heads = [g for g in h.clip_geoms if model.geom(g).name.endswith("q")]
+        tabs, heads = named(model, h.clip_geoms, "p"), named(model, h.clip_geoms, "q")
         assert len(tabs) == len(heads) == len(h.layout.clips) > 0
         for tab, top in zip(tabs, heads):
             np.testing.assert_allclose(2 * model.geom_size[top], head)
@@ -80,7 +84,7 @@ def test_clip_heads_sit_across_the_outer_end_of_their_tabs_and_count_as_clips():
             assert head_out - head[1] / 2 == pytest.approx(tab_out + model.geom_size[tab][1], abs=1e-9)
             assert model.geom_pos[top][0] == pytest.approx(model.geom_pos[tab][0])
     plain = make(2).world
-    assert all(plain.model.geom(g).name.endswith("p") for h in plain.harnesses for g in h.clip_geoms)
+    assert all(named(plain.model, h.clip_geoms, "p") == list(h.clip_geoms) for h in plain.harnesses)
 
 
 def test_connector_latches_sit_on_top_of_the_far_end_of_their_housings_and_count_as_connectors():
@@ -88,10 +92,9 @@ def test_connector_latches_sit_on_top_of_the_far_end_of_their_housings_and_count
     backend = make(2, connector_latch_size_m=latch)
     model = backend.world.model
     for h in backend.world.harnesses:
-        housings = [g for g in h.connector_geoms if model.geom(g).name.endswith("k")]
-        latches = [g for g in h.connector_geoms if model.geom(g).name.endswith("l")]
+        housings, latches = named(model, h.connector_geoms, "k"), named(model, h.connector_geoms, "l")
         assert len(housings) == len(latches) == len(h.layout.connectors) > 0
-        assert not any(model.geom(g).name.endswith("l") for g in h.clip_geoms)
+        assert not named(model, h.clip_geoms, "l")
         for housing, top in zip(housings, latches):
             np.testing.assert_allclose(2 * model.geom_size[top], latch)
             assert model.geom_bodyid[housing] == model.geom_bodyid[top]
@@ -100,7 +103,7 @@ def test_connector_latches_sit_on_top_of_the_far_end_of_their_housings_and_count
             assert lx + latch[0] / 2 == pytest.approx(hx + model.geom_size[housing][0], abs=1e-9)  # flush, far end
             assert ly == 0.0
     plain = make(2).world
-    assert all(plain.model.geom(g).name.endswith("k") for h in plain.harnesses for g in h.connector_geoms)
+    assert all(named(plain.model, h.connector_geoms, "k") == list(h.connector_geoms) for h in plain.harnesses)
     with pytest.raises(ValueError, match="connector_latch_size_m"):
         SimConfig(connector_latch_size_m=(0.01, 0.0, 0.005))
 

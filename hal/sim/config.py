@@ -340,9 +340,8 @@ class SimConfig:
             sizes = getattr(self, name)
             if any(v < 0 for v in sizes) or (0 < sum(v > 0 for v in sizes) < 3):
                 bad(name, "must be three sizes > 0 or all 0 (none)")
-        for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("clip_head_size_m", 3), ("connector_latch_size_m", 3),
-                        ("helix_center_xy_m", 2),
-                        ("home_pose", 4), ("contact_impedance", 3), ("settle_contact_impedance", 3),
+        for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("clip_head_size_m", 3),
+                        ("connector_latch_size_m", 3), ("helix_center_xy_m", 2), ("home_pose", 4), ("contact_impedance", 3), ("settle_contact_impedance", 3),
                         ("reach_min_m", 3), ("reach_max_m", 3), ("park_origin_m", 3)):
             if len(getattr(self, name)) != n:
                 bad(name, f"must have {n} values")

@@ -61,6 +61,9 @@ class Segment:
         return float(np.linalg.norm(self.end - self.start))
 
 
+CONNECTOR_BLOCKS = ("k", "l")  # `Block` names that belong to a connector: the housing and its latch
+
+
 @dataclass(frozen=True)
 class Block:
     """A rigid box on a segment (connector or clip), in the segment's frame."""

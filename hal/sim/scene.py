@@ -17,11 +17,10 @@ import numpy as np
 
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim.config import SimConfig
-from hal.sim.harness import HarnessLayout, Segment, blocks, segment_tree
+from hal.sim.harness import CONNECTOR_BLOCKS, HarnessLayout, Segment, blocks, segment_tree
 
 GRIPPER_GROUP = 3
 ALL_BITS = 0x7FFFFFFF
-CONNECTOR_BLOCKS = ("k", "l")  # `blocks` names that belong to a connector: the housing and its latch
 _Z_TO_X = np.array([math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])  # capsule axis z -> body x
 
 
