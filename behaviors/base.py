@@ -6,10 +6,10 @@ import py_trees
 from py_trees.common import Status
 
 from behaviors import blackboard as keys
+from core.observation import BadObservation
 from hal.errors import HalError
 from hal.interfaces import Arm, ForceTorqueSensor
 from hal.types import Motion, MotionState
-from policy.observation import BadObservation
 
 
 class FaultRaised(Exception):
@@ -61,8 +61,14 @@ class MoveArm(CellBehaviour):
     sampled every tick into the force trace, for the force check.
     """
 
-    def __init__(self, name: str, arm: Arm, wrist: ForceTorqueSensor | None = None,
-                 record_force: bool = False, force_timeout_s: float = 0.2):
+    def __init__(
+        self,
+        name: str,
+        arm: Arm,
+        wrist: ForceTorqueSensor | None = None,
+        record_force: bool = False,
+        force_timeout_s: float = 0.2,
+    ):
         self.arm = arm
         self.wrist = wrist
         self.record_force = record_force

@@ -12,7 +12,7 @@ import py_trees
 
 NAMESPACE = "/cell"
 
-FRAME = "frame"  # policy.observation.DepthFrame, written by capture
+FRAME = "frame"  # core.observation.DepthFrame, written by capture
 PLAN = "plan"  # policy.plan.Plan, written by plan
 BIN_EMPTY = "bin_empty"  # bool: plan found nothing to grasp
 GRASP_POSE = "grasp_pose"  # hal.types.TcpPose the fingers close at

@@ -23,8 +23,9 @@ class ShouldRecover(CellBehaviour):
 
     def step(self) -> Status:
         entangled = self.bb.get(keys.FORCE_VERDICT) == ENTANGLED
-        self.feedback_message = "recovery off" if not self.recovery_enabled else (
-            "still entangled" if entangled else "came out alone")
+        self.feedback_message = (
+            "recovery off" if not self.recovery_enabled else ("still entangled" if entangled else "came out alone")
+        )
         return Status.SUCCESS if (self.recovery_enabled and entangled) else Status.FAILURE
 
 
@@ -80,20 +81,31 @@ class ClearOfBin(MoveArm):
 def place_or_recover(arm, gripper, geometry, bin_center_xy_m, recovery_enabled: bool) -> py_trees.behaviour.Behaviour:
     """Selector: nothing held -> open, clear of the bin; entangled and recovery on -> put back, clear of the
     bin; otherwise place."""
-    dropped = py_trees.composites.Sequence("dropped", memory=True, children=[
-        NothingHeld("dropped?"),
-        OpenGripper(gripper, name="release"),  # a wrist verdict: what the fingers may still hold falls back in
-        ClearOfBin(arm, geometry),
-    ])
-    recover = py_trees.composites.Sequence("recover", memory=True, children=[
-        ShouldRecover(recovery_enabled),
-        CarryTo(arm, "recover", geometry, bin_center_xy_m, name="put back"),
-        OpenGripper(gripper, name="release"),
-        ClearOfBin(arm, geometry),
-    ])
-    place = py_trees.composites.Sequence("place", memory=True, children=[
-        CarryTo(arm, "place", geometry, bin_center_xy_m, name="carry to output"),
-        OpenGripper(gripper, name="drop"),
-    ])
-    return py_trees.composites.Selector("place or recover", memory=True,
-                                        children=[dropped, recover, place])
+    dropped = py_trees.composites.Sequence(
+        "dropped",
+        memory=True,
+        children=[
+            NothingHeld("dropped?"),
+            OpenGripper(gripper, name="release"),  # a wrist verdict: what the fingers may still hold falls back in
+            ClearOfBin(arm, geometry),
+        ],
+    )
+    recover = py_trees.composites.Sequence(
+        "recover",
+        memory=True,
+        children=[
+            ShouldRecover(recovery_enabled),
+            CarryTo(arm, "recover", geometry, bin_center_xy_m, name="put back"),
+            OpenGripper(gripper, name="release"),
+            ClearOfBin(arm, geometry),
+        ],
+    )
+    place = py_trees.composites.Sequence(
+        "place",
+        memory=True,
+        children=[
+            CarryTo(arm, "place", geometry, bin_center_xy_m, name="carry to output"),
+            OpenGripper(gripper, name="drop"),
+        ],
+    )
+    return py_trees.composites.Selector("place or recover", memory=True, children=[dropped, recover, place])

@@ -32,8 +32,9 @@ class ForceCheckParams:
     read_timeout_s: float = 0.2
 
 
-def judge_force(hold_forces_n: np.ndarray, action_trace: np.ndarray, params: ForceCheckParams,
-                holding: bool) -> tuple[str, str]:
+def judge_force(
+    hold_forces_n: np.ndarray, action_trace: np.ndarray, params: ForceCheckParams, holding: bool
+) -> tuple[str, str]:
     """(verdict, why) from the load while holding still and the (t_s, |F| N) trace of the action.
 
     A pull that is still up at the end of the action means the target still drags another
@@ -59,8 +60,14 @@ class ForceCheck(CellBehaviour):
     READS = (keys.FORCE_TRACE,)
     WRITES = (keys.FORCE_VERDICT,)
 
-    def __init__(self, wrist: ForceTorqueSensor, gripper: Gripper, clock: Clock, params: ForceCheckParams,
-                 name: str = "force check"):
+    def __init__(
+        self,
+        wrist: ForceTorqueSensor,
+        gripper: Gripper,
+        clock: Clock,
+        params: ForceCheckParams,
+        name: str = "force check",
+    ):
         super().__init__(name)
         self.wrist = wrist
         self.gripper = gripper

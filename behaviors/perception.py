@@ -44,8 +44,15 @@ class PlanPick(CellBehaviour):
     READS = (keys.FRAME,)
     WRITES = (keys.PLAN, keys.BIN_EMPTY)
 
-    def __init__(self, policy: Policy, clock: Clock, max_frame_age_s: float, name: str = "plan",
-                 last_motion_end_s=None, reach: ReachCheck | None = None):
+    def __init__(
+        self,
+        policy: Policy,
+        clock: Clock,
+        max_frame_age_s: float,
+        name: str = "plan",
+        last_motion_end_s=None,
+        reach: ReachCheck | None = None,
+    ):
         super().__init__(name)
         self.policy = policy
         self.clock = clock
@@ -57,11 +64,17 @@ class PlanPick(CellBehaviour):
         frame = self.bb.get(keys.FRAME)
         age_s = self.clock.now() - frame.stamp_s
         if age_s > self.max_frame_age_s:
-            self.raise_fault("StaleFrame", f"depth frame is {age_s:.2f} s old (limit {self.max_frame_age_s} s): "
-                                           "the scene may have moved since; capture again")
+            self.raise_fault(
+                "StaleFrame",
+                f"depth frame is {age_s:.2f} s old (limit {self.max_frame_age_s} s): "
+                "the scene may have moved since; capture again",
+            )
         if self.last_motion_end_s is not None and frame.stamp_s < self.last_motion_end_s():
-            self.raise_fault("StaleFrame", f"depth frame {frame.sequence} was taken before the last motion ended: "
-                                           "the bin has changed since; capture again")
+            self.raise_fault(
+                "StaleFrame",
+                f"depth frame {frame.sequence} was taken before the last motion ended: "
+                "the bin has changed since; capture again",
+            )
         started = time.monotonic()
         try:
             plan = self.policy.plan(frame, self.reach)

@@ -16,12 +16,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cell.bench import PAPER as TABLE_V  # noqa: E402
-from cell.experiment import configure, pooled, run_task  # noqa: E402
+from cell.bench import PAPER as TABLE_V
+from cell.experiment import configure, pooled, run_task
 
 # Table V, consecutive picking: (success %, PPH) at 5 / 10 / 15 objects
-PAPER = {label.lower(): [TABLE_V[(label, f"consecutive-{n}")][:2] for n in (5, 10, 15)]
-         for label in ("DL", "RAND", "TFS")}
+PAPER = {
+    label.lower(): [TABLE_V[(label, f"consecutive-{n}")][:2] for n in (5, 10, 15)] for label in ("DL", "RAND", "TFS")
+}
 
 
 def main() -> None:
@@ -45,8 +46,10 @@ def main() -> None:
             avg = "-" if policy in ("dl", "tfs") else f"{p['avg_action_complexity']:.1f}"
             cells.append(f"{100 * p['success_rate']:.1f} ({p['successes']}/{p['attempts']}) | {p['pph']:.0f} | {avg}")
         print(f"| {policy}{'-r' if args.recovery else ''} | " + " | ".join(cells) + " |")
-    print(f"\nfake backend, consecutive picking, seeds 0..{args.seeds - 1}, pooled; "
-          f"{time.monotonic() - started:.1f} s wall")
+    print(
+        f"\nfake backend, consecutive picking, seeds 0..{args.seeds - 1}, pooled; "
+        f"{time.monotonic() - started:.1f} s wall"
+    )
     print("paper (real robot, Table V, 5 / 10 / 15 objects):")
     for policy, rows in PAPER.items():
         print(f"  {policy}: " + ", ".join(f"{s:.0f} % / {pph} PPH" for s, pph in rows))

@@ -1,6 +1,6 @@
 """Two `cell bench --out` folders compared run by run (same method, setting and seed).
 
-    .venv/bin/python benchmarks/bench_compare.py benchmarks/results/table_v_sim_grip30 benchmarks/results/table_v_sim_weld
+    python benchmarks/bench_compare.py benchmarks/results/table_v_sim_grip30 benchmarks/results/table_v_sim_weld
 
 After a change that should leave most runs alone (a physics fix that only acts in rare grasps, another torch
 release under a learned policy), this tells which runs came out the same (the same attempts, outcomes and
@@ -16,14 +16,20 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cell.bench_records import read_records  # noqa: E402
+from cell.bench_records import read_records
 
 
 def result(record: dict) -> tuple:
     """What a run came out as: attempts, successes, outcome counts and the fault's kind and phase."""
     summary, fault = record.get("summary") or {}, record.get("fault") or {}
-    return (summary.get("attempts"), summary.get("successes"), tuple(sorted((summary.get("outcomes") or {}).items())),
-            fault.get("kind"), fault.get("phase"), record.get("error"))
+    return (
+        summary.get("attempts"),
+        summary.get("successes"),
+        tuple(sorted((summary.get("outcomes") or {}).items())),
+        fault.get("kind"),
+        fault.get("phase"),
+        record.get("error"),
+    )
 
 
 def describe(record: dict) -> str:
@@ -41,8 +47,9 @@ def compare(first: dict, second: dict) -> str:
     if not shared:
         raise SystemExit("the two folders share no run (same method, setting and seed): nothing to compare")
     changed = [k for k in shared if result(first[k]) != result(second[k])]
-    lines = [f"{len(shared)} runs in both folders: {len(shared) - len(changed)} came out the same, "
-             f"{len(changed)} did not"]
+    lines = [
+        f"{len(shared)} runs in both folders: {len(shared) - len(changed)} came out the same, {len(changed)} did not"
+    ]
     for key in changed:
         method, setting, seed = key
         lines.append(f"  {setting:<17} {method:<5} seed {seed}: {describe(first[key])} -> {describe(second[key])}")

@@ -19,7 +19,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cell.bench_records import RECORDS_FILE, read_records  # noqa: E402
+from cell.bench_records import RECORDS_FILE, read_records
 
 
 def finished(record: dict) -> bool:
@@ -38,8 +38,11 @@ def records_of(folders: list[Path]) -> dict[tuple[str, str, int], dict]:
 
 def picks_by_seed(runs: dict[tuple[str, str, int], dict], method: str, setting: str) -> dict[int, tuple[int, int]]:
     """{seed: (successes, placing attempts)} of a method's finished runs in one setting."""
-    return {seed: (int(r["summary"]["successes"]), int(r["summary"]["placing_attempts"]))
-            for (m, s, seed), r in runs.items() if m == method and s == setting and finished(r)}
+    return {
+        seed: (int(r["summary"]["successes"]), int(r["summary"]["placing_attempts"]))
+        for (m, s, seed), r in runs.items()
+        if m == method and s == setting and finished(r)
+    }
 
 
 def pooled_rates(picks: np.ndarray) -> np.ndarray:
@@ -48,8 +51,9 @@ def pooled_rates(picks: np.ndarray) -> np.ndarray:
     return np.divide(successes, attempts, out=np.full(np.shape(attempts), np.nan), where=attempts > 0)
 
 
-def rate_difference(first: dict[int, tuple[int, int]], second: dict[int, tuple[int, int]],
-                    draws: int = 20000, seed: int = 0) -> dict:
+def rate_difference(
+    first: dict[int, tuple[int, int]], second: dict[int, tuple[int, int]], draws: int = 20000, seed: int = 0
+) -> dict:
     """The pooled success rate of `first` minus that of `second` over the seeds both hold, with a 95 % interval
     from resampling those seeds (both methods' runs of a drawn seed together)."""
     seeds = sorted(set(first) & set(second))
@@ -62,8 +66,15 @@ def rate_difference(first: dict[int, tuple[int, int]], second: dict[int, tuple[i
     samples = samples[np.isfinite(samples)]
     low, high = np.quantile(samples, [0.025, 0.975])
     first_rate, second_rate = float(pooled_rates(a)), float(pooled_rates(b))
-    return {"seeds": seeds, "first_rate": first_rate, "second_rate": second_rate,
-            "difference": first_rate - second_rate, "low": float(low), "high": float(high), "samples": samples}
+    return {
+        "seeds": seeds,
+        "first_rate": first_rate,
+        "second_rate": second_rate,
+        "difference": first_rate - second_rate,
+        "low": float(low),
+        "high": float(high),
+        "samples": samples,
+    }
 
 
 def main(argv=None) -> int:
@@ -72,8 +83,12 @@ def main(argv=None) -> int:
     parser.add_argument("second", help="method subtracted (e.g. DL)")
     parser.add_argument("--setting", required=True, help="bench column, e.g. consecutive-15")
     parser.add_argument("--runs", type=Path, nargs="+", required=True, help="cell bench --out folder(s)")
-    parser.add_argument("--target", type=float, default=None, help="also print the share of draws at or above "
-                        "this difference, in points (e.g. 25)")
+    parser.add_argument(
+        "--target",
+        type=float,
+        default=None,
+        help="also print the share of draws at or above this difference, in points (e.g. 25)",
+    )
     parser.add_argument("--draws", type=int, default=20000)
     args = parser.parse_args(argv)
     for folder in args.runs:
@@ -85,13 +100,18 @@ def main(argv=None) -> int:
     try:
         result = rate_difference(first, second, args.draws)
     except ValueError as error:
-        parser.error(f"{args.first} ({len(first)} runs) and {args.second} ({len(second)} runs) at {args.setting}: "
-                     f"{error}")
+        parser.error(
+            f"{args.first} ({len(first)} runs) and {args.second} ({len(second)} runs) at {args.setting}: {error}"
+        )
     seeds = result["seeds"]
-    print(f"{args.setting}, {len(seeds)} seeds both ran ({seeds[0]}-{seeds[-1]}): {args.first} "
-          f"{100 * result['first_rate']:.1f} %, {args.second} {100 * result['second_rate']:.1f} %")
-    print(f"{args.first} - {args.second}: {100 * result['difference']:+.1f} points, 95 % interval "
-          f"{100 * result['low']:+.1f} to {100 * result['high']:+.1f} (bootstrap over seeds, {args.draws} draws)")
+    print(
+        f"{args.setting}, {len(seeds)} seeds both ran ({seeds[0]}-{seeds[-1]}): {args.first} "
+        f"{100 * result['first_rate']:.1f} %, {args.second} {100 * result['second_rate']:.1f} %"
+    )
+    print(
+        f"{args.first} - {args.second}: {100 * result['difference']:+.1f} points, 95 % interval "
+        f"{100 * result['low']:+.1f} to {100 * result['high']:+.1f} (bootstrap over seeds, {args.draws} draws)"
+    )
     if args.target is not None:
         share = float(np.mean(result["samples"] >= args.target / 100))
         print(f"draws at or above {args.target:+.1f} points: {100 * share:.0f} %")

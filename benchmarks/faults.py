@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cell.fault_matrix import format_matrix, run_matrix, totals  # noqa: E402
+from cell.fault_matrix import format_matrix, run_matrix, totals
 
 
 def main() -> None:

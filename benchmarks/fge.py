@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from policy.depth_images import load_height_png  # noqa: E402
+from core.depth_images import load_height_png  # noqa: E402
 from policy.fge import FgeParams, detect_grasps  # noqa: E402
 
 # public data kept outside the repository, next to it
@@ -45,16 +45,20 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--repeats must be >= 1")
     paths = sorted(args.images.glob("depth*.png")) if args.images.is_dir() else []
     if not paths:
-        sys.exit(f"benchmarks/fge.py: no depth*.png in {args.images}: the real depth images are public data "
-                 f"kept outside the repository (expected in <repo>/../shared/data/real-depth/)")
+        sys.exit(
+            f"benchmarks/fge.py: no depth*.png in {args.images}: the real depth images are public data "
+            f"kept outside the repository (expected in <repo>/../shared/data/real-depth/)"
+        )
 
     params = FgeParams(n_rotations=8, top_k=10)
     medians = []
     for path in paths:
         median_ms, times_ms, n_grasps = time_image(path, params, args.repeats)
         medians.append(median_ms)
-        print(f"{path.name}: median {median_ms:.1f} ms (min {min(times_ms):.1f}, max {max(times_ms):.1f}, "
-              f"{args.repeats} runs), {n_grasps} candidates")
+        print(
+            f"{path.name}: median {median_ms:.1f} ms (min {min(times_ms):.1f}, max {max(times_ms):.1f}, "
+            f"{args.repeats} runs), {n_grasps} candidates"
+        )
     print(f"fge_median_ms={statistics.median(medians):.1f}")
     return 0
 

@@ -28,10 +28,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from behaviors.force_check import DROPPED, ForceCheckParams, judge_force  # noqa: E402
-from benchmarks.held_features import failure_auc  # noqa: E402
-from hal.sim.protocol import UNJUDGED_OUTCOMES  # noqa: E402
-from policy.actions import ACTION_NAMES  # noqa: E402
+from behaviors.force_check import DROPPED, ForceCheckParams, judge_force
+from benchmarks.held_features import failure_auc
+from cell.sim_protocol import UNJUDGED_OUTCOMES
+from core.actions import ACTION_NAMES
 
 SWEEP_N = (1.0, 1.28, 1.6, 2.0, 2.4, 3.0)  # 1.28 N: the default before, 2.0 N: now
 PLACE_SHARES = (0.05, 0.15, 0.3, 0.5, 0.7)
@@ -53,18 +53,27 @@ def read_records(path: Path) -> list[dict]:
             try:
                 pile = json.loads(line)
             except json.JSONDecodeError as err:
-                raise ValueError(f"{path}:{number}: not a JSON line ({err}); is it benchmarks/sim_actions.py "
-                                 "output?") from None
+                raise ValueError(
+                    f"{path}:{number}: not a JSON line ({err}); is it benchmarks/sim_actions.py output?"
+                ) from None
             for record in pile.get("records", []):
                 if record.get("outcome") in UNJUDGED_OUTCOMES:
                     continue
                 if "hold_n" not in record:
-                    raise ValueError(f"{path}:{number}: a record without hold_n: made by an older sim_actions.py; "
-                                     "rerun it")
+                    raise ValueError(
+                        f"{path}:{number}: a record without hold_n: made by an older sim_actions.py; rerun it"
+                    )
                 verdict, _ = judge_force(np.array([record["hold_n"]]), [], params, holding=True)
-                rows.append({"action": record["action"], "hold_n": record["hold_n"], "peak_n": record["peak_n"],
-                             "failed": record["outcome"] != "single", "verdict": verdict,
-                             "place_load": record.get("place_load")})
+                rows.append(
+                    {
+                        "action": record["action"],
+                        "hold_n": record["hold_n"],
+                        "peak_n": record["peak_n"],
+                        "failed": record["outcome"] != "single",
+                        "verdict": verdict,
+                        "place_load": record.get("place_load"),
+                    }
+                )
     return rows
 
 
@@ -84,8 +93,10 @@ def report(path: Path) -> str:
     rows = read_records(path)
     lines = [f"## {path.name}: {len(rows)} judged actions"]
     counts = Counter((r["verdict"], "failure" if r["failed"] else "single") for r in rows)
-    lines.append("verdict at the default params (hold only) x outcome: " + ", ".join(
-        f"{verdict}/{outcome} {n}" for (verdict, outcome), n in sorted(counts.items())))
+    lines.append(
+        "verdict at the default params (hold only) x outcome: "
+        + ", ".join(f"{verdict}/{outcome} {n}" for (verdict, outcome), n in sorted(counts.items()))
+    )
     held = [r for r in rows if r["verdict"] != DROPPED]
     failed = [r["failed"] for r in held]
 
@@ -93,10 +104,14 @@ def report(path: Path) -> str:
         value = failure_auc(values, flags)
         return "-" if value is None else f"{value:.2f}"
 
-    lines.append(f"ROC AUC of a larger value marking a failure: hold {auc([r['hold_n'] for r in held], failed)}, "
-                 f"peak {auc([r['peak_n'] for r in held], failed)}")
-    lines.append(f"{'action':8s}{'failures':>9s}{'singles':>8s}{'hold AUC':>9s}"
-                 f"{'single hold median N':>22s}{'failure hold median N':>23s}")
+    lines.append(
+        f"ROC AUC of a larger value marking a failure: hold {auc([r['hold_n'] for r in held], failed)}, "
+        f"peak {auc([r['peak_n'] for r in held], failed)}"
+    )
+    lines.append(
+        f"{'action':8s}{'failures':>9s}{'singles':>8s}{'hold AUC':>9s}"
+        f"{'single hold median N':>22s}{'failure hold median N':>23s}"
+    )
     for action in ACTION_NAMES:
         mine = [r for r in held if r["action"] == action]
         if not mine:
@@ -114,16 +129,20 @@ def report(path: Path) -> str:
     if traced:
         params = ForceCheckParams()
         limit = params.entangled_ratio * params.harness_weight_n
-        lines.append(f"load on the way to the output bin ({len(traced)} traced places): share of the place, "
-                     f"ROC AUC, failures and singles above {limit:.2f} N")
+        lines.append(
+            f"load on the way to the output bin ({len(traced)} traced places): share of the place, "
+            f"ROC AUC, failures and singles above {limit:.2f} N"
+        )
         for share in PLACE_SHARES:
             there = [(load_at_share(r["place_load"], share), r["failed"]) for r in traced]
             there = [(load, failed) for load, failed in there if load is not None]
             loads, flags = [load for load, _ in there], [failed for _, failed in there]
             caught = sum(f and load > limit for load, f in there)
             flagged = sum(not f and load > limit for load, f in there)
-            lines.append(f"  {share:4.2f}: AUC {auc(loads, flags)}, {caught}/{sum(flags)} failures, "
-                         f"{flagged}/{len(flags) - sum(flags)} singles")
+            lines.append(
+                f"  {share:4.2f}: AUC {auc(loads, flags)}, {caught}/{sum(flags)} failures, "
+                f"{flagged}/{len(flags) - sum(flags)} singles"
+            )
     return "\n".join(lines)
 
 
@@ -132,9 +151,11 @@ def main(argv=None) -> int:
     parser.add_argument("files", type=Path, nargs="+", help="benchmarks/sim_actions.py JSONL output")
     args = parser.parse_args(argv)
     params = ForceCheckParams()
-    print(f"force check defaults: one harness {params.harness_weight_n} N; entangled above "
-          f"{params.entangled_ratio} x that = {params.entangled_ratio * params.harness_weight_n:.2f} N; "
-          f"dropped below {params.dropped_ratio * params.harness_weight_n:.2f} N")
+    print(
+        f"force check defaults: one harness {params.harness_weight_n} N; entangled above "
+        f"{params.entangled_ratio} x that = {params.entangled_ratio * params.harness_weight_n:.2f} N; "
+        f"dropped below {params.dropped_ratio * params.harness_weight_n:.2f} N"
+    )
     for path in args.files:
         try:
             print(report(path))

@@ -31,9 +31,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from policy.actions import ACTION_NAMES  # noqa: E402
-from policy.baselines import workspace_mask  # noqa: E402
-from policy.dataset import Dataset, SampleRecord  # noqa: E402
+from core.actions import ACTION_NAMES
+from policy.baselines import workspace_mask
+from policy.dataset import Dataset, SampleRecord
 
 HELD_FEATURES = ("contacts", "touching_harnesses", "covered_share", "linking_sum", "linking_max")
 SEEN_FEATURES = ("objects", "filled_share", "grasp_height_m", "covering_share", "fge_score")
@@ -58,20 +58,23 @@ def seen_features(data: Dataset, record: SampleRecord) -> dict[str, float]:
     """What the depth frame (and the cell's object count) shows of the pile and the grasp before the action."""
     frame = data.frame(record)
     heights = np.nan_to_num(frame.heights_cell(), nan=0.0)
-    inside = (np.ones(heights.shape, bool) if record.workspace_xy_m is None
-              else workspace_mask(frame, record.workspace_xy_m))
+    inside = (
+        np.ones(heights.shape, bool) if record.workspace_xy_m is None else workspace_mask(frame, record.workspace_xy_m)
+    )
     u = int(np.clip(round(record.grasp.u_px), 0, heights.shape[1] - 1))
     v = int(np.clip(round(record.grasp.v_px), 0, heights.shape[0] - 1))
-    grasp_height = float(heights[max(v - 1, 0):v + 2, max(u - 1, 0):u + 2].max())
+    grasp_height = float(heights[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2].max())
     depth = float(np.nan_to_num(frame.depth_m[v, u], nan=np.nanmedian(frame.depth_m)))
     radius_px = COVER_RADIUS_M / frame.camera.metres_per_pixel(depth)
-    rows, cols = np.ogrid[:heights.shape[0], :heights.shape[1]]
-    disc = (rows - v) ** 2 + (cols - u) ** 2 <= radius_px ** 2
-    return {"objects": float(record.objects if record.objects is not None else np.nan),
-            "filled_share": float((heights[inside] > FILLED_ABOVE_M).mean()) if inside.any() else np.nan,
-            "grasp_height_m": grasp_height,
-            "covering_share": float((heights[disc] > grasp_height + COVER_ABOVE_M).mean()),
-            "fge_score": float(record.grasp.fge_score if record.grasp.fge_score is not None else np.nan)}
+    rows, cols = np.ogrid[: heights.shape[0], : heights.shape[1]]
+    disc = (rows - v) ** 2 + (cols - u) ** 2 <= radius_px**2
+    return {
+        "objects": float(record.objects if record.objects is not None else np.nan),
+        "filled_share": float((heights[inside] > FILLED_ABOVE_M).mean()) if inside.any() else np.nan,
+        "grasp_height_m": grasp_height,
+        "covering_share": float((heights[disc] > grasp_height + COVER_ABOVE_M).mean()),
+        "fge_score": float(record.grasp.fge_score if record.grasp.fge_score is not None else np.nan),
+    }
 
 
 def scene_table(data: Dataset) -> list[dict]:
@@ -86,8 +89,13 @@ def scene_table(data: Dataset) -> list[dict]:
         if len(successes[scene]) < len(ACTION_NAMES):
             continue
         held = record.extra.get("held") or {}
-        rows.append({**{f: held[f] for f in HELD_FEATURES if f in held}, **seen_features(data, record),
-                     "successes": successes[scene]})
+        rows.append(
+            {
+                **{f: held[f] for f in HELD_FEATURES if f in held},
+                **seen_features(data, record),
+                "successes": successes[scene],
+            }
+        )
     return rows
 
 
@@ -126,20 +134,25 @@ def choice_by_feature(rows: list[dict], feature: str, tfs_share: float) -> tuple
     if (failure_auc(values, dl < 0.5) or 0.5) < 0.5:
         values = -values  # the feature's small values mark dl's failures
     use_tfs = np.zeros(len(rows), bool)  # the largest values; ties in the data set's order
-    use_tfs[np.argsort(-values, kind="stable")[:round(tfs_share * len(rows))]] = True
+    use_tfs[np.argsort(-values, kind="stable")[: round(tfs_share * len(rows))]] = True
     share = float(use_tfs.mean())
     return share, float(np.where(use_tfs, tfs, dl).mean()), float((1 - share) * dl.mean() + share * tfs.mean())
 
 
 def print_choice_table(rows: list[dict], features) -> None:
-    print("dl or tfs chosen by one feature: success % with tfs on a quarter, half, three quarters of the piles "
-          "(a blind mix with the same share in brackets)")
+    print(
+        "dl or tfs chosen by one feature: success % with tfs on a quarter, half, three quarters of the piles "
+        "(a blind mix with the same share in brackets)"
+    )
     for feature in features:
         cells = []
         for share in (0.25, 0.5, 0.75):
             choice = choice_by_feature(rows, feature, share)
-            cells.append("-" if choice is None else
-                         f"tfs {100 * choice[0]:3.0f} %: {100 * choice[1]:5.1f} ({100 * choice[2]:5.1f})")
+            cells.append(
+                "-"
+                if choice is None
+                else f"tfs {100 * choice[0]:3.0f} %: {100 * choice[1]:5.1f} ({100 * choice[2]:5.1f})"
+            )
         print(f"  {feature:20s}" + "   ".join(cells))
 
 
@@ -151,24 +164,31 @@ def print_success_by_objects(rows: list[dict]) -> None:
     print(f"{'objects':>8s}{'scenes':>7s}" + "".join(f"{a:>6s}" for a in ACTION_NAMES))
     for count in sorted(by_count):
         group = by_count[count]
-        print(f"{count if count >= 0 else '?':>8}{len(group):>7d}"
-              + "".join(f"{100 * np.mean([s[a] for s in group]):6.0f}" for a in ACTION_NAMES))
+        print(
+            f"{count if count >= 0 else '?':>8}{len(group):>7d}"
+            + "".join(f"{100 * np.mean([s[a] for s in group]):6.0f}" for a in ACTION_NAMES)
+        )
     everything = [r["successes"] for r in rows]
-    print(f"{'all':>8s}{len(rows):>7d}" + "".join(f"{100 * np.mean([s[a] for s in everything]):6.0f}"
-                                                  for a in ACTION_NAMES))
+    print(
+        f"{'all':>8s}{len(rows):>7d}"
+        + "".join(f"{100 * np.mean([s[a] for s in everything]):6.0f}" for a in ACTION_NAMES)
+    )
     matters = [r for r in rows if not r["successes"]["dl"] and r["successes"]["tfs"]]
     print(f"dl fails where tfs works: {len(matters)} of {len(rows)} scenes")
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True, action="append",
-                        help="a cell datagen data set folder (again for more)")
+    parser.add_argument(
+        "--data", type=Path, required=True, action="append", help="a cell datagen data set folder (again for more)"
+    )
     args = parser.parse_args(argv)
     rows = scene_table(Dataset.merged(args.data))
     if not rows:
-        print(f"{', '.join(map(str, args.data))}: no scene tried all seven actions (not a cell datagen data set?)",
-              file=sys.stderr)
+        print(
+            f"{', '.join(map(str, args.data))}: no scene tried all seven actions (not a cell datagen data set?)",
+            file=sys.stderr,
+        )
         return 1
     print(f"{len(rows)} fully labelled scenes; ROC AUC of a larger value marking a failure:")
     held_rows = [r for r in rows if any(f in r for f in HELD_FEATURES)]

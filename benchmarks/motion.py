@@ -22,11 +22,11 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from core.actions import ACTIONS  # noqa: E402
+from core.poses import TcpPose  # noqa: E402
 from hal import primitives  # noqa: E402
 from hal.nextage.model import NextageConfig, chest_assisted_config  # noqa: E402
 from hal.nextage.planner import NextagePlanner  # noqa: E402
-from hal.types import TcpPose  # noqa: E402
-from policy.actions import ACTIONS  # noqa: E402
 
 # at the bin centre (4.5 cm to the robot's right of it), fingers 29 deg off the cell x axis: all seven plan
 REPRESENTATIVE_GRASP = TcpPose(0.525, 0.02, 0.03, 0.5)
@@ -84,8 +84,11 @@ def time_pick_check(planner: NextagePlanner, grasp: TcpPose, helix, repeats: int
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15, help="timed runs per action (default 15)")
-    parser.add_argument("--chest-assisted", action="store_true",
-                        help="plan with chest_assisted_config() (chest joint on, its placement) instead of the default")
+    parser.add_argument(
+        "--chest-assisted",
+        action="store_true",
+        help="plan with chest_assisted_config() (chest joint on, its placement) instead of the default",
+    )
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
@@ -96,9 +99,11 @@ def main(argv: list[str] | None = None) -> int:
     grasp = REPRESENTATIVE_GRASP
     q_grasp = planner.solve_pose(grasp)
     name = "chest_assisted_config()" if args.chest_assisted else "default NextageConfig"
-    print(f"NEXTAGE left arm, {name} (base {config.base_x_m, config.base_y_m, config.base_z_m} m, "
-          f"yaw {config.base_yaw_rad} rad, chest {'on' if config.use_chest_joint else 'off'}); grasp "
-          f"{grasp.as_list()}; {args.repeats} runs per action")
+    print(
+        f"NEXTAGE left arm, {name} (base {config.base_x_m, config.base_y_m, config.base_z_m} m, "
+        f"yaw {config.base_yaw_rad} rad, chest {'on' if config.use_chest_joint else 'off'}); grasp "
+        f"{grasp.as_list()}; {args.repeats} runs per action"
+    )
     print(f"{'action':6s} {'waypoints':>9s} {'IK ms/wp':>9s} {'plan ms':>8s} {'traj s':>7s} {'paper s':>8s}")
     plan_ms_by_action = {}
     for action in ACTIONS:
@@ -106,8 +111,10 @@ def main(argv: list[str] | None = None) -> int:
         plan_ms_by_action[action.name] = plan_ms
         print(f"{action.name:6s} {n:9d} {ik_ms:9.3f} {plan_ms:8.1f} {duration_s:7.2f} {action.paper_duration_s:8.1f}")
     check_ms, seven_ms, motions = time_pick_check(planner, grasp, helix, args.repeats)
-    print(f"whole-attempt reach check from the output bin (IK + toppra): tfs on a new grasp ({motions} motions) "
-          f"pick_check_tfs_ms={check_ms:.1f}; all seven actions of one grasp pick_check_seven_ms={seven_ms:.1f}")
+    print(
+        f"whole-attempt reach check from the output bin (IK + toppra): tfs on a new grasp ({motions} motions) "
+        f"pick_check_tfs_ms={check_ms:.1f}; all seven actions of one grasp pick_check_seven_ms={seven_ms:.1f}"
+    )
     print(f"plan_tfs_ms={plan_ms_by_action['tfs']:.1f}")
     return 0
 

@@ -27,15 +27,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hal import primitives  # noqa: E402
-from hal.errors import DeviceFault, Unreachable  # noqa: E402
-from hal.geometry import BinGeometry  # noqa: E402
-from hal.nextage.model import chest_assisted_config  # noqa: E402
-from hal.nextage.planner import NextagePlanner  # noqa: E402
-from hal.types import MOTION_KINDS, TcpPose  # noqa: E402
-from policy.actions import ACTION_NAMES, action_by_name  # noqa: E402
+from core.actions import ACTION_NAMES, action_by_name
+from core.poses import TcpPose
+from hal import primitives
+from hal.errors import DeviceFault, Unreachable
+from hal.geometry import BinGeometry
+from hal.nextage.model import chest_assisted_config
+from hal.nextage.planner import NextagePlanner
+from hal.types import MOTION_KINDS
 
-# the cell's default bin, as hal.sim.protocol.BIN (not imported from there: that loads MuJoCo, which this needs not)
+# the cell's default bin, as cell.sim_protocol.BIN (not imported from there: that loads MuJoCo, which this needs not)
 BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
 WALL_MARGIN_M = 0.03
 
@@ -43,14 +44,22 @@ WALL_MARGIN_M = 0.03
 def grasp_grid(n: int, heights_m, yaw_step_deg: float) -> list[TcpPose]:
     x_min, x_max, y_min, y_max = BIN.interior_xy(WALL_MARGIN_M)
     yaws = np.arange(-90.0, 90.0, yaw_step_deg)
-    return [TcpPose(float(x), float(y), float(z), math.radians(float(yaw)))
-            for x, y, z, yaw in itertools.product(np.linspace(x_min, x_max, n), np.linspace(y_min, y_max, n),
-                                                  heights_m, yaws)]
+    return [
+        TcpPose(float(x), float(y), float(z), math.radians(float(yaw)))
+        for x, y, z, yaw in itertools.product(
+            np.linspace(x_min, x_max, n), np.linspace(y_min, y_max, n), heights_m, yaws
+        )
+    ]
 
 
 def pick_at(grasp: TcpPose, action: str) -> primitives.PickSteps:
-    return primitives.PickSteps(grasp, action_by_name(action), primitives.HelixParams(), primitives.PickGeometry(),
-                                (BIN.center_x_m, BIN.center_y_m))
+    return primitives.PickSteps(
+        grasp,
+        action_by_name(action),
+        primitives.HelixParams(),
+        primitives.PickGeometry(),
+        (BIN.center_x_m, BIN.center_y_m),
+    )
 
 
 def start_joints(planner: NextagePlanner) -> dict[str, np.ndarray]:
@@ -97,8 +106,10 @@ def main(argv=None) -> None:
     grasps = grasp_grid(args.grid, args.heights, args.yaw_step_deg)
     wall = time.perf_counter()
     results = survey(planner, grasps, args.actions, start_joints(planner))
-    print(f"{len(grasps)} grasps ({args.grid} x {args.grid} centres, heights {args.heights} m, yaw step "
-          f"{args.yaw_step_deg:g} deg), chest-assisted placement; {time.perf_counter() - wall:.0f} s wall")
+    print(
+        f"{len(grasps)} grasps ({args.grid} x {args.grid} centres, heights {args.heights} m, yaw step "
+        f"{args.yaw_step_deg:g} deg), chest-assisted placement; {time.perf_counter() - wall:.0f} s wall"
+    )
     print(f"{'start':>14} {'action':>6} {'planned':>8}  stopped by")
     for (start, name), counts in results.items():
         stopped = ", ".join(f"{kind} {n}" for kind, n in counts.most_common() if kind != "planned") or "-"

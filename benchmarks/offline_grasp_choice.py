@@ -35,8 +35,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from policy.actions import ACTION_NAMES  # noqa: E402
-from policy.dataset import Dataset, split_by_scene  # noqa: E402
+from core.actions import ACTION_NAMES
+from policy.dataset import Dataset, split_by_scene
 
 WINDOW_PX = 2  # the highest chooser's median window: (2 * 2 + 1) px square
 
@@ -54,7 +54,7 @@ def labelled_piles(data: Dataset, action: str, validation_fraction: float) -> di
 def grasp_height_m(heights, record) -> float:
     """Median height (cell frame) of the window around the record's grasp pixel in a `heights_cell()` map."""
     u, v = int(round(record.grasp.u_px)), int(round(record.grasp.v_px))
-    window = heights[max(0, v - WINDOW_PX):v + WINDOW_PX + 1, max(0, u - WINDOW_PX):u + WINDOW_PX + 1]
+    window = heights[max(0, v - WINDOW_PX) : v + WINDOW_PX + 1, max(0, u - WINDOW_PX) : u + WINDOW_PX + 1]
     return float(np.nanmedian(window)) if np.isfinite(window).any() else float("-inf")
 
 
@@ -89,36 +89,50 @@ def main(argv=None) -> None:
     data = Dataset(args.data)
     piles = labelled_piles(data, args.action, args.validation_fraction)
     if not piles:
-        raise SystemExit(f"{args.data}: no held-out pile has {args.action} at two or more grasps "
-                         "(made with `cell datagen --contrast-grasps K`?)")
+        raise SystemExit(
+            f"{args.data}: no held-out pile has {args.action} at two or more grasps "
+            "(made with `cell datagen --contrast-grasps K`?)"
+        )
     labels = [[bool(r.success) for r in rows] for rows in piles.values()]
     grasps = sum(len(x) for x in labels)
-    print(f"{len(piles)} held-out piles with {args.action} at 2+ grasps ({grasps} grasps, "
-          f"{sum(map(sum, labels))} successes) in {args.data}")
+    print(
+        f"{len(piles)} held-out piles with {args.action} at 2+ grasps ({grasps} grasps, "
+        f"{sum(map(sum, labels))} successes) in {args.data}"
+    )
     frames = {scene: data.frame(rows[0]) for scene, rows in piles.items()}
     choosers = {
         "fge": [[r.grasp.fge_score for r in rows] for rows in piles.values()],
-        "highest": [[grasp_height_m(heights, r) for r in rows]
-                    for heights, rows in ((frames[s].heights_cell(), rows) for s, rows in piles.items())],
+        "highest": [
+            [grasp_height_m(heights, r) for r in rows]
+            for heights, rows in ((frames[s].heights_cell(), rows) for s, rows in piles.items())
+        ],
     }
     for spec in args.model:
         name, _, path = spec.partition("=")
         if not path:
             raise SystemExit(f"--model {spec}: give NAME=PATH")
         from policy.asp_policy import AspScorer
+
         scorer = AspScorer.from_checkpoint(path, device="cpu")
         column = ACTION_NAMES.index(args.action)
-        choosers[name] = [list(scorer.score_pairs(frames[s], rows[0].workspace_xy_m,
-                                                  [(r.grasp.u_px, r.grasp.v_px) for r in rows])[:, column])
-                          for s, rows in piles.items()]
+        choosers[name] = [
+            list(
+                scorer.score_pairs(frames[s], rows[0].workspace_xy_m, [(r.grasp.u_px, r.grasp.v_px) for r in rows])[
+                    :, column
+                ]
+            )
+            for s, rows in piles.items()
+        ]
     print(f"{'chooser':<16} {args.action + ' success':>12} {'AUC':>6} {'within-pile':>12}")
     print(f"{'mean':<16} {100 * np.mean([np.mean(x) for x in labels]):11.1f} %")
     print(f"{'oracle':<16} {100 * np.mean([any(x) for x in labels]):11.1f} %")
     for name, scores in choosers.items():
         flat_s, flat_l = sum(scores, []), sum(labels, [])
         share, pairs = within_pile_pairs(scores, labels)
-        print(f"{name:<16} {100 * chosen_success(scores, labels):11.1f} % {roc_auc(flat_s, flat_l):6.2f} "
-              f"{share:6.2f} of {pairs}")
+        print(
+            f"{name:<16} {100 * chosen_success(scores, labels):11.1f} % {roc_auc(flat_s, flat_l):6.2f} "
+            f"{share:6.2f} of {pairs}"
+        )
 
 
 if __name__ == "__main__":

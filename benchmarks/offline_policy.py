@@ -32,11 +32,18 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from policy.asp_model import save_with_threshold  # noqa: E402
-from policy.asp_policy import AspScorer  # noqa: E402
-from policy.dataset import Dataset, split_by_scene  # noqa: E402
-from policy.threshold import (THRESHOLD_GRID, format_figures, full_label_matrix, is_full_label,  # noqa: E402
-                              reference_figures, threshold_figures, threshold_record)
+from policy.asp_model import save_with_threshold
+from policy.asp_policy import AspScorer
+from policy.dataset import Dataset, split_by_scene
+from policy.threshold import (
+    THRESHOLD_GRID,
+    format_figures,
+    full_label_matrix,
+    is_full_label,
+    reference_figures,
+    threshold_figures,
+    threshold_record,
+)
 
 
 def labelled_scenes(data: Dataset, validation_fraction: float) -> tuple[list, np.ndarray]:
@@ -52,14 +59,28 @@ def labelled_scenes(data: Dataset, validation_fraction: float) -> tuple[list, np
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True, nargs="+", metavar="DIR",
-                        help="`cell datagen` data set folder(s); several are scored as one")
+    parser.add_argument(
+        "--data",
+        required=True,
+        nargs="+",
+        metavar="DIR",
+        help="`cell datagen` data set folder(s); several are scored as one",
+    )
     parser.add_argument("--model", nargs="*", default=[], metavar="NAME=PATH", help="checkpoints to compare")
-    parser.add_argument("--p-thld", type=float, nargs="+", help="thresholds to try (default: policy.threshold's "
-                        "grid); each model's own tuned threshold, if it records one, is marked")
+    parser.add_argument(
+        "--p-thld",
+        type=float,
+        nargs="+",
+        help="thresholds to try (default: policy.threshold's "
+        "grid); each model's own tuned threshold, if it records one, is marked",
+    )
     parser.add_argument("--validation-fraction", type=float, default=0.2)
-    parser.add_argument("--save-retuned", metavar="PATH", help="with one --model: write a copy of it whose recorded "
-                        "p_thld is the one the rule picks on the scenes scored here")
+    parser.add_argument(
+        "--save-retuned",
+        metavar="PATH",
+        help="with one --model: write a copy of it whose recorded "
+        "p_thld is the one the rule picks on the scenes scored here",
+    )
     args = parser.parse_args(argv)
     if args.save_retuned and len(args.model) != 1:
         raise SystemExit(f"--save-retuned needs exactly one --model, got {len(args.model)}")
@@ -75,8 +96,9 @@ def main(argv=None) -> None:
         if not path:
             raise SystemExit(f"--model {spec}: give NAME=PATH")
         scorer = AspScorer.from_checkpoint(path, device="cpu")
-        scores = np.array([scorer.score_pairs(data.frame(r), r.workspace_xy_m, [(r.grasp.u_px, r.grasp.v_px)])[0]
-                           for r in records])
+        scores = np.array(
+            [scorer.score_pairs(data.frame(r), r.workspace_xy_m, [(r.grasp.u_px, r.grasp.v_px)])[0] for r in records]
+        )
         grid = args.p_thld or THRESHOLD_GRID
         for p_thld, row in zip(grid, threshold_figures(scores, outcomes, grid)):
             mark = "  <- its tuned p_thld" if scorer.tuned_p_thld == p_thld else ""
@@ -85,8 +107,10 @@ def main(argv=None) -> None:
             chosen = threshold_figures(scores, outcomes, [scorer.tuned_p_thld])[0]
             print(format_figures(dataclasses.replace(chosen, name=f"{name} tuned {scorer.tuned_p_thld:g}")))
         record = threshold_record(scores, outcomes, data=data.name, validation_fraction=args.validation_fraction)
-        print(f"{name}: the rule (policy.threshold) picks p_thld {record['p_thld']:g} on these {len(records)} scenes "
-              f"(recorded: {scorer.tuned_p_thld})")
+        print(
+            f"{name}: the rule (policy.threshold) picks p_thld {record['p_thld']:g} on these {len(records)} scenes "
+            f"(recorded: {scorer.tuned_p_thld})"
+        )
         if args.save_retuned:
             print(f"wrote {save_with_threshold(path, args.save_retuned, record)}")
 

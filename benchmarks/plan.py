@@ -21,13 +21,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import torch  # noqa: E402
+import torch
 
-from cell.experiment import configure  # noqa: E402
-from cell.factory import bin_workspace, make_backend  # noqa: E402
-from policy.asp_model import AspNet, grasp_features, load_model, observation_image  # noqa: E402
-from policy.asp_policy import AspPolicy, AspScorer, choose_pair  # noqa: E402
-from policy.baselines import detect_grasps_in  # noqa: E402
+from cell.experiment import configure
+from cell.factory import bin_workspace, make_backend
+from policy.asp_model import AspNet, grasp_features, load_model, observation_image
+from policy.asp_policy import AspPolicy, AspScorer, choose_pair
+from policy.baselines import detect_grasps_in
 
 
 def timed(fn):
@@ -43,8 +43,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--pair-repeats", type=int, default=3, help="repeats of the slow pair-by-pair scoring")
     parser.add_argument("--threads", type=int, default=os.cpu_count())
-    parser.add_argument("--channels-last", choices=("auto", "on", "off"), default="auto",
-                        help="NHWC memory layout (auto: the scorer's default, on for resnet50)")
+    parser.add_argument(
+        "--channels-last",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="NHWC memory layout (auto: the scorer's default, on for resnet50)",
+    )
     parser.add_argument("--objects", type=int, default=10)
     args = parser.parse_args()
 
@@ -57,8 +61,9 @@ def main() -> None:
     else:
         torch.manual_seed(0)
         model = AspNet(args.backbone).eval()
-    scorer = AspScorer(model, torch.device("cpu"),
-                       channels_last={"auto": None, "on": True, "off": False}[args.channels_last])
+    scorer = AspScorer(
+        model, torch.device("cpu"), channels_last={"auto": None, "on": True, "off": False}[args.channels_last]
+    )
     policy = AspPolicy(scorer, fge, workspace)
 
     stages = {k: [] for k in ("fge", "normalise", "encode", "score_pairs", "decide", "plan")}
@@ -70,8 +75,17 @@ def main() -> None:
             x = scorer.model_input(torch.from_numpy(image))
             features, t_enc = timed(lambda: model.encode(x))
             index = torch.arange(7).repeat(len(grasps))
-            _, t_pairs = timed(lambda: torch.sigmoid(model.logits_from_features(
-                features.expand(len(index), -1), uv.repeat_interleave(7, dim=0), index)).view(-1, 7).numpy())
+            _, t_pairs = timed(
+                lambda: (
+                    torch.sigmoid(
+                        model.logits_from_features(
+                            features.expand(len(index), -1), uv.repeat_interleave(7, dim=0), index
+                        )
+                    )
+                    .view(-1, 7)
+                    .numpy()
+                )
+            )
         scores = scorer.score_pairs(frame, workspace, [(g.u_px, g.v_px) for g in grasps])
         _, t_decide = timed(lambda: choose_pair(scores, [g.score for g in grasps]))
         plan, t_plan = timed(lambda: policy.plan(frame))
@@ -86,22 +100,28 @@ def main() -> None:
             started = time.perf_counter()
             for g in range(len(grasps)):
                 for a in range(7):
-                    model(x, uv[g:g + 1], torch.tensor([a]))
+                    model(x, uv[g : g + 1], torch.tensor([a]))
             if repeat:
                 pair_by_pair.append((time.perf_counter() - started) * 1e3)
 
     median = {k: statistics.median(v) for k, v in stages.items()}
     batch_ms = median["encode"] + median["score_pairs"]
-    print(f"backbone {model.backbone}, {args.threads} threads, channels_last {scorer.channels_last}, "
-          f"{len(grasps)} grasps x 7 actions, frame {frame.depth_m.shape[1]}x{frame.depth_m.shape[0]}, "
-          f"{args.repeats} repeats (median ms)")
+    print(
+        f"backbone {model.backbone}, {args.threads} threads, channels_last {scorer.channels_last}, "
+        f"{len(grasps)} grasps x 7 actions, frame {frame.depth_m.shape[1]}x{frame.depth_m.shape[0]}, "
+        f"{args.repeats} repeats (median ms)"
+    )
     for key in ("fge", "normalise", "encode", "score_pairs", "decide"):
         print(f"  {key:12s} {median[key]:8.2f}")
-    print(f"  {'plan':12s} {median['plan']:8.2f}   (AspPolicy.plan end to end; chose {plan.action.name} "
-          f"at grasp #{plan.grasps.index(plan.grasp) + 1})")
+    print(
+        f"  {'plan':12s} {median['plan']:8.2f}   (AspPolicy.plan end to end; chose {plan.action.name} "
+        f"at grasp #{plan.grasps.index(plan.grasp) + 1})"
+    )
     pbp = statistics.median(pair_by_pair)
-    print(f"pair by pair (70 forward passes): {pbp:.1f} ms vs one encoding + batch: {batch_ms:.1f} ms -> "
-          f"{pbp / batch_ms:.1f}x faster")
+    print(
+        f"pair by pair (70 forward passes): {pbp:.1f} ms vs one encoding + batch: {batch_ms:.1f} ms -> "
+        f"{pbp / batch_ms:.1f}x faster"
+    )
     print(f"plan_median_ms={median['plan']:.1f}")
 
 

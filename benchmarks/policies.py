@@ -27,28 +27,28 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cell.bench import METHODS  # noqa: E402
-from cell.bench import PAPER as TABLE_V  # noqa: E402
-
-from cell.experiment import configure, fake_cell_config, pooled, run_task  # noqa: E402
-from cell.factory import make_asp_policy  # noqa: E402
+from cell.bench import METHODS
+from cell.bench import PAPER as TABLE_V
+from cell.experiment import configure, fake_cell_config, pooled, run_task
+from cell.factory import make_asp_policy
 
 # Table V, consecutive picking, 10 and 15 objects: (success %, PPH, avg A)
 PAPER = {m.label: {n: TABLE_V[(m.label, f"consecutive-{n}")] for n in (10, 15)} for m in METHODS}
 TUNE_FIRST_SEED = 1000
 
 
-def run_row(policy: str, model: str | None, recovery: bool, p_thld: float | None, objects: int,
-            seeds: range) -> dict:
+def run_row(policy: str, model: str | None, recovery: bool, p_thld: float | None, objects: int, seeds: range) -> dict:
     return pooled(run_summaries(policy, model, recovery, p_thld, objects, seeds))
 
 
-def run_summaries(policy: str, model: str | None, recovery: bool, p_thld: float | None, objects: int,
-                  seeds: range) -> list[dict]:
+def run_summaries(
+    policy: str, model: str | None, recovery: bool, p_thld: float | None, objects: int, seeds: range
+) -> list[dict]:
     base = fake_cell_config()
     if model:
-        base = dataclasses.replace(base, policy=dataclasses.replace(base.policy, name=policy, model_path=model,
-                                                                    p_thld=p_thld, device="cpu"))
+        base = dataclasses.replace(
+            base, policy=dataclasses.replace(base.policy, name=policy, model_path=model, p_thld=p_thld, device="cpu")
+        )
     config = configure(base, policy=policy, objects=objects, recovery=recovery)
     prebuilt = make_asp_policy(config) if model else None  # load once, reuse for every seed (it keeps no state)
     return [run_task(config, seed, policy=prebuilt)[0].summary for seed in seeds]
@@ -67,8 +67,11 @@ def tune(label: str, model: str, thresholds: list[float], objects: list[int], se
         results = [pooled(summaries) for summaries in per_size]
         merged = pooled([s for summaries in per_size for s in summaries])
         value = merged["success_rate"] * merged["pph"]
-        emit(f"| tune {label} p{p_thld:g} | " + " | ".join(cell(r, True) for r in results)
-             + f" | {100 * merged['success_rate']:.1f} % x {merged['pph']:.0f} = {value:.0f} |")
+        emit(
+            f"| tune {label} p{p_thld:g} | "
+            + " | ".join(cell(r, True) for r in results)
+            + f" | {100 * merged['success_rate']:.1f} % x {merged['pph']:.0f} = {value:.0f} |"
+        )
         if value > best_value:
             best, best_value = p_thld, value
     emit(f"  -> {label}: p_thld {best:g}")
@@ -90,6 +93,7 @@ def main() -> None:
     args = parser.parse_args()
 
     import torch
+
     torch.set_num_threads(args.threads)
     started = time.monotonic()
     lines: list[str] = []
@@ -113,19 +117,31 @@ def main() -> None:
     emit("|---|" + "---|---|---|" * len(args.objects))
     seeds = range(args.seeds)
     for label, policy in (("DL", "dl"), ("RAND", "rand"), ("TFS", "tfs")):
-        emit(f"| {label} | " + " | ".join(cell(run_row(policy, None, False, None, n, seeds), policy == "rand")
-                                          for n in args.objects) + " |")
+        emit(
+            f"| {label} | "
+            + " | ".join(cell(run_row(policy, None, False, None, n, seeds), policy == "rand") for n in args.objects)
+            + " |"
+        )
     for name, path in models:
         for p_thld in thresholds[name]:
-            for recovery in ((False, True) if name != "IM" else (False,)):
+            for recovery in (False, True) if name != "IM" else (False,):
                 label = f"{name}{'-R' if recovery else ''} p{p_thld:g}"
-                emit(f"| {label} | " + " | ".join(cell(run_row("asp", path, recovery, p_thld, n, seeds), True)
-                                                  for n in args.objects) + " |")
-    emit(f"\nfake backend, consecutive picking, seeds 0..{args.seeds - 1} pooled; "
-         f"{time.monotonic() - started:.0f} s wall.\npaper (real robot, Table V):")
+                emit(
+                    f"| {label} | "
+                    + " | ".join(cell(run_row("asp", path, recovery, p_thld, n, seeds), True) for n in args.objects)
+                    + " |"
+                )
+    emit(
+        f"\nfake backend, consecutive picking, seeds 0..{args.seeds - 1} pooled; "
+        f"{time.monotonic() - started:.0f} s wall.\npaper (real robot, Table V):"
+    )
     for k, v in PAPER.items():
-        emit(f"  {k}: " + ", ".join(f"{n} obj {s:.1f} % / {pph} PPH / A {a if a is not None else '-'}"
-                                    for n, (s, pph, a) in v.items()))
+        emit(
+            f"  {k}: "
+            + ", ".join(
+                f"{n} obj {s:.1f} % / {pph} PPH / A {a if a is not None else '-'}" for n, (s, pph, a) in v.items()
+            )
+        )
     if args.out:
         Path(args.out).write_text("\n".join(lines) + "\n")
 

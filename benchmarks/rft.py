@@ -42,8 +42,11 @@ def consistent(force_n: np.ndarray, torque_nm: np.ndarray) -> bool:
 def run(rate_hz: float, seconds: float) -> tuple[float, int, dict]:
     channel = f"rft-bench-{uuid.uuid4().hex}"
     fake = FakeRftSensor(channel, wrench_fn=ramp_wrench, rate_hz=rate_hz)
-    sensor = RftForceTorqueSensor(RftConfig(interface="virtual", channel=channel, bitrate=None,
-                                            history_size=max(4096, int(rate_hz * seconds * 2))))
+    sensor = RftForceTorqueSensor(
+        RftConfig(
+            interface="virtual", channel=channel, bitrate=None, history_size=max(4096, int(rate_hz * seconds * 2))
+        )
+    )
     received, inconsistent = 0, 0
 
     def take():
@@ -67,9 +70,18 @@ def run(rate_hz: float, seconds: float) -> tuple[float, int, dict]:
     finally:
         sensor.disconnect()
         fake.close()
-    return received / elapsed, lost, {"sent": sent, "received": received, "inconsistent": inconsistent,
-                                      "dropped_halves": stats.dropped_halves, "malformed": stats.malformed_frames,
-                                      "history_overflow": stats.history_overflow}
+    return (
+        received / elapsed,
+        lost,
+        {
+            "sent": sent,
+            "received": received,
+            "inconsistent": inconsistent,
+            "dropped_halves": stats.dropped_halves,
+            "malformed": stats.malformed_frames,
+            "history_overflow": stats.history_overflow,
+        },
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,8 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=3.0)
     args = parser.parse_args(argv)
     samples_per_s, lost, figures = run(args.rate, args.seconds)
-    print(f"fake RFT at {args.rate:g} Hz for {args.seconds:g} s: {samples_per_s:.0f} samples/s through the driver, "
-          f"lost {lost} ({', '.join(f'{k} {v}' for k, v in figures.items())})")
+    print(
+        f"fake RFT at {args.rate:g} Hz for {args.seconds:g} s: {samples_per_s:.0f} samples/s through the driver, "
+        f"lost {lost} ({', '.join(f'{k} {v}' for k, v in figures.items())})"
+    )
     print(f"rft_samples_per_s={samples_per_s:.0f} lost={lost}")
     return 0 if samples_per_s >= 1000 and lost == 0 else 1
 

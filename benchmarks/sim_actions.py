@@ -8,7 +8,7 @@ For every object count and trial: a fresh settled pile, one depth capture, the b
 one where the fingers close on nothing), approach, descend and close once, then a saved physics state;
 every action of Table I starts from that same state (same pile, same grasp): lift, helix, spin, a 0.5 s
 hold, place (phases two actions share run once, from a bit-identical snapshot). A success is a place
-that delivered exactly one harness: by default judged as soon as it is settled (`hal.sim.protocol`, as the
+that delivered exactly one harness: by default judged as soon as it is settled (`cell.sim_protocol`, as the
 data generator does), with `--judge place` by the referee's count at the end of the place. Prints what
 the grasps held (connector, clip or cable), each action's success rate beside Table I (of 80 real
 attempts) and its failures (the phase its grip slipped in, or the outcome), then the real-time factor of
@@ -16,7 +16,7 @@ a `tfs` action at 10 and 20 objects and the settle and capture times. `--set` ov
 fields; `--workers` runs piles in parallel processes (same piles, same records); `--out` keeps every
 pile's records. `--avoid-grasps-on connector` passes over grasps on an end (a reference only: the paper's
 protocol, and the default here, takes the best FGE grasp whatever it holds). `--wear-in-picks K` first runs 0..K
-picks (drawn per pile) on each fresh pile, as `cell datagen --wear-in-picks` does (`hal.sim.protocol.wear_in`); the
+picks (drawn per pile) on each fresh pile, as `cell datagen --wear-in-picks` does (`cell.sim_protocol.wear_in`); the
 table still groups piles by the count filled, and `--out` records each pile's picks and the harnesses left.
 `--trace-place` keeps the wrist load through every place in `--out` (`benchmarks/force_check_sim.py`).
 """
@@ -35,13 +35,23 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cell.datagen import DEFAULT_WEAR_IN_ACTIONS  # noqa: E402
-from hal.errors import HalError  # noqa: E402
-from hal.sim import SimConfig, build_sim_backend  # noqa: E402
-from hal.sim.protocol import (BIN, CAMERA, HAND, JUDGES, UNJUDGED_OUTCOMES, grasp_pile, ready_pile,  # noqa: E402
-                              run_action, run_actions, wear_in)
-from hal.sim.world import HELD_PARTS  # noqa: E402
-from policy.actions import ACTIONS  # noqa: E402
+from cell.datagen import DEFAULT_WEAR_IN_ACTIONS
+from cell.sim_protocol import (
+    BIN,
+    CAMERA,
+    HAND,
+    JUDGES,
+    UNJUDGED_OUTCOMES,
+    grasp_pile,
+    ready_pile,
+    run_action,
+    run_actions,
+    wear_in,
+)
+from core.actions import ACTIONS
+from hal.errors import HalError
+from hal.sim import SimConfig, build_sim_backend
+from hal.sim.world import HELD_PARTS
 
 
 def pile_seed(seed: int, n_objects: int, trial: int) -> int:
@@ -49,11 +59,20 @@ def pile_seed(seed: int, n_objects: int, trial: int) -> int:
     return seed * 100_003 + n_objects * 1009 + trial
 
 
-def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions, judge: str = "settled",
-             avoid_parts: tuple[str, ...] = (), wear_in_picks: int = 0,
-             wear_in_actions=DEFAULT_WEAR_IN_ACTIONS, trace_place: bool = False) -> dict:
+def run_pile(
+    config: SimConfig,
+    n: int,
+    trial: int,
+    seed: int,
+    actions,
+    judge: str = "settled",
+    avoid_parts: tuple[str, ...] = (),
+    wear_in_picks: int = 0,
+    wear_in_actions=DEFAULT_WEAR_IN_ACTIONS,
+    trace_place: bool = False,
+) -> dict:
     """One pile of the protocol: its settle, best-first grasp and every action's record (or why it was skipped);
-    with `wear_in_picks` K, first 0..K picks (drawn) on the fresh pile (`hal.sim.protocol.wear_in`); with
+    with `wear_in_picks` K, first 0..K picks (drawn) on the fresh pile (`cell.sim_protocol.wear_in`); with
     `trace_place` each record keeps the wrist load through its place (`place_load`)."""
     physics_seed = pile_seed(seed, n, trial)
     pile = {"objects": n, "trial": trial, "pile_seed": physics_seed, "skipped_grasps": [], "records": []}
@@ -77,11 +96,26 @@ def _pile_task(args) -> dict:  # module level, for the process pool
     return run_pile(*args)
 
 
-def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose: bool, judge: str = "settled",
-            workers: int = 1, out: Path | None = None, avoid_parts: tuple[str, ...] = (), wear_in_picks: int = 0,
-            wear_in_actions=DEFAULT_WEAR_IN_ACTIONS, trace_place: bool = False) -> dict:
-    jobs = [(config, n, trial, seed, actions, judge, avoid_parts, wear_in_picks, tuple(wear_in_actions), trace_place)
-            for n in counts for trial in range(trials)]
+def collect(
+    config: SimConfig,
+    counts,
+    trials: int,
+    seed: int,
+    actions,
+    verbose: bool,
+    judge: str = "settled",
+    workers: int = 1,
+    out: Path | None = None,
+    avoid_parts: tuple[str, ...] = (),
+    wear_in_picks: int = 0,
+    wear_in_actions=DEFAULT_WEAR_IN_ACTIONS,
+    trace_place: bool = False,
+) -> dict:
+    jobs = [
+        (config, n, trial, seed, actions, judge, avoid_parts, wear_in_picks, tuple(wear_in_actions), trace_place)
+        for n in counts
+        for trial in range(trials)
+    ]
     if workers > 1:
         # spawn: each worker starts clean (no copied MuJoCo state); piles come back in order
         pool = multiprocessing.get_context("spawn").Pool(min(workers, len(jobs)))
@@ -117,9 +151,11 @@ def collect(config: SimConfig, counts, trials: int, seed: int, actions, verbose:
         pool.close()
         pool.join()
     avoided = "".join(f", {skipped.count(p)} held a {p}" for p in avoid_parts)
-    print(f"grasps passed over: {skipped.count('empty')} closed on nothing, {skipped.count('double')} on two "
-          f"harnesses at once, {skipped.count('unreachable')} out of the arm's reach{avoided}; physics diverged or "
-          f"the arm could not plan in {len(unjudged)} action(s), left out of the rates")
+    print(
+        f"grasps passed over: {skipped.count('empty')} closed on nothing, {skipped.count('double')} on two "
+        f"harnesses at once, {skipped.count('unreachable')} out of the arm's reach{avoided}; physics diverged or "
+        f"the arm could not plan in {len(unjudged)} action(s), left out of the rates"
+    )
     for line in unjudged:
         print("  not judged:", line)
     print("grasps held on: " + ", ".join(f"{p} {grasped_parts.count(p)}" for p in HELD_PARTS))
@@ -161,8 +197,10 @@ def format_failures(results: dict, actions) -> str:
     """Failures of each action over all piles: slips by the phase they happened in, then the other outcomes."""
     lines = [f"{'failed':>18} " + " ".join(f"{a:>5}" for a in actions)]
     for kind in FAILURE_KINDS:
-        counts = [sum(failure_kind(o) == kind for per_action in results.values() for o in per_action[a]
-                      if not o["success"]) for a in actions]
+        counts = [
+            sum(failure_kind(o) == kind for per_action in results.values() for o in per_action[a] if not o["success"])
+            for a in actions
+        ]
         label = f"slip {kind}" if kind in SLIP_PHASES else kind
         lines.append(f"{label:>18} " + " ".join(f"{c:>5}" for c in counts))
     return "\n".join(lines)
@@ -182,10 +220,12 @@ def real_time_factor(config: SimConfig, n_objects: int, seed: int) -> str:
     if grasp is None:
         return f"{n_objects} objects: no grasp held"
     outcome = run_action(backend, grasp, "tfs")
-    return (f"{n_objects} objects: settle {backend.world.settle_time_s:.2f} s sim in {settle_wall:.2f} s wall "
-            f"(with build); ray-cast depth {capture_wall * 1000:.0f} ms; tfs action {outcome['action_sim_s']:.1f} s "
-            f"sim in {outcome['action_wall_s']:.1f} s wall: real-time factor "
-            f"{outcome['action_sim_s'] / outcome['action_wall_s']:.2f}")
+    return (
+        f"{n_objects} objects: settle {backend.world.settle_time_s:.2f} s sim in {settle_wall:.2f} s wall "
+        f"(with build); ray-cast depth {capture_wall * 1000:.0f} ms; tfs action {outcome['action_sim_s']:.1f} s "
+        f"sim in {outcome['action_wall_s']:.1f} s wall: real-time factor "
+        f"{outcome['action_sim_s'] / outcome['action_wall_s']:.2f}"
+    )
 
 
 def parse_overrides(pairs: list[str]) -> dict:
@@ -207,9 +247,14 @@ def parse_overrides(pairs: list[str]) -> dict:
 
 def add_avoid_grasps_argument(parser: argparse.ArgumentParser) -> None:
     """--avoid-grasps-on, shared with sim_render.py so that it finds the same grasp."""
-    parser.add_argument("--avoid-grasps-on", nargs="+", default=[], choices=HELD_PARTS,
-                        help="pass over FGE grasps that hold this part (a sim-only reference: the protocol "
-                             "takes the best grasp whatever it holds)")
+    parser.add_argument(
+        "--avoid-grasps-on",
+        nargs="+",
+        default=[],
+        choices=HELD_PARTS,
+        help="pass over FGE grasps that hold this part (a sim-only reference: the protocol "
+        "takes the best grasp whatever it holds)",
+    )
 
 
 def main(argv=None) -> None:
@@ -224,25 +269,50 @@ def main(argv=None) -> None:
     parser.add_argument("--quiet", action="store_true", help="no per-trial lines")
     parser.add_argument("--workers", type=int, default=1, help="piles computed in parallel processes")
     parser.add_argument("--out", type=Path, help="append every pile's records to this JSON-lines file")
-    parser.add_argument("--judge", choices=JUDGES, default="settled",
-                        help="settled: stop each place once its outcome is settled (the data generator's); "
-                             "place: run every place to its end and count what was delivered")
+    parser.add_argument(
+        "--judge",
+        choices=JUDGES,
+        default="settled",
+        help="settled: stop each place once its outcome is settled (the data generator's); "
+        "place: run every place to its end and count what was delivered",
+    )
     add_avoid_grasps_argument(parser)
-    parser.add_argument("--wear-in-picks", type=int, default=0, metavar="K",
-                        help="first run 0..K picks (drawn per pile) on each fresh pile, as `cell datagen` does")
-    parser.add_argument("--wear-in-actions", nargs="+", default=list(DEFAULT_WEAR_IN_ACTIONS),
-                        choices=[a.name for a in ACTIONS])
-    parser.add_argument("--trace-place", action="store_true",
-                        help="keep the wrist load through every place in --out (benchmarks/force_check_sim.py "
-                             "scores a force check made on the way)")
+    parser.add_argument(
+        "--wear-in-picks",
+        type=int,
+        default=0,
+        metavar="K",
+        help="first run 0..K picks (drawn per pile) on each fresh pile, as `cell datagen` does",
+    )
+    parser.add_argument(
+        "--wear-in-actions", nargs="+", default=list(DEFAULT_WEAR_IN_ACTIONS), choices=[a.name for a in ACTIONS]
+    )
+    parser.add_argument(
+        "--trace-place",
+        action="store_true",
+        help="keep the wrist load through every place in --out (benchmarks/force_check_sim.py "
+        "scores a force check made on the way)",
+    )
     args = parser.parse_args(argv)
     if args.wear_in_picks < 0:
         parser.error(f"--wear-in-picks must be >= 0, got {args.wear_in_picks}")
     config = dataclasses.replace(SimConfig(harness_kind=args.kind), **parse_overrides(args.set))
     started = time.perf_counter()
-    results = collect(config, args.objects, args.trials, args.seed, args.actions, not args.quiet, args.judge,
-                      args.workers, args.out, tuple(args.avoid_grasps_on), args.wear_in_picks, args.wear_in_actions,
-                      args.trace_place)
+    results = collect(
+        config,
+        args.objects,
+        args.trials,
+        args.seed,
+        args.actions,
+        not args.quiet,
+        args.judge,
+        args.workers,
+        args.out,
+        tuple(args.avoid_grasps_on),
+        args.wear_in_picks,
+        args.wear_in_actions,
+        args.trace_place,
+    )
     print(format_table(results, args.actions))
     print(format_failures(results, args.actions))
     if not args.no_rtf:

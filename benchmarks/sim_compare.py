@@ -17,8 +17,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hal.sim.protocol import UNJUDGED_OUTCOMES  # noqa: E402
-from policy.actions import ACTION_NAMES  # noqa: E402
+from cell.sim_protocol import UNJUDGED_OUTCOMES
+from core.actions import ACTION_NAMES
 
 
 def load_outcomes(path: Path) -> dict[tuple[int, int, int], dict[str, bool]]:
@@ -29,8 +29,9 @@ def load_outcomes(path: Path) -> dict[tuple[int, int, int], dict[str, bool]]:
         pile = json.loads(line)
         if "skipped" not in pile:
             key = (pile["pile_seed"], pile["objects"], pile["trial"])
-            piles[key] = {r["action"]: bool(r["success"]) for r in pile["records"]
-                          if r.get("outcome") not in UNJUDGED_OUTCOMES}
+            piles[key] = {
+                r["action"]: bool(r["success"]) for r in pile["records"] if r.get("outcome") not in UNJUDGED_OUTCOMES
+            }
     return piles
 
 
@@ -38,8 +39,10 @@ def compare(first: dict, second: dict) -> str:
     shared = sorted(set(first) & set(second))
     if not shared:
         raise SystemExit("the two runs share no pile (same --seed, objects and trial): nothing to compare")
-    lines = [f"{len(shared)} piles in both runs", f"{'action':>6} {'first':>6} {'second':>6} {'first only':>11} "
-             f"{'second only':>12}"]
+    lines = [
+        f"{len(shared)} piles in both runs",
+        f"{'action':>6} {'first':>6} {'second':>6} {'first only':>11} {'second only':>12}",
+    ]
     for a in ACTION_NAMES:
         judged = [k for k in shared if a in first[k] and a in second[k]]
         if not judged:
@@ -48,8 +51,10 @@ def compare(first: dict, second: dict) -> str:
         only_first = sum(first[k][a] and not second[k][a] for k in judged)
         only_second = sum(second[k][a] and not first[k][a] for k in judged)
         fewer = f"  (on {len(judged)} piles: not judged in one run on the others)" if len(judged) < len(shared) else ""
-        lines.append(f"{a:>6} {100 * wins[0] / len(judged):5.0f}% {100 * wins[1] / len(judged):5.0f}% "
-                     f"{only_first:>11} {only_second:>12}{fewer}")
+        lines.append(
+            f"{a:>6} {100 * wins[0] / len(judged):5.0f}% {100 * wins[1] / len(judged):5.0f}% "
+            f"{only_first:>11} {only_second:>12}{fewer}"
+        )
     return "\n".join(lines)
 
 

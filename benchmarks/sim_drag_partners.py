@@ -24,12 +24,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from held_features import failure_auc  # noqa: E402
-from sim_actions import pile_seed  # noqa: E402
-from hal.errors import HalError  # noqa: E402
-from hal.sim import SimConfig  # noqa: E402
-from hal.sim.held_features import forward_copy, linking_with_others  # noqa: E402
-from hal.sim.protocol import grasp_pile, ready_pile, run_action  # noqa: E402
+from held_features import failure_auc
+from sim_actions import pile_seed
+
+from cell.sim_protocol import grasp_pile, ready_pile, run_action
+from hal.errors import HalError
+from hal.sim import SimConfig
+from hal.sim.held_features import forward_copy, linking_with_others
 
 RELATIONS = ("linking", "contacts")
 WOUND = 1.0  # |linking| above this: wound about the held one as a ring threaded on it is (a crossing: about 0.47)
@@ -43,8 +44,10 @@ def partner_relations(world) -> dict[int, dict]:
     partners = world.contact_partners(held, d).tolist()
     linking = linking_with_others(world, d, held)
     main_lines = linking_with_others(world, d, held, main_lines_only=True)
-    return {k: {"linking": round(linking[k], 4), "linking_main": round(main_lines[k], 4), "contacts": partners.count(k)}
-            for k in linking}
+    return {
+        k: {"linking": round(linking[k], 4), "linking_main": round(main_lines[k], 4), "contacts": partners.count(k)}
+        for k in linking
+    }
 
 
 def run_pile(config: SimConfig, n: int, trial: int, seed: int, actions) -> dict:
@@ -105,16 +108,19 @@ def report(piles: list[dict], actions) -> None:
         wound = sum(r["linking"] > WOUND for r in came)
         rest = [r for r, o in zip(rows, out) if not o]
         print(f"{action}: {failures} failed picks, {len(came)} harnesses came out along, of {len(rows)} pairs; {aucs}")
-        print(f"  of those that came out: {touched} touched the held one ({100 * touched / len(came):.0f} %), "
-              f"{wound} wound about it by more than {WOUND:g} ({100 * wound / len(came):.0f} %); of those left in: "
-              f"{100 * np.mean([r['contacts'] > 0 for r in rest]):.0f} % touched, "
-              f"{100 * np.mean([r['linking'] > WOUND for r in rest]):.0f} % wound")
+        print(
+            f"  of those that came out: {touched} touched the held one ({100 * touched / len(came):.0f} %), "
+            f"{wound} wound about it by more than {WOUND:g} ({100 * wound / len(came):.0f} %); of those left in: "
+            f"{100 * np.mean([r['contacts'] > 0 for r in rest]):.0f} % touched, "
+            f"{100 * np.mean([r['linking'] > WOUND for r in rest]):.0f} % wound"
+        )
     print_pile_aucs(judged, actions)
 
 
 def print_pile_aucs(piles: list[dict], actions) -> None:
     """Per pile, how well the held harness's largest and summed |linking| with the others mark a failed pick; with
     dl and tfs both run, also dl's failures on the piles where tfs worked (which a policy would want to foresee)."""
+
     def pile_value(pile, how):
         values = [r["linking"] for r in pile["partners"].values()]
         return how(values) if values else 0.0

@@ -24,12 +24,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hal import primitives  # noqa: E402
-from hal.errors import HalError  # noqa: E402
-from hal.sim.protocol import close_on, run_actions  # noqa: E402
-from policy.actions import ACTION_NAMES  # noqa: E402
-from policy.plan import NoGraspFound  # noqa: E402
-from sim_label_repeatability import run_and_keep, settled_pile  # noqa: E402
+from sim_label_repeatability import run_and_keep, settled_pile
+
+from cell.sim_protocol import close_on, run_actions
+from core.actions import ACTION_NAMES
+from hal import primitives
+from hal.errors import HalError
+from policy.plan import NoGraspFound
 
 
 def run_pile(seed: int, objects: int, n_grasps: int, actions: list[str]) -> dict:
@@ -74,8 +75,17 @@ def contrast(piles: list[dict], actions: list[str]) -> list[dict]:
                     pairs += 1
                     higher = one if one["z_m"] > other["z_m"] else other
                     higher_wins += higher["outcomes"][a]
-        summary.append({"action": action, "wins": wins, "tried": tried, "mixed": mixed,
-                        "piles": compared_piles, "pairs": pairs, "higher_wins": higher_wins})
+        summary.append(
+            {
+                "action": action,
+                "wins": wins,
+                "tried": tried,
+                "mixed": mixed,
+                "piles": compared_piles,
+                "pairs": pairs,
+                "higher_wins": higher_wins,
+            }
+        )
     return summary
 
 
@@ -90,14 +100,19 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.piles < 1 or args.objects < 1 or args.grasps < 2:
         parser.error("--piles and --objects must be >= 1 and --grasps >= 2")
-    piles = run_and_keep(lambda seed: run_pile(seed, args.objects, args.grasps, args.actions),
-                         range(args.seed, args.seed + args.piles), args.out)
+    piles = run_and_keep(
+        lambda seed: run_pile(seed, args.objects, args.grasps, args.actions),
+        range(args.seed, args.seed + args.piles),
+        args.out,
+    )
     print(f"\n{args.piles} piles of {args.objects}, top {args.grasps} FGE grasps each:")
     for row in contrast(piles, args.actions):
         share = row["higher_wins"] / row["pairs"] if row["pairs"] else float("nan")
-        print(f"  {row['action']:4s} {row['wins']}/{row['tried']} grasps succeeded; {row['mixed']}/{row['piles']} "
-              f"piles had both outcomes; the higher grasp succeeded in {row['higher_wins']}/{row['pairs']} "
-              f"pairs of different outcome ({share:.0%}; 50 % is no signal)")
+        print(
+            f"  {row['action']:4s} {row['wins']}/{row['tried']} grasps succeeded; {row['mixed']}/{row['piles']} "
+            f"piles had both outcomes; the higher grasp succeeded in {row['higher_wins']}/{row['pairs']} "
+            f"pairs of different outcome ({share:.0%}; 50 % is no signal)"
+        )
     return 0
 
 

@@ -23,12 +23,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hal import primitives  # noqa: E402
-from hal.errors import HalError  # noqa: E402
-from hal.sim import SimConfig  # noqa: E402
-from hal.sim.protocol import capture_grasps, close_on, ready_pile, run_actions  # noqa: E402
-from policy.actions import ACTION_NAMES  # noqa: E402
-from policy.plan import NoGraspFound  # noqa: E402
+from cell.sim_protocol import capture_grasps, close_on, ready_pile, run_actions
+from core.actions import ACTION_NAMES
+from hal import primitives
+from hal.errors import HalError
+from hal.sim import SimConfig
+from policy.plan import NoGraspFound
 
 
 def shifts_m(shift_m: float) -> list[tuple[float, float]]:
@@ -96,8 +96,15 @@ def agreement(piles: list[dict], actions: list[str]) -> list[dict]:
                     compared += 1
                     agree += other[k] == nominal[k]
         p = wins / tried if tried else 0.0
-        rows.append({"action": action, "agree": agree, "compared": compared, "success_rate": p,
-                     "chance_agreement": p * p + (1 - p) * (1 - p)})
+        rows.append(
+            {
+                "action": action,
+                "agree": agree,
+                "compared": compared,
+                "success_rate": p,
+                "chance_agreement": p * p + (1 - p) * (1 - p),
+            }
+        )
     return rows
 
 
@@ -112,13 +119,18 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.piles < 1 or args.objects < 1 or args.shift_mm <= 0:
         parser.error("--piles and --objects must be >= 1 and --shift-mm > 0")
-    piles = run_and_keep(lambda seed: run_pile(seed, args.objects, args.shift_mm / 1000.0, args.actions),
-                         range(args.seed, args.seed + args.piles), args.out)
+    piles = run_and_keep(
+        lambda seed: run_pile(seed, args.objects, args.shift_mm / 1000.0, args.actions),
+        range(args.seed, args.seed + args.piles),
+        args.out,
+    )
     print(f"\n{args.piles} piles of {args.objects}, grasps shifted by {args.shift_mm:g} mm:")
     for row in agreement(piles, args.actions):
         share = row["agree"] / row["compared"] if row["compared"] else float("nan")
-        print(f"  {row['action']:4s} same outcome as the nominal grasp {row['agree']}/{row['compared']} "
-              f"({share:.0%}); chance at its success rate {row['success_rate']:.0%}: {row['chance_agreement']:.0%}")
+        print(
+            f"  {row['action']:4s} same outcome as the nominal grasp {row['agree']}/{row['compared']} "
+            f"({share:.0%}); chance at its success rate {row['success_rate']:.0%}: {row['chance_agreement']:.0%}"
+        )
     return 0
 
 

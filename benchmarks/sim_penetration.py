@@ -19,10 +19,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from hal.sim import SimConfig  # noqa: E402
-from hal.sim.protocol import grasp_pile, ready_pile, run_action  # noqa: E402
-from policy.actions import ACTION_NAMES  # noqa: E402
-from sim_actions import parse_overrides, pile_seed  # noqa: E402
+from sim_actions import parse_overrides, pile_seed
+
+from cell.sim_protocol import grasp_pile, ready_pile, run_action
+from core.actions import ACTION_NAMES
+from hal.sim import SimConfig
 
 
 class DeepestContact:
@@ -35,7 +36,7 @@ class DeepestContact:
     def __call__(self) -> None:
         a, b = self.world.contact_harnesses()
         between = (a >= 0) & (b >= 0) & (a != b)
-        depth = -self.world.data.contact.dist[:len(a)]
+        depth = -self.world.data.contact.dist[: len(a)]
         if between.any():
             self.any_m = max(self.any_m, float(depth[between].max()))
         with_held = between & ((a == self.held) | (b == self.held))
@@ -54,8 +55,9 @@ def parse_pile(text: str) -> tuple[int, int]:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=12)
-    parser.add_argument("--piles", type=parse_pile, nargs="+",
-                        default=[(6, 2), (10, 1), (10, 4), (12, 5), (18, 11), (10, 9)])
+    parser.add_argument(
+        "--piles", type=parse_pile, nargs="+", default=[(6, 2), (10, 1), (10, 4), (12, 5), (18, 11), (10, 9)]
+    )
     parser.add_argument("--actions", nargs="+", default=["dl", "tfs"], choices=ACTION_NAMES)
     parser.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
@@ -76,8 +78,11 @@ def main(argv=None) -> None:
                 record = run_action(backend, grasp, name, judge="settled")
             finally:
                 world.post_step.remove(watch)
-            print(f"{objects:>3}:{trial:<2} {name:>6} {record['outcome']:>9} {record['peak_n']:7.1f} "
-                  f"{1000 * watch.any_m:7.1f} {1000 * watch.held_m:8.1f}", flush=True)
+            print(
+                f"{objects:>3}:{trial:<2} {name:>6} {record['outcome']:>9} {record['peak_n']:7.1f} "
+                f"{1000 * watch.any_m:7.1f} {1000 * watch.held_m:8.1f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

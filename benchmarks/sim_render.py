@@ -21,16 +21,16 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import cv2  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+import cv2
+import mujoco
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.sim_actions import add_avoid_grasps_argument, parse_overrides, pile_seed  # noqa: E402
-from hal.sim import SimConfig  # noqa: E402
-from hal.sim.protocol import BIN, grasp_pile, ready_pile, run_action  # noqa: E402
-from policy.actions import ACTION_NAMES  # noqa: E402
+from benchmarks.sim_actions import add_avoid_grasps_argument, parse_overrides, pile_seed
+from cell.sim_protocol import BIN, grasp_pile, ready_pile, run_action
+from core.actions import ACTION_NAMES
+from hal.sim import SimConfig
 
 HELD_RGBA = (0.9, 0.1, 0.1, 1.0)
 FRAME_PX = (320, 400)  # height, width
@@ -85,7 +85,7 @@ def contact_sheet(frames: list[np.ndarray], title: str) -> np.ndarray:
     sheet = np.full((40 + rows * h, COLUMNS * w, 3), 255, np.uint8)
     for i, frame in enumerate(frames):
         r, c = divmod(i, COLUMNS)
-        sheet[40 + r * h:40 + (r + 1) * h, c * w:(c + 1) * w] = frame
+        sheet[40 + r * h : 40 + (r + 1) * h, c * w : (c + 1) * w] = frame
     cv2.putText(sheet, title, (8, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (0, 0, 0), 2)
     return sheet
 
@@ -115,8 +115,10 @@ def main(argv=None) -> None:
     outcome = "success" if record["success"] else record["outcome"]
     if record.get("slipped_in"):
         outcome += f" in the {record['slipped_in']}"
-    title = (f"{args.action}, {args.objects} objects, seed {args.seed} trial {args.trial}: {outcome} "
-             f"(peak {record['peak_n']:.1f} N)")
+    title = (
+        f"{args.action}, {args.objects} objects, seed {args.seed} trial {args.trial}: {outcome} "
+        f"(peak {record['peak_n']:.1f} N)"
+    )
     cv2.imwrite(str(args.out), contact_sheet(taker.frames, title))
     print(f"{title}; {len(taker.frames)} frames -> {args.out}")
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cell.soak import run_soak  # noqa: E402
+from cell.soak import run_soak
 
 
 def main() -> None:
@@ -38,9 +38,11 @@ def main() -> None:
     growth = r["rss_end_mb"] / r["rss_after_100_mb"] - 1
     print(f"memory growth after the first 100 picks: {growth:+.1%} (limit +10 %)")
     print(f"wall time: {time.monotonic() - started:.0f} s")
-    print(f"picks={r['picks']} crashes={r['crashes']} faults_injected={r['faults_injected']} "
-          f"stops_logged={r['stops_logged_with_reason']}/{r['stopping_faults_injected']} "
-          f"unsafe_commands={r['unsafe_commands']} records_lost={r['records_lost']} rss_growth={growth:+.1%}")
+    print(
+        f"picks={r['picks']} crashes={r['crashes']} faults_injected={r['faults_injected']} "
+        f"stops_logged={r['stops_logged_with_reason']}/{r['stopping_faults_injected']} "
+        f"unsafe_commands={r['unsafe_commands']} records_lost={r['records_lost']} rss_growth={growth:+.1%}"
+    )
 
 
 if __name__ == "__main__":

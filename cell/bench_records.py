@@ -18,7 +18,7 @@ import dataclasses
 import hashlib
 import json
 import subprocess
-from functools import lru_cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 from cell.config import ConfigError, RunConfig
@@ -42,7 +42,7 @@ def run_key(record: dict) -> tuple[str, str, int]:
     return record["method"], record["setting"], int(record["seed"])
 
 
-@lru_cache(maxsize=None)
+@cache
 def _file_sha256(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
@@ -74,6 +74,7 @@ def _flat(tree: dict, prefix: str = "") -> dict:
 @lru_cache(maxsize=1)
 def _default_conditions() -> dict:
     from cell.config import CellConfig
+
     return _flat_json(dataclasses.asdict(CellConfig()))
 
 
@@ -92,11 +93,23 @@ def differences(before: dict, now: dict) -> list[str]:
 def code_version() -> str:
     """The git commit the bench runs on, "+changes" when its code differs from it; "unknown" outside git."""
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT, capture_output=True,
-                                text=True, timeout=10, check=True).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
         # code only: the bench's own records may be tracked files that it is appending to
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "*.py", "*.toml"],
-                               cwd=REPO_ROOT, capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", "*.py", "*.toml"],
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return commit + ("+changes" if dirty else "")
@@ -134,13 +147,15 @@ def read_records(out_dir: Path) -> dict[tuple[str, str, int], dict]:
             record = json.loads(line)
             records[run_key(record)] = record
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as bad:
-            raise ConfigError(f"{path} line {number} is not a bench run record ({bad}); "
-                              f"move the file away to start this bench afresh") from bad
+            raise ConfigError(
+                f"{path} line {number} is not a bench run record ({bad}); move the file away to start this bench afresh"
+            ) from bad
     return records
 
 
-def reusable(previous: dict[tuple[str, str, int], dict], key: tuple[str, str, int], expected: dict,
-             out_dir: Path) -> dict | None:
+def reusable(
+    previous: dict[tuple[str, str, int], dict], key: tuple[str, str, int], expected: dict, out_dir: Path
+) -> dict | None:
     """The finished record of this run to take instead of running it, None to run it (absent or crashed)."""
     record = previous.get(key)
     if record is None:
@@ -149,9 +164,11 @@ def reusable(previous: dict[tuple[str, str, int], dict], key: tuple[str, str, in
     if changed:
         method, setting, seed = key
         shown = "; ".join(changed[:4]) + (f"; and {len(changed) - 4} more" if len(changed) > 4 else "")
-        raise ConfigError(f"{Path(out_dir) / RECORDS_FILE} already holds a {method} {setting} seed {seed} run "
-                          f"under other conditions ({shown}); give another --out (or remove that folder) to "
-                          f"bench these")
+        raise ConfigError(
+            f"{Path(out_dir) / RECORDS_FILE} already holds a {method} {setting} seed {seed} run "
+            f"under other conditions ({shown}); give another --out (or remove that folder) to "
+            f"bench these"
+        )
     return None if record.get("error") else record
 
 

@@ -21,20 +21,36 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cell", description="Wire-harness bin-picking cell controller")
     commands = parser.add_subparsers(dest="command", required=True)
 
-    run = commands.add_parser("run", help="run a picking task (default: simulated cell, shipped policy, 10 objects, consecutive)")
+    run = commands.add_parser(
+        "run", help="run a picking task (default: simulated cell, shipped policy, 10 objects, consecutive)"
+    )
     run.add_argument("--config", help="TOML config file (defaults for every key not in it)")
     run.add_argument("--backend", choices=BACKENDS, help="fake, sim (MuJoCo), or nextage (with --dry-run)")
-    run.add_argument("--dry-run", action="store_true", default=None,
-                     help="nextage: plan and play every motion on a simulated controller over the bridge")
-    run.add_argument("--resume", metavar="RUN_DIR",
-                     help="continue the task of this run folder (its config and attempts), appending to its log")
+    run.add_argument(
+        "--dry-run",
+        action="store_true",
+        default=None,
+        help="nextage: plan and play every motion on a simulated controller over the bridge",
+    )
+    run.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue the task of this run folder (its config and attempts), appending to its log",
+    )
     run.add_argument("--task", choices=TASK_KINDS)
     run.add_argument("--objects", type=int, help="harnesses in the bin")
     run.add_argument("--policy", choices=POLICIES)
-    run.add_argument("--model", help="ASP checkpoint for --policy asp (IM or FM from `cell train`; "
-                                     "default: the shipped policy/models/sim_fm.pt)")
-    run.add_argument("--recovery", action="store_true", default=None,
-                     help="put a harness that still drags others back into the bin (FM-R)")
+    run.add_argument(
+        "--model",
+        help="ASP checkpoint for --policy asp (IM or FM from `cell train`; "
+        "default: the shipped policy/models/sim_fm.pt)",
+    )
+    run.add_argument(
+        "--recovery",
+        action="store_true",
+        default=None,
+        help="put a harness that still drags others back into the bin (FM-R)",
+    )
     run.add_argument("--seed", type=int, help="seed of the bin and the policy")
     run.add_argument("--max-attempts", type=int)
     run.add_argument("--no-display", action="store_true", help="plain lines instead of the live tree view")
@@ -51,42 +67,72 @@ def build_parser() -> argparse.ArgumentParser:
 
 def config_from_args(args) -> CellConfig:
     config = load_config(args.config)
-    task = dataclasses.replace(config.task, **{k: v for k, v in {
-        "kind": args.task, "objects": args.objects, "recovery": args.recovery,
-        "max_attempts": args.max_attempts}.items() if v is not None})
-    policy = dataclasses.replace(config.policy, name=args.policy or config.policy.name,
-                                 model_path=args.model or config.policy.model_path)
-    backend = dataclasses.replace(config.backend, **{k: v for k, v in {
-        "name": args.backend, "seed": args.seed, "dry_run": args.dry_run}.items() if v is not None})
-    run = dataclasses.replace(config.run, display=config.run.display and not args.no_display,
-                              runs_dir=args.runs_dir or config.run.runs_dir)
+    task = dataclasses.replace(
+        config.task,
+        **{
+            k: v
+            for k, v in {
+                "kind": args.task,
+                "objects": args.objects,
+                "recovery": args.recovery,
+                "max_attempts": args.max_attempts,
+            }.items()
+            if v is not None
+        },
+    )
+    policy = dataclasses.replace(
+        config.policy, name=args.policy or config.policy.name, model_path=args.model or config.policy.model_path
+    )
+    backend = dataclasses.replace(
+        config.backend,
+        **{
+            k: v for k, v in {"name": args.backend, "seed": args.seed, "dry_run": args.dry_run}.items() if v is not None
+        },
+    )
+    run = dataclasses.replace(
+        config.run, display=config.run.display and not args.no_display, runs_dir=args.runs_dir or config.run.runs_dir
+    )
     return dataclasses.replace(config, task=task, policy=policy, backend=backend, run=run).validate()
 
 
 def run_command(args) -> int:
     from cell.display import make_view
-    from cell.resume import resume_point
     from cell.factory import make_backend, make_policy
+    from cell.resume import resume_point
     from cell.run_log import RunLog
     from cell.runner import CellRunner
 
     if args.resume:
         point = resume_point(args.resume)
         config, seed, previous, log = point.config, point.seed, point.records, RunLog(Path(args.resume))
-        task = config.task if args.max_attempts is None else dataclasses.replace(
-            config.task, max_attempts=args.max_attempts)  # the one setting a resume may change: how long to go on
-        config = dataclasses.replace(config, task=task, run=dataclasses.replace(
-            config.run, display=config.run.display and not args.no_display))
+        task = (
+            config.task
+            if args.max_attempts is None
+            else dataclasses.replace(config.task, max_attempts=args.max_attempts)
+        )  # the one setting a resume may change: how long to go on
+        config = dataclasses.replace(
+            config, task=task, run=dataclasses.replace(config.run, display=config.run.display and not args.no_display)
+        )
     else:
         config = config_from_args(args)
         seed, previous = config.backend.seed, []
-        label = f"{config.backend.name}-{config.policy.name}{'-r' if config.task.recovery else ''}" \
-                f"-{config.task.kind}-{config.task.objects}-s{seed}"
+        label = (
+            f"{config.backend.name}-{config.policy.name}{'-r' if config.task.recovery else ''}"
+            f"-{config.task.kind}-{config.task.objects}-s{seed}"
+        )
         log = RunLog.create(config.run.runs_dir, label)
     backend = make_backend(config, seed)
     policy = make_policy(config, seed)
-    runner = CellRunner(config, backend, policy, log=log, view=make_view(config.run.display),
-                        summary_json=args.summary_json, seed=seed, previous_records=previous)
+    runner = CellRunner(
+        config,
+        backend,
+        policy,
+        log=log,
+        view=make_view(config.run.display),
+        summary_json=args.summary_json,
+        seed=seed,
+        previous_records=previous,
+    )
     result = runner.run()
     print(json.dumps(result.summary, indent=2))
     if result.fault is not None:
@@ -101,8 +147,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "init-config":
-            Path(args.path).write_text("# Harness cell configuration: every key with its default.\n"
-                                       + to_toml(CellConfig()))
+            Path(args.path).write_text(
+                "# Harness cell configuration: every key with its default.\n" + to_toml(CellConfig())
+            )
             print(f"wrote {args.path}")
             return EXIT_OK
         if args.command == "datagen":

@@ -64,16 +64,29 @@ class _SampleRecorder:
             self.objects_before = record["objects_left"]
         if frame is None or plan is None:
             return
-        extra = {"outcome": record["outcome"], "attempt": record["attempt"], "task": self.task,
-                 "grasp_rank": plan.grasps.index(plan.grasp) + 1, "placed_count": record.get("placed_count")}
+        extra = {
+            "outcome": record["outcome"],
+            "attempt": record["attempt"],
+            "task": self.task,
+            "grasp_rank": plan.grasps.index(plan.grasp) + 1,
+            "placed_count": record.get("placed_count"),
+        }
         truth = self._hidden_truth()
         if truth:
             extra["truth"] = truth
-        self.writer.append(Sample(
-            frame=frame, workspace_xy_m=self.workspace,
-            grasp=GraspLabel(plan.grasp.u_px, plan.grasp.v_px, plan.grasp.angle_image_rad, plan.grasp.score),
-            action=plan.action.name, success=bool(record["success"]), objects=objects_before,
-            source=self.source, scene_id=self.scene_id, extra=extra))
+        self.writer.append(
+            Sample(
+                frame=frame,
+                workspace_xy_m=self.workspace,
+                grasp=GraspLabel(plan.grasp.u_px, plan.grasp.v_px, plan.grasp.angle_image_rad, plan.grasp.score),
+                action=plan.action.name,
+                success=bool(record["success"]),
+                objects=objects_before,
+                source=self.source,
+                scene_id=self.scene_id,
+                extra=extra,
+            )
+        )
         self.attempts += 1
         self.successes += int(bool(record["success"]))
 
@@ -83,12 +96,24 @@ class _SampleRecorder:
         attempt = last() if callable(last) else None
         if attempt is None or attempt.features is None:
             return None
-        return {"difficulty": round(attempt.difficulty, 4), "p_full_effort": round(attempt.p_full_effort, 4),
-                "latent": round(attempt.latent, 4), "features": attempt.features.as_dict()}
+        return {
+            "difficulty": round(attempt.difficulty, 4),
+            "p_full_effort": round(attempt.p_full_effort, 4),
+            "latent": round(attempt.latent, 4),
+            "features": attempt.features.as_dict(),
+        }
 
 
-def collect(config: CellConfig, out_dir: str | Path, objects: list[int], attempts: int, actions: str = "cycle",
-            grasps: str = "random", seed: int = DEFAULT_SEED, stream=sys.stderr) -> CollectionSummary:
+def collect(
+    config: CellConfig,
+    out_dir: str | Path,
+    objects: list[int],
+    attempts: int,
+    actions: str = "cycle",
+    grasps: str = "random",
+    seed: int = DEFAULT_SEED,
+    stream=sys.stderr,
+) -> CollectionSummary:
     if attempts < 1:
         raise ValueError(f"attempts must be >= 1, got {attempts}")
     if not objects or any(n < 1 for n in objects):
@@ -107,22 +132,29 @@ def collect(config: CellConfig, out_dir: str | Path, objects: list[int], attempt
             task_config = configure(base, objects=n_objects, max_attempts=limit)
             scene = f"{config.backend.name}-{n_objects}obj-s{task_seed}"
             recorder = _SampleRecorder(writer, workspace, n_objects, scene, source, tasks)
-            result, _ = run_task(task_config, task_seed, prepare=recorder.prepare, attempt_listeners=[recorder],
-                                 policy=policy)
+            result, _ = run_task(
+                task_config, task_seed, prepare=recorder.prepare, attempt_listeners=[recorder], policy=policy
+            )
             tasks += 1
             done += recorder.attempts
             successes += recorder.successes
             if result.fault is not None:
                 faults += 1
-                print(f"  task {tasks} ({scene}) stopped by a fault after {recorder.attempts} attempts: "
-                      f"{result.fault.describe()}", file=stream)
+                print(
+                    f"  task {tasks} ({scene}) stopped by a fault after {recorder.attempts} attempts: "
+                    f"{result.fault.describe()}",
+                    file=stream,
+                )
             barren = barren + 1 if recorder.attempts == 0 else 0
             if barren >= MAX_BARREN_TASKS:
                 print(f"stopping: {barren} tasks in a row gave no attempt", file=stream)
                 break
             rate = done / max(time.monotonic() - started, 1e-9)
-            print(f"task {tasks}: {n_objects} objects, seed {task_seed}: {recorder.attempts} attempts, "
-                  f"{recorder.successes} single picks | total {done}/{attempts} ({successes / max(done, 1):.0%} "
-                  f"success), {rate:.1f} attempts/s, ETA {(attempts - done) / max(rate, 1e-9):.0f} s",
-                  file=stream, flush=True)
+            print(
+                f"task {tasks}: {n_objects} objects, seed {task_seed}: {recorder.attempts} attempts, "
+                f"{recorder.successes} single picks | total {done}/{attempts} ({successes / max(done, 1):.0%} "
+                f"success), {rate:.1f} attempts/s, ETA {(attempts - done) / max(rate, 1e-9):.0f} s",
+                file=stream,
+                flush=True,
+            )
     return CollectionSummary(done, successes, tasks, faults, time.monotonic() - started, Path(out_dir))

@@ -18,10 +18,10 @@ from pathlib import Path
 from behaviors.force_check import ForceCheckParams
 from cell.safety import SafetyConfig
 from hal.fake.config import FakeConfig
-from hal.sim.config import SimConfig
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.nextage.model import NextageConfig, chest_assisted_config
 from hal.primitives import HelixParams, PickGeometry
+from hal.sim.config import SimConfig
 from policy.asp_policy import P_THLD_FROM_MODEL, TIE_BREAKS
 from policy.fge import FgeParams
 
@@ -80,8 +80,12 @@ class HandConfig:
     finger_length_mm: float = 30.0
 
     def geometry(self) -> GripperGeometry:
-        return GripperGeometry(self.opening_mm / 1000, self.finger_width_mm / 1000,
-                               self.finger_thickness_mm / 1000, self.finger_length_mm / 1000)
+        return GripperGeometry(
+            self.opening_mm / 1000,
+            self.finger_width_mm / 1000,
+            self.finger_thickness_mm / 1000,
+            self.finger_length_mm / 1000,
+        )
 
 
 @dataclass(frozen=True)
@@ -147,12 +151,16 @@ class CellConfig:
     run: RunConfig = field(default_factory=RunConfig)
 
     def fge_params(self) -> FgeParams:
-        return FgeParams(opening_mm=self.hand.opening_mm, finger_width_mm=self.hand.finger_width_mm,
-                         finger_thickness_mm=self.hand.finger_thickness_mm,
-                         finger_length_mm=self.hand.finger_length_mm,
-                         n_rotations=self.fge.n_rotations, top_k=self.fge.top_k)
+        return FgeParams(
+            opening_mm=self.hand.opening_mm,
+            finger_width_mm=self.hand.finger_width_mm,
+            finger_thickness_mm=self.hand.finger_thickness_mm,
+            finger_length_mm=self.hand.finger_length_mm,
+            n_rotations=self.fge.n_rotations,
+            top_k=self.fge.top_k,
+        )
 
-    def validate(self) -> "CellConfig":
+    def validate(self) -> CellConfig:
         _choice("task.kind", self.task.kind, TASK_KINDS)
         _choice("policy.name", self.policy.name, POLICIES)
         _choice("policy.tie_break", self.policy.tie_break, TIE_BREAKS)
@@ -160,8 +168,10 @@ class CellConfig:
         _choice("policy.backbone", self.policy.backbone, ASP_BACKBONES)
         p_thld = self.policy.p_thld
         if p_thld != P_THLD_FROM_MODEL and (isinstance(p_thld, str) or not 0.0 <= p_thld <= 1.0):
-            raise ConfigError(f"policy.p_thld must be a number in [0, 1] or {P_THLD_FROM_MODEL!r} (the checkpoint's "
-                              f"own), got {p_thld!r}")
+            raise ConfigError(
+                f"policy.p_thld must be a number in [0, 1] or {P_THLD_FROM_MODEL!r} (the checkpoint's "
+                f"own), got {p_thld!r}"
+            )
         _choice("backend.name", self.backend.name, BACKENDS)
         _positive("task.objects", self.task.objects)
         _positive("backend.dry_run_time_scale", self.backend.dry_run_time_scale)

@@ -64,10 +64,10 @@ class LiveView(LineView):
         self.stream.flush()
 
     def attempt(self, line: str) -> None:
-        self.history = (self.history + ["  " + line])[-self.history_length:]
+        self.history = (self.history + ["  " + line])[-self.history_length :]
 
     def message(self, text: str) -> None:
-        self.history = (self.history + ["  " + text])[-self.history_length:]
+        self.history = (self.history + ["  " + text])[-self.history_length :]
 
     def close(self) -> None:
         self.stream.write(self.SHOW_CURSOR + "\n")

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from cell.config import CellConfig, ConfigError
+from core.observation import CameraModel
 from hal.interfaces import Backend
 from policy.baselines import BASELINES, make_baseline
-from policy.observation import CameraModel
 from policy.plan import Policy
 
 
@@ -20,14 +20,19 @@ def make_backend(config: CellConfig, seed: int) -> Backend:
         return _fake_backend(config, seed)
     if name == "sim":
         from hal.sim import build_sim_backend
-        return build_sim_backend(config.backend.sim, camera_model(config), config.bin, config.hand.geometry(),
-                                 config.task.objects, seed)
+
+        return build_sim_backend(
+            config.backend.sim, camera_model(config), config.bin, config.hand.geometry(), config.task.objects, seed
+        )
     if name == "nextage":
         if not config.backend.dry_run:
-            raise ConfigError("backend nextage: only --dry-run (backend.dry_run = true) runs here; the real cell "
-                              "also needs a gripper driver, which the project does not have yet")
+            raise ConfigError(
+                "backend nextage: only --dry-run (backend.dry_run = true) runs here; the real cell "
+                "also needs a gripper driver, which the project does not have yet"
+            )
         from hal.nextage.dry_run import with_dry_run_arm
         from hal.nextage.planner import NextagePlanner
+
         try:
             planner = NextagePlanner(config.backend.nextage)
         except ValueError as bad:
@@ -38,8 +43,10 @@ def make_backend(config: CellConfig, seed: int) -> Backend:
 
 def _fake_backend(config: CellConfig, seed: int) -> Backend:
     from hal.fake import build_fake_backend
-    return build_fake_backend(config.backend.fake, camera_model(config), config.bin, config.hand.geometry(),
-                              config.task.objects, seed)
+
+    return build_fake_backend(
+        config.backend.fake, camera_model(config), config.bin, config.hand.geometry(), config.task.objects, seed
+    )
 
 
 def make_policy(config: CellConfig, seed: int) -> Policy:
@@ -57,6 +64,7 @@ def make_asp_policy(config: CellConfig) -> Policy:
     from policy.asp_model import CheckpointError
     from policy.asp_policy import AspPolicy, AspScorer
     from policy.shipped_models import shipped_model_path
+
     p = config.policy
     path = p.model_path or shipped_model_path()
     try:
@@ -64,10 +72,13 @@ def make_asp_policy(config: CellConfig) -> Policy:
     except (CheckpointError, RuntimeError) as bad:
         if p.model_path:
             raise ConfigError(f"policy.model_path: {bad}") from None
-        raise ConfigError(f"policy.model_path is empty, so the shipped model is used, and it cannot be loaded: "
-                          f"{bad}; restore policy/models/ from the repository or give --model PATH") from None
-    return AspPolicy(scorer, config.fge_params(), bin_workspace(config), p_thld=scorer.p_thld_for(p.p_thld),
-                     tie_break=p.tie_break)
+        raise ConfigError(
+            f"policy.model_path is empty, so the shipped model is used, and it cannot be loaded: "
+            f"{bad}; restore policy/models/ from the repository or give --model PATH"
+        ) from None
+    return AspPolicy(
+        scorer, config.fge_params(), bin_workspace(config), p_thld=scorer.p_thld_for(p.p_thld), tie_break=p.tie_break
+    )
 
 
 def bin_workspace(config: CellConfig) -> tuple[float, float, float, float]:

@@ -22,14 +22,25 @@ from cell.experiment import configure
 from cell.factory import make_backend, make_policy
 from cell.run_log import RunLog, read_attempts, read_log
 from cell.runner import CellRunner
+from core.observation import DepthFrame
 from hal.errors import DeviceFault, Unreachable
-from hal.nextage.rft import RftFrameError
 from hal.interfaces import Arm, DepthCamera, ForceTorqueSensor
+from hal.nextage.rft import RftFrameError
 from hal.types import Wrench
-from policy.observation import DepthFrame
 
-PHASES = ("capture", "plan", "approach", "descend", "close", "lift", "helix", "spin", "force check",
-          "carry to output", "put back")
+PHASES = (
+    "capture",
+    "plan",
+    "approach",
+    "descend",
+    "close",
+    "lift",
+    "helix",
+    "spin",
+    "force check",
+    "carry to output",
+    "put back",
+)
 
 # fault -> the fault kind the cell must stop with, or None when it must carry on
 FAULTS: dict[str, str | None] = {
@@ -94,8 +105,10 @@ class FaultyWrist(ForceTorqueSensor):
         wrench = self.wrist.read(timeout_s)
         if self.state.pending == "can_malformed":
             self.state.pending, self.state.struck = None, True
-            raise RftFrameError("wrist_ft", "8 malformed CAN frames in a row (ids 0x01/0x02 out of pairing; "
-                                            "injected fault can_malformed)")
+            raise RftFrameError(
+                "wrist_ft",
+                "8 malformed CAN frames in a row (ids 0x01/0x02 out of pairing; injected fault can_malformed)",
+            )
         if self.state.pending == "force_spike":
             self.state.pending, self.state.struck, self.spiking = None, True, True
         if self.spiking:
@@ -131,8 +144,10 @@ class CommandRecorder(Arm):
     def poll_motion(self):
         if self.state.pending == "bridge_drop":
             self.state.pending, self.state.struck = None, True
-            raise DeviceFault("arm", "link to the bridge at 127.0.0.1 is down: status failed after 3 tries "
-                                     "(injected fault bridge_drop)")
+            raise DeviceFault(
+                "arm",
+                "link to the bridge at 127.0.0.1 is down: status failed after 3 tries (injected fault bridge_drop)",
+            )
         return self.arm.poll_motion()
 
     def stop(self):
@@ -185,7 +200,7 @@ def run_cell_with_fault(fault: str, phase: str, seed: int = 3, objects: int = 6)
         armed = _arm_on_first_start(runner.tree, phase, lambda: arm_fault(fault, backend.faults, state))
         try:
             run = runner.run()
-        except Exception as error:  # noqa: BLE001 - a crash is exactly what this looks for
+        except Exception as error:
             result.problems.append(f"crashed: {type(error).__name__}: {error}")
             return result
         result.reached = bool(armed)
@@ -218,6 +233,7 @@ def _arm_on_first_start(tree, phase: str, arm) -> list:
         if name == phase and not armed:
             armed.append(True)
             arm()
+
     on_phase_start(tree, on_start)
     return armed
 
@@ -231,6 +247,7 @@ def on_phase_start(tree, callback) -> None:
             def initialise(original=original, name=node.name):
                 callback(name)
                 original()
+
             node.initialise = initialise
 
 
@@ -245,6 +262,7 @@ def mark_when_fake_faults_strike(faults, state: FaultState) -> None:
     def latch_and_mark():
         state.struck = True
         latch()
+
     faults.take, faults.latch_estop = take_and_mark, latch_and_mark
 
 
@@ -292,6 +310,9 @@ def format_matrix(results: list[CellResult]) -> str:
 
 def totals(results: list[CellResult]) -> dict:
     injected = [r for r in results if r.reached]
-    return {"faults_injected": len(injected), "survived": sum(r.verdict == "ok" for r in injected),
-            "unsafe_commands": sum(r.unsafe_commands for r in injected),
-            "records_lost": sum(r.records_lost for r in injected)}
+    return {
+        "faults_injected": len(injected),
+        "survived": sum(r.verdict == "ok" for r in injected),
+        "unsafe_commands": sum(r.unsafe_commands for r in injected),
+        "records_lost": sum(r.records_lost for r in injected),
+    }

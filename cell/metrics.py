@@ -70,7 +70,12 @@ class TaskMetrics:
 
     def as_dict(self) -> dict:
         avg = self.avg_action_complexity
-        return {"attempts": self.attempts, "successes": self.successes,
-                "placing_attempts": self.placing_attempts, "success_rate": round(self.success_rate, 4),
-                "pph": round(self.pph, 1), "avg_action_complexity": None if avg is None else round(avg, 3),
-                "outcomes": {k: self.outcomes[k] for k in OUTCOMES}}
+        return {
+            "attempts": self.attempts,
+            "successes": self.successes,
+            "placing_attempts": self.placing_attempts,
+            "success_rate": round(self.success_rate, 4),
+            "pph": round(self.pph, 1),
+            "avg_action_complexity": None if avg is None else round(avg, 3),
+            "outcomes": {k: self.outcomes[k] for k in OUTCOMES},
+        }

@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 
 from cell.config import HandConfig
-from policy.actions import ACTION_NAMES
-from policy.observation import DepthFrame
+from core.actions import ACTION_NAMES
+from core.observation import DepthFrame
 from policy.plan import GraspCandidate, Plan
 
 CANDIDATE_BGR = (255, 200, 0)
@@ -36,8 +36,9 @@ def _finger_boxes(grasp: GraspCandidate, hand: HandConfig, px_per_mm: float):
     offset_px = (hand.opening_mm + hand.finger_thickness_mm) / 2 * px_per_mm
     size = (hand.finger_thickness_mm * px_per_mm, hand.finger_width_mm * px_per_mm)
     angle_deg = np.degrees(grasp.angle_image_rad)
-    return [((grasp.u_px + sign * offset_px * c, grasp.v_px + sign * offset_px * s), size, angle_deg)
-            for sign in (-1, 1)]
+    return [
+        ((grasp.u_px + sign * offset_px * c, grasp.v_px + sign * offset_px * s), size, angle_deg) for sign in (-1, 1)
+    ]
 
 
 def _draw_grasp(image, grasp, hand, px_per_mm, colour, thickness):
@@ -52,11 +53,21 @@ def render_plan(frame: DepthFrame, plan: Plan, hand: HandConfig, max_candidates:
     px_per_mm = 1.0 / (frame.camera.metres_per_pixel(depth) * 1000)
     for rank, grasp in enumerate(plan.grasps[:max_candidates], start=1):
         _draw_grasp(image, grasp, hand, px_per_mm, CANDIDATE_BGR, 1)
-        cv2.putText(image, str(rank), (grasp.u_px + 6, grasp.v_px - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
-                    CANDIDATE_BGR, 1, cv2.LINE_AA)
+        cv2.putText(
+            image,
+            str(rank),
+            (grasp.u_px + 6, grasp.v_px - 6),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.4,
+            CANDIDATE_BGR,
+            1,
+            cv2.LINE_AA,
+        )
     _draw_grasp(image, plan.grasp, hand, px_per_mm, CHOSEN_BGR, 2)
-    lines = [f"{plan.policy}: {plan.action.name} (A={plan.action.complexity}) at "
-             f"({plan.grasp.u_px},{plan.grasp.v_px}) FGE {plan.grasp.score:.2f}"]
+    lines = [
+        f"{plan.policy}: {plan.action.name} (A={plan.action.complexity}) at "
+        f"({plan.grasp.u_px},{plan.grasp.v_px}) FGE {plan.grasp.score:.2f}"
+    ]
     if plan.pair_scores is not None:
         index = plan.grasps.index(plan.grasp)
         lines.append(" ".join(f"{n}:{p:.2f}" for n, p in zip(ACTION_NAMES, plan.pair_scores[index])))

@@ -22,7 +22,7 @@ class RunLog:
         self._attempts = open(self.attempts_path, "a", encoding="utf-8")
 
     @staticmethod
-    def create(runs_dir: str | Path, label: str) -> "RunLog":
+    def create(runs_dir: str | Path, label: str) -> RunLog:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         base = Path(runs_dir) / f"{stamp}-{label}"
         run_dir, n = base, 1

@@ -5,11 +5,10 @@ from __future__ import annotations
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
-import py_trees
 from py_trees.common import Status
 
 from behaviors import blackboard as keys
@@ -22,12 +21,11 @@ from cell.plan_image import save_plan_image
 from cell.run_log import RunLog
 from cell.safety import SafetySupervisor, workspace_fence
 from cell.tree import build_pick_tree
+from core.actions import action_by_name
+from core.observation import DepthFrame
 from hal.errors import HalError
 from hal.interfaces import Backend, WallClock
-from policy.actions import action_by_name
-from policy.observation import DepthFrame
 from policy.plan import Plan, Policy
-
 
 # Called after every finished attempt with its log record, the frame it planned on and the
 # plan (data collection records samples this way). Not called for an attempt a fault ended.
@@ -47,9 +45,18 @@ class RunResult:
 
 
 class CellRunner:
-    def __init__(self, config: CellConfig, backend: Backend, policy: Policy, log: RunLog | None = None,
-                 view: LineView | None = None, summary_json: str | Path | None = None, seed: int = 0,
-                 attempt_listeners: list[AttemptListener] = (), previous_records: list[dict] = ()):
+    def __init__(
+        self,
+        config: CellConfig,
+        backend: Backend,
+        policy: Policy,
+        log: RunLog | None = None,
+        view: LineView | None = None,
+        summary_json: str | Path | None = None,
+        seed: int = 0,
+        attempt_listeners: list[AttemptListener] = (),
+        previous_records: list[dict] = (),
+    ):
         self.config = config
         self.backend = backend
         self.policy = policy
@@ -58,9 +65,14 @@ class CellRunner:
         self.summary_json = summary_json
         self.seed = seed
         self.attempt_listeners = list(attempt_listeners)
-        self.safety = SafetySupervisor(backend.arm, backend.wrist,
-                                       workspace_fence(config.bin, config.pick, config.safety), config.safety,
-                                       watchdog_thread=isinstance(backend.clock, WallClock), clock=backend.clock)
+        self.safety = SafetySupervisor(
+            backend.arm,
+            backend.wrist,
+            workspace_fence(config.bin, config.pick, config.safety),
+            config.safety,
+            watchdog_thread=isinstance(backend.clock, WallClock),
+            clock=backend.clock,
+        )
         self.tree = build_pick_tree(config, backend, policy, arm=self.safety)
         self.bb = keys.client(self.tree, writes=keys.ATTEMPT_KEYS)
         # a resumed task carries on counting from the attempts its log already holds
@@ -105,8 +117,12 @@ class CellRunner:
                 record = self._record_attempt(status)
                 empty_in_a_row = empty_in_a_row + 1 if record["outcome"] == "empty_grasp" else 0
                 if empty_in_a_row >= self.config.task.max_consecutive_empty_grasps:
-                    fault = keys.Fault("grasp", "EmptyGrasp", f"the gripper closed on nothing {empty_in_a_row} "
-                                       "times in a row: check the gripper, its fingers and the camera calibration")
+                    fault = keys.Fault(
+                        "grasp",
+                        "EmptyGrasp",
+                        f"the gripper closed on nothing {empty_in_a_row} "
+                        "times in a row: check the gripper, its fingers and the camera calibration",
+                    )
                     stop_reason = fault.describe()
                     break
                 if self.config.task.kind == "randomized":
@@ -158,9 +174,11 @@ class CellRunner:
             if self._stop_signal:
                 raise KeyboardInterrupt
             if clock.now() - started_s > self.config.task.attempt_timeout_s:
-                return keys.Fault(self._running_leaf(), "AttemptTimeout",
-                                  f"attempt ran {clock.now() - started_s:.0f} s (limit "
-                                  f"{self.config.task.attempt_timeout_s:.0f} s)"), Status.FAILURE
+                return keys.Fault(
+                    self._running_leaf(),
+                    "AttemptTimeout",
+                    f"attempt ran {clock.now() - started_s:.0f} s (limit {self.config.task.attempt_timeout_s:.0f} s)",
+                ), Status.FAILURE
             try:  # on the sim, the physics steps here: a diverged state belongs to the running behaviour
                 clock.sleep(tick_s)
             except HalError as error:
@@ -176,9 +194,14 @@ class CellRunner:
         self.metrics.add(outcome, plan.action.complexity if plan else None)
         number = len(self.records) + 1
         record = {
-            "attempt": number, "outcome": outcome, "success": outcome == "single", "placed_count": placed,
-            "plan": plan.as_dict() if plan else None, "force_verdict": self.bb.get(keys.FORCE_VERDICT),
-            "result": self.bb.get(keys.RESULT), "cell_time_s": round(self.metrics.cell_time_s, 3),
+            "attempt": number,
+            "outcome": outcome,
+            "success": outcome == "single",
+            "placed_count": placed,
+            "plan": plan.as_dict() if plan else None,
+            "force_verdict": self.bb.get(keys.FORCE_VERDICT),
+            "result": self.bb.get(keys.RESULT),
+            "cell_time_s": round(self.metrics.cell_time_s, 3),
             "objects_left": self._objects_left(),
         }
         if self.log and plan is not None and frame is not None and self.config.run.save_plan_images:
@@ -230,18 +253,32 @@ class CellRunner:
 
     def _summary(self, stop_reason: str | None, wall_time_s: float) -> dict:
         c = self.config
-        return {**self.metrics.as_dict(), "objects_left": self._objects_left(),
-                "sim_time_s": round(self.metrics.cell_time_s, 2), "wall_time_s": round(wall_time_s, 2),
-                "stop_reason": stop_reason, "policy": self.policy.name, "task": c.task.kind,
-                "objects": c.task.objects, "recovery": c.task.recovery, "backend": self.backend.name,
-                "seed": self.seed, "run_dir": str(self.log.run_dir) if self.log else None}
+        return {
+            **self.metrics.as_dict(),
+            "objects_left": self._objects_left(),
+            "sim_time_s": round(self.metrics.cell_time_s, 2),
+            "wall_time_s": round(wall_time_s, 2),
+            "stop_reason": stop_reason,
+            "policy": self.policy.name,
+            "task": c.task.kind,
+            "objects": c.task.objects,
+            "recovery": c.task.recovery,
+            "backend": self.backend.name,
+            "seed": self.seed,
+            "run_dir": str(self.log.run_dir) if self.log else None,
+        }
 
     def _status_lines(self) -> list[str]:
         c, m = self.config, self.metrics
         plan = self.bb.get(keys.PLAN)
-        current = "planning..." if plan is None else (
-            f"grasp ({plan.grasp.u_px}, {plan.grasp.v_px}) yaw {plan.grasp.yaw_rad:+.2f} rad, "
-            f"action {plan.action.name} (A={plan.action.complexity})")
+        current = (
+            "planning..."
+            if plan is None
+            else (
+                f"grasp ({plan.grasp.u_px}, {plan.grasp.v_px}) yaw {plan.grasp.yaw_rad:+.2f} rad, "
+                f"action {plan.action.name} (A={plan.action.complexity})"
+            )
+        )
         avg = m.avg_action_complexity
         left = self._objects_left()
         return [
@@ -256,8 +293,10 @@ class CellRunner:
     def _attempt_line(self, record: dict) -> str:
         m, plan = self.metrics, record["plan"]
         what = f"{plan['action']} at ({plan['grasp']['u_px']}, {plan['grasp']['v_px']})" if plan else "-"
-        return (f"attempt {record['attempt']}: {what} -> {record['outcome']} | picks {m.successes}/{m.attempts} "
-                f"success {m.success_rate:.1%} PPH {m.pph:.0f} objects left {record['objects_left']}")
+        return (
+            f"attempt {record['attempt']}: {what} -> {record['outcome']} | picks {m.successes}/{m.attempts} "
+            f"success {m.success_rate:.1%} PPH {m.pph:.0f} objects left {record['objects_left']}"
+        )
 
     # ---- signals -----------------------------------------------------------------------
 

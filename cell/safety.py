@@ -22,11 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.poses import TcpPose
 from hal.errors import SafetyStop, Unreachable
 from hal.geometry import BinGeometry
 from hal.interfaces import Arm, ForceTorqueSensor
 from hal.primitives import PickGeometry, PickSteps
-from hal.types import Motion, MotionProgress, MotionState, TcpPose
+from hal.types import Motion, MotionProgress, MotionState
 
 
 class FenceViolation(Unreachable):
@@ -58,11 +59,20 @@ def workspace_fence(bin_geometry: BinGeometry, pick: PickGeometry, safety: Safet
     """Over the bin (down to the minimum height), over the output bin, and the corridor between at travel height."""
     m, top = safety.fence_margin_m, safety.fence_top_m
     b = bin_geometry
-    bin_box = Box("bin", (b.center_x_m - b.size_x_m / 2 - m, b.center_y_m - b.size_y_m / 2 - m,
-                          b.floor_z_m + safety.min_height_over_floor_m),
-                  (b.center_x_m + b.size_x_m / 2 + m, b.center_y_m + b.size_y_m / 2 + m, top))
-    place_box = Box("output bin", (pick.place_x_m - m, pick.place_y_m - m, pick.place_z_m - 0.05),
-                    (pick.place_x_m + m, pick.place_y_m + m, top))
+    bin_box = Box(
+        "bin",
+        (
+            b.center_x_m - b.size_x_m / 2 - m,
+            b.center_y_m - b.size_y_m / 2 - m,
+            b.floor_z_m + safety.min_height_over_floor_m,
+        ),
+        (b.center_x_m + b.size_x_m / 2 + m, b.center_y_m + b.size_y_m / 2 + m, top),
+    )
+    place_box = Box(
+        "output bin",
+        (pick.place_x_m - m, pick.place_y_m - m, pick.place_z_m - 0.05),
+        (pick.place_x_m + m, pick.place_y_m + m, top),
+    )
     lo = np.minimum(bin_box.min_m, place_box.min_m)
     hi = np.maximum(bin_box.max_m, place_box.max_m)
     corridor = Box("transit corridor", (lo[0], lo[1], pick.travel_height_m - 0.02), (hi[0], hi[1], top))
@@ -88,8 +98,15 @@ class SafetySupervisor(Arm):
 
     name = "safety"
 
-    def __init__(self, arm: Arm, wrist: ForceTorqueSensor, fence: tuple[Box, ...], config: SafetyConfig,
-                 watchdog_thread: bool = False, clock=None):
+    def __init__(
+        self,
+        arm: Arm,
+        wrist: ForceTorqueSensor,
+        fence: tuple[Box, ...],
+        config: SafetyConfig,
+        watchdog_thread: bool = False,
+        clock=None,
+    ):
         self.arm = arm
         self.clock = clock
         self.last_motion_end_s = float("-inf")  # on `clock`: a frame older than this shows a scene since moved
@@ -190,9 +207,13 @@ class SafetySupervisor(Arm):
         outside = first_point_outside(path, self.fence, self.config.path_check_step_m)
         if outside is not None:
             segment, point = outside
-            raise FenceViolation(self.name, f"{motion.kind} path leaves the workspace fence at "
-                                            f"{np.round(point, 3).tolist()} (towards waypoint {segment}); "
-                                            "nothing was moved", waypoint_index=segment)
+            raise FenceViolation(
+                self.name,
+                f"{motion.kind} path leaves the workspace fence at "
+                f"{np.round(point, 3).tolist()} (towards waypoint {segment}); "
+                "nothing was moved",
+                waypoint_index=segment,
+            )
 
     def _check_force(self) -> None:
         # A silent sensor raises DeviceTimeout here: no force limit can be kept without it, so the arm stops.

@@ -19,8 +19,15 @@ import numpy as np
 from cell.display import SilentView
 from cell.experiment import configure
 from cell.factory import make_backend, make_policy
-from cell.fault_matrix import (FAULTS, PHASES, FaultState, arm_fault, mark_when_fake_faults_strike,
-                               install_fault_wrappers, on_phase_start)
+from cell.fault_matrix import (
+    FAULTS,
+    PHASES,
+    FaultState,
+    arm_fault,
+    install_fault_wrappers,
+    mark_when_fake_faults_strike,
+    on_phase_start,
+)
 from cell.run_log import RunLog, read_attempts, read_log
 from cell.runner import CellRunner
 
@@ -30,8 +37,7 @@ def resident_memory_bytes() -> int:
         return int(statm.read().split()[1]) * 4096
 
 
-def run_soak(picks: int = 1000, fault_rate: float = 0.05, seed: int = 0, objects: int = 10,
-             progress=None) -> dict:
+def run_soak(picks: int = 1000, fault_rate: float = 0.05, seed: int = 0, objects: int = 10, progress=None) -> dict:
     config = configure(policy="rand", objects=objects, kind="randomized", recovery=True)
     backend = make_backend(config, seed)
     state = FaultState()
@@ -60,10 +66,11 @@ def run_soak(picks: int = 1000, fault_rate: float = 0.05, seed: int = 0, objects
                     arm_fault(planned["fault"], backend.faults, state)
                     armed_this_run.append(planned["fault"])
                     planned.clear()
+
             on_phase_start(runner.tree, on_start)
             try:
                 result = runner.run()
-            except Exception:  # noqa: BLE001 - counted: a soak must never crash
+            except Exception:
                 crashes += 1
                 break
             runs += 1
@@ -90,12 +97,19 @@ def run_soak(picks: int = 1000, fault_rate: float = 0.05, seed: int = 0, objects
     rss_end = resident_memory_bytes()
     stopping = sum(n for kind, n in injected.items() if FAULTS[kind] is not None)
     return {
-        "picks": done, "runs": runs, "crashes": crashes, "faults_injected": sum(injected.values()),
-        "stopping_faults_injected": stopping, "stops_logged_with_reason": sum(v for k, v in accounted.items()
-                                                                              if k != "empty_grasp"),
+        "picks": done,
+        "runs": runs,
+        "crashes": crashes,
+        "faults_injected": sum(injected.values()),
+        "stopping_faults_injected": stopping,
+        "stops_logged_with_reason": sum(v for k, v in accounted.items() if k != "empty_grasp"),
         "stopping_faults_never_struck": never_struck,
-        "empty_grasps_injected": injected["empty_grasp"], "empty_grasps_logged": accounted["empty_grasp"],
+        "empty_grasps_injected": injected["empty_grasp"],
+        "empty_grasps_logged": accounted["empty_grasp"],
         "unsafe_commands": sum(1 for _, after in arm.commands if after),
-        "records_lost": records_lost, "stops_by_kind": dict(stops), "injected_by_kind": dict(injected),
-        "rss_after_100_mb": round((rss_after_100 or rss_end) / 2**20, 1), "rss_end_mb": round(rss_end / 2**20, 1),
+        "records_lost": records_lost,
+        "stops_by_kind": dict(stops),
+        "injected_by_kind": dict(injected),
+        "rss_after_100_mb": round((rss_after_100 or rss_end) / 2**20, 1),
+        "rss_end_mb": round(rss_end / 2**20, 1),
     }

@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from core.observation import CameraModel
 from hal.errors import DeviceFault
-from policy.observation import CameraModel
 
 FORMAT = "harness-cell camera calibration"
 VERSION = 1
@@ -99,8 +99,9 @@ def _spread_across_line_m(points: np.ndarray) -> float:
     return float(singular[1] / math.sqrt(len(points)))
 
 
-def fit_rigid_transform(p_camera, p_cell, min_spread_m: float = 0.005,
-                        intrinsics: Intrinsics | None = None) -> CameraCalibration:
+def fit_rigid_transform(
+    p_camera, p_cell, min_spread_m: float = 0.005, intrinsics: Intrinsics | None = None
+) -> CameraCalibration:
     """T_cell_camera best mapping `p_camera` (N, 3) onto `p_cell` (N, 3), least squares, with its residual.
 
     Raises `DegenerateCalibration` for fewer than 3 pairs, mismatched or non-finite input, or points
@@ -108,8 +109,9 @@ def fit_rigid_transform(p_camera, p_cell, min_spread_m: float = 0.005,
     """
     p_camera, p_cell = np.asarray(p_camera, dtype=float), np.asarray(p_cell, dtype=float)
     if p_camera.ndim != 2 or p_camera.shape[1:] != (3,) or p_camera.shape != p_cell.shape:
-        raise DegenerateCalibration(f"need two (N, 3) point sets of the same N, "
-                                    f"got {p_camera.shape} and {p_cell.shape}")
+        raise DegenerateCalibration(
+            f"need two (N, 3) point sets of the same N, got {p_camera.shape} and {p_cell.shape}"
+        )
     if len(p_camera) < 3:
         raise DegenerateCalibration(f"need at least 3 point pairs, got {len(p_camera)}")
     if not (np.isfinite(p_camera).all() and np.isfinite(p_cell).all()):
@@ -117,8 +119,10 @@ def fit_rigid_transform(p_camera, p_cell, min_spread_m: float = 0.005,
     for name, points in (("camera", p_camera), ("cell", p_cell)):
         spread = _spread_across_line_m(points)
         if spread < min_spread_m:
-            raise DegenerateCalibration(f"the {name} points are (nearly) collinear: {spread * 1e3:.2f} mm RMS off "
-                                        f"their line, need {min_spread_m * 1e3:.1f} mm; add points off the line")
+            raise DegenerateCalibration(
+                f"the {name} points are (nearly) collinear: {spread * 1e3:.2f} mm RMS off "
+                f"their line, need {min_spread_m * 1e3:.1f} mm; add points off the line"
+            )
     centre_camera, centre_cell = p_camera.mean(axis=0), p_cell.mean(axis=0)
     H = (p_camera - centre_camera).T @ (p_cell - centre_cell)
     U, _, Vt = np.linalg.svd(H)
@@ -128,15 +132,17 @@ def fit_rigid_transform(p_camera, p_cell, min_spread_m: float = 0.005,
     T[:3, :3] = R
     T[:3, 3] = centre_cell - R @ centre_camera
     residuals = rigid_residuals_m(T, p_camera, p_cell)
-    return CameraCalibration(T, float(np.sqrt(np.mean(residuals ** 2))), float(residuals.max()), len(p_camera),
-                             intrinsics)
+    return CameraCalibration(
+        T, float(np.sqrt(np.mean(residuals**2))), float(residuals.max()), len(p_camera), intrinsics
+    )
 
 
 def camera_points(intrinsics: Intrinsics, u_px, v_px, depth_m) -> np.ndarray:
     """(N, 3) camera-frame points of pixels (u, v) at depth (metres along the view): markers seen in depth."""
     u, v, z = (np.asarray(a, dtype=float) for a in (u_px, v_px, depth_m))
-    return np.stack([(u - intrinsics.cx_px) / intrinsics.fx_px * z, (v - intrinsics.cy_px) / intrinsics.fy_px * z, z],
-                    axis=-1)
+    return np.stack(
+        [(u - intrinsics.cx_px) / intrinsics.fx_px * z, (v - intrinsics.cy_px) / intrinsics.fy_px * z, z], axis=-1
+    )
 
 
 def camera_model(calibration: CameraCalibration, intrinsics: Intrinsics | None = None) -> CameraModel:
@@ -144,12 +150,19 @@ def camera_model(calibration: CameraCalibration, intrinsics: Intrinsics | None =
     intrinsics = intrinsics or calibration.intrinsics
     if intrinsics is None:
         raise ValueError("camera_model needs intrinsics: none given and none stored in the calibration")
-    return CameraModel(int(intrinsics.width_px), int(intrinsics.height_px), float(intrinsics.fx_px),
-                       float(intrinsics.fy_px), float(intrinsics.cx_px), float(intrinsics.cy_px),
-                       np.array(calibration.T_cell_camera, dtype=float))
+    return CameraModel(
+        int(intrinsics.width_px),
+        int(intrinsics.height_px),
+        float(intrinsics.fx_px),
+        float(intrinsics.fy_px),
+        float(intrinsics.cx_px),
+        float(intrinsics.cy_px),
+        np.array(calibration.T_cell_camera, dtype=float),
+    )
 
 
 # ---- the file ------------------------------------------------------------------------------------
+
 
 def _toml_float(value: float) -> str:
     return repr(float(value))  # round-trips exactly; TOML reads Python's float syntax
@@ -191,8 +204,10 @@ def load_calibration(path: str | Path) -> CameraCalibration:
     if unknown:
         raise CalibrationFileError(path, f"unknown key(s) {', '.join(unknown)}")
     if data.get("format") != FORMAT or data.get("version") != VERSION:
-        raise CalibrationFileError(path, f"not a {FORMAT!r} version {VERSION} file "
-                                   f"(format {data.get('format')!r}, version {data.get('version')!r})")
+        raise CalibrationFileError(
+            path,
+            f"not a {FORMAT!r} version {VERSION} file (format {data.get('format')!r}, version {data.get('version')!r})",
+        )
     for key in ("n_points", "rms_residual_m", "max_residual_m", "T_cell_camera"):
         if key not in data:
             raise CalibrationFileError(path, f"missing key {key}")
@@ -203,10 +218,11 @@ def load_calibration(path: str | Path) -> CameraCalibration:
     if T is None or T.shape != (4, 4) or not np.isfinite(T).all():
         raise CalibrationFileError(path, "T_cell_camera must be a 4x4 array of finite numbers")
     R = T[:3, :3]
-    if not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) \
-            or np.linalg.det(R) < 0:
-        raise CalibrationFileError(path, "T_cell_camera is not a rigid transform (rotation not orthonormal, "
-                                   "a reflection, or last row not 0 0 0 1)")
+    if not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise CalibrationFileError(
+            path,
+            "T_cell_camera is not a rigid transform (rotation not orthonormal, a reflection, or last row not 0 0 0 1)",
+        )
     residuals = []
     for key in ("rms_residual_m", "max_residual_m"):
         value = data[key]

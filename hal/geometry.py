@@ -18,12 +18,18 @@ class BinGeometry:
 
     def interior_xy(self, margin_m: float) -> tuple[float, float, float, float]:
         """(x_min, x_max, y_min, y_max) of the bin shrunk by `margin_m` from its walls."""
-        return (self.center_x_m - self.size_x_m / 2 + margin_m, self.center_x_m + self.size_x_m / 2 - margin_m,
-                self.center_y_m - self.size_y_m / 2 + margin_m, self.center_y_m + self.size_y_m / 2 - margin_m)
+        return (
+            self.center_x_m - self.size_x_m / 2 + margin_m,
+            self.center_x_m + self.size_x_m / 2 - margin_m,
+            self.center_y_m - self.size_y_m / 2 + margin_m,
+            self.center_y_m + self.size_y_m / 2 - margin_m,
+        )
 
     def contains_xy(self, x_m: float, y_m: float, margin_m: float = 0.0) -> bool:
-        return (abs(x_m - self.center_x_m) <= self.size_x_m / 2 - margin_m
-                and abs(y_m - self.center_y_m) <= self.size_y_m / 2 - margin_m)
+        return (
+            abs(x_m - self.center_x_m) <= self.size_x_m / 2 - margin_m
+            and abs(y_m - self.center_y_m) <= self.size_y_m / 2 - margin_m
+        )
 
 
 @dataclass(frozen=True)

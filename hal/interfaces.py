@@ -14,8 +14,9 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from hal.types import Motion, MotionProgress, TcpPose, Wrench
-from policy.observation import DepthFrame
+from core.observation import DepthFrame
+from core.poses import TcpPose
+from hal.types import Motion, MotionProgress, Wrench
 
 if TYPE_CHECKING:
     from hal.primitives import PickSteps
@@ -167,5 +168,5 @@ class Backend:
         for device in self.devices():
             try:
                 device.disconnect()
-            except Exception:  # noqa: BLE001 - disconnect must reach every device
+            except Exception:
                 pass

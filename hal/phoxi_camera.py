@@ -14,15 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
+from core.observation import DepthFrame
 from hal.calibration import camera_model, load_calibration
 from hal.errors import DeviceFault, DeviceTimeout
 from hal.interfaces import Clock, DepthCamera, WallClock
-from policy.observation import DepthFrame
 
 
 class PhoxiCamera(DepthCamera):
-    def __init__(self, cti_file: str | Path, calibration_file: str | Path, serial_number: str | None = None,
-                 clock: Clock | None = None):
+    def __init__(
+        self,
+        cti_file: str | Path,
+        calibration_file: str | Path,
+        serial_number: str | None = None,
+        clock: Clock | None = None,
+    ):
         self.cti_file = Path(cti_file)
         self.calibration_file = Path(calibration_file)
         self.serial_number = serial_number
@@ -38,12 +43,14 @@ class PhoxiCamera(DepthCamera):
         try:
             from harvesters.core import Harvester  # optional: only a cell with a PhoXi needs it
         except ImportError:
-            raise DeviceFault(self.name, "PhoXi camera needs the optional 'harvesters' package "
-                              "(pip install harvesters) and Photoneo's GenTL producer") from None
+            raise DeviceFault(
+                self.name,
+                "PhoXi camera needs the optional 'harvesters' package "
+                "(pip install harvesters) and Photoneo's GenTL producer",
+            ) from None
         self._camera = camera_model(load_calibration(self.calibration_file))
         if not self.cti_file.is_file():
-            raise DeviceFault(self.name, f"GenTL producer {self.cti_file} does not exist "
-                              "(it comes with PhoXi Control)")
+            raise DeviceFault(self.name, f"GenTL producer {self.cti_file} does not exist (it comes with PhoXi Control)")
         harvester = Harvester()
         try:
             harvester.add_file(str(self.cti_file))
@@ -54,7 +61,7 @@ class PhoxiCamera(DepthCamera):
             nodes.PhotoneoTriggerMode.value = "Software"  # one scan per capture(), not free-running
             nodes.SendDepthMap.value = True
             acquirer.start()
-        except Exception as error:  # noqa: BLE001 - GenICam raises many unrelated types
+        except Exception as error:
             harvester.reset()
             raise DeviceFault(self.name, f"cannot open the PhoXi ({type(error).__name__}: {error})") from None
         self._harvester, self._acquirer = harvester, acquirer
@@ -77,7 +84,7 @@ class PhoxiCamera(DepthCamera):
                 depth_mm = self._depth_component(buffer)
         except DeviceFault:
             raise
-        except Exception as error:  # noqa: BLE001 - harvesters' timeout is genicam.gentl.TimeoutException
+        except Exception as error:
             if "timeout" in type(error).__name__.lower():
                 raise DeviceTimeout(self.name, f"no PhoXi scan within {timeout_s:g} s") from None
             raise DeviceFault(self.name, f"PhoXi fetch failed ({type(error).__name__}: {error})") from None
@@ -90,5 +97,7 @@ class PhoxiCamera(DepthCamera):
         for component in buffer.payload.components:
             if component.data_format == "Coord3D_C32f" and component.data.size == h * w:
                 return np.array(component.data, dtype=np.float32).reshape(h, w)  # copy: the buffer is reused
-        raise DeviceFault(self.name, f"PhoXi scan holds no {w}x{h} depth map: check the scanner's resolution "
-                          f"against {self.calibration_file}")
+        raise DeviceFault(
+            self.name,
+            f"PhoXi scan holds no {w}x{h} depth map: check the scanner's resolution against {self.calibration_file}",
+        )

@@ -7,11 +7,12 @@ turns them into joint trajectories. Heights are cell-frame z (bin floor = 0).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
-from hal.types import Motion, TcpPose
-from policy.actions import Action, nominal_phase_durations_s
+from core.actions import Action, nominal_phase_durations_s
+from core.poses import TcpPose
+from hal.types import Motion
 
 
 @dataclass(frozen=True)
@@ -45,11 +46,14 @@ def approach(start: TcpPose, grasp: TcpPose, geometry: PickGeometry) -> Motion:
     """Up to travel height, over to above the grasp, turned to the grasp yaw."""
     above = max(geometry.travel_height_m, start.z_m)
     hover_z = grasp.z_m + geometry.approach_height_m
-    return Motion("approach", (
-        TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
-        TcpPose(grasp.x_m, grasp.y_m, max(hover_z, above), grasp.yaw_rad),
-        TcpPose(grasp.x_m, grasp.y_m, hover_z, grasp.yaw_rad),
-    ))
+    return Motion(
+        "approach",
+        (
+            TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
+            TcpPose(grasp.x_m, grasp.y_m, max(hover_z, above), grasp.yaw_rad),
+            TcpPose(grasp.x_m, grasp.y_m, hover_z, grasp.yaw_rad),
+        ),
+    )
 
 
 def descend(grasp: TcpPose) -> Motion:
@@ -98,22 +102,28 @@ def spin_motion(at: TcpPose, action: Action, duration_s: float | None = None) ->
 
 def place(start: TcpPose, geometry: PickGeometry) -> Motion:
     above = max(geometry.travel_height_m, start.z_m)
-    return Motion("place", (
-        TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
-        TcpPose(geometry.place_x_m, geometry.place_y_m, max(above, geometry.place_z_m), start.yaw_rad),
-        TcpPose(geometry.place_x_m, geometry.place_y_m, geometry.place_z_m, start.yaw_rad),
-    ))
+    return Motion(
+        "place",
+        (
+            TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
+            TcpPose(geometry.place_x_m, geometry.place_y_m, max(above, geometry.place_z_m), start.yaw_rad),
+            TcpPose(geometry.place_x_m, geometry.place_y_m, geometry.place_z_m, start.yaw_rad),
+        ),
+    )
 
 
 def recover(start: TcpPose, bin_center_xy_m: tuple[float, float], geometry: PickGeometry) -> Motion:
     """Carry the still-entangled harness back over the bin and lower it to release height."""
     x, y = bin_center_xy_m
     above = max(geometry.travel_height_m, start.z_m)
-    return Motion("recover", (
-        TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
-        TcpPose(x, y, above, start.yaw_rad),
-        TcpPose(x, y, geometry.recover_height_m, start.yaw_rad),
-    ))
+    return Motion(
+        "recover",
+        (
+            TcpPose(start.x_m, start.y_m, above, start.yaw_rad),
+            TcpPose(x, y, above, start.yaw_rad),
+            TcpPose(x, y, geometry.recover_height_m, start.yaw_rad),
+        ),
+    )
 
 
 def clear_of_bin(start: TcpPose, geometry: PickGeometry) -> Motion:
@@ -168,9 +178,13 @@ class PickSteps:
     def endings(self) -> list[list[MotionStep]]:
         """The two ways an attempt ends, each a chain of steps from where the action ends: place; or put back
         (the gripper opens in between) and clear of the bin."""
-        return [[lambda pose: place(pose, self.geometry)],
-                [lambda pose: recover(pose, self.bin_center_xy_m, self.geometry),
-                 lambda pose: clear_of_bin(pose, self.geometry)]]
+        return [
+            [lambda pose: place(pose, self.geometry)],
+            [
+                lambda pose: recover(pose, self.bin_center_xy_m, self.geometry),
+                lambda pose: clear_of_bin(pose, self.geometry),
+            ],
+        ]
 
     def after_empty_grasp(self) -> list[MotionStep]:
         """From the grasp, when the fingers closed on nothing: clear of the bin."""

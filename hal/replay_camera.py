@@ -28,7 +28,7 @@ come from a sidecar `camera.toml` in the folder:
                                         #     fy_px, cx_px, cy_px given here
 
 For kind "height" the depth of each pixel is where its ray meets that height, so (b) and (c)
-need not look straight down. 8-bit height PNGs under (a) go through `policy.depth_images`,
+need not look straight down. 8-bit height PNGs under (a) go through `core.depth_images`,
 the same conversion the policy's own tests use on those images.
 """
 
@@ -44,19 +44,21 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from core.depth_images import height_image_to_frame
+from core.observation import BadObservation, CameraModel, DepthFrame
 from hal.calibration import CalibrationFileError, Intrinsics, camera_model, load_calibration
 from hal.errors import DeviceFault, DeviceTimeout
 from hal.interfaces import Clock, DepthCamera, WallClock
-from policy.depth_images import height_image_to_frame
-from policy.observation import BadObservation, CameraModel, DepthFrame
 
 SIDECAR = "camera.toml"
 _TOP_KEYS = {"loop", "pattern", "capture_time_s", "depth", "camera"}
 _DEPTH_KEYS = {"kind", "scale_m", "floor_level", "no_data_level", "offset_m"}
 _INTRINSIC_KEYS = ("width_px", "height_px", "fx_px", "fy_px", "cx_px", "cy_px")
-_CAMERA_WAYS = {"mm_per_px": {"mm_per_px", "height_m", "xy_m", "width_px", "height_px"},
-                "pinhole": {"focal_px", "position_m", "yaw_rad", *_INTRINSIC_KEYS},
-                "calibration": {"calibration", *_INTRINSIC_KEYS}}
+_CAMERA_WAYS = {
+    "mm_per_px": {"mm_per_px", "height_m", "xy_m", "width_px", "height_px"},
+    "pinhole": {"focal_px", "position_m", "yaw_rad", *_INTRINSIC_KEYS},
+    "calibration": {"calibration", *_INTRINSIC_KEYS},
+}
 _CAMERA_KEYS = set().union(*_CAMERA_WAYS.values())
 
 
@@ -87,28 +89,40 @@ def _number(value) -> bool:
 
 def read_settings(path: Path) -> ReplaySettings:
     """Parse and check a sidecar; a `DeviceFault` naming the file and the key when it is wrong."""
+
     def bad(problem: str) -> DeviceFault:
         return DeviceFault("camera", f"{path}: {problem}")
 
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise bad(f"no {path.name} beside the recorded frames: it gives their scale and camera "
-                  "(format: hal/replay_camera.py)") from None
+        raise bad(
+            f"no {path.name} beside the recorded frames: it gives their scale and camera (format: hal/replay_camera.py)"
+        ) from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
         raise bad(f"cannot read the sidecar ({error})") from None
     depth, camera = data.get("depth", {}), data.get("camera", {})
-    for table, allowed, where in ((data, _TOP_KEYS, ""), (depth, _DEPTH_KEYS, "[depth] "),
-                                  (camera, _CAMERA_KEYS, "[camera] ")):
+    for table, allowed, where in (
+        (data, _TOP_KEYS, ""),
+        (depth, _DEPTH_KEYS, "[depth] "),
+        (camera, _CAMERA_KEYS, "[camera] "),
+    ):
         if not isinstance(table, dict):
             raise bad(f"{where or 'top level'} must be a table")
         unknown = sorted(set(table) - allowed)
         if unknown:
             raise bad(f"unknown key(s) {where}{', '.join(unknown)}")
     settings = ReplaySettings(
-        loop=data.get("loop", True), pattern=data.get("pattern"), capture_time_s=data.get("capture_time_s", 0.0),
-        kind=depth.get("kind"), scale_m=depth.get("scale_m", 1.0), floor_level=depth.get("floor_level", 0),
-        no_data_level=depth.get("no_data_level"), offset_m=depth.get("offset_m", 0.0), camera=dict(camera))
+        loop=data.get("loop", True),
+        pattern=data.get("pattern"),
+        capture_time_s=data.get("capture_time_s", 0.0),
+        kind=depth.get("kind"),
+        scale_m=depth.get("scale_m", 1.0),
+        floor_level=depth.get("floor_level", 0),
+        no_data_level=depth.get("no_data_level"),
+        offset_m=depth.get("offset_m", 0.0),
+        camera=dict(camera),
+    )
     if not isinstance(settings.loop, bool):
         raise bad("loop must be true or false")
     if settings.pattern is not None and not isinstance(settings.pattern, str):
@@ -116,7 +130,7 @@ def read_settings(path: Path) -> ReplaySettings:
     if "kind" not in depth:
         raise bad('[depth] kind is required: "height" or "depth"')
     if settings.kind not in ("height", "depth"):
-        raise bad(f"[depth] kind must be \"height\" or \"depth\", got {settings.kind!r}")
+        raise bad(f'[depth] kind must be "height" or "depth", got {settings.kind!r}')
     if not _number(settings.scale_m) or settings.scale_m <= 0:
         raise bad(f"[depth] scale_m must be a number > 0, got {settings.scale_m!r}")
     if not _number(settings.capture_time_s) or settings.capture_time_s < 0:
@@ -126,12 +140,16 @@ def read_settings(path: Path) -> ReplaySettings:
             raise bad(f"[depth] {key} must be a number")
     if settings.no_data_level is not None and not _number(settings.no_data_level):
         raise bad("[depth] no_data_level must be a number")
-    ways = {"mm_per_px": "mm_per_px" in camera, "calibration": "calibration" in camera,
-            "pinhole": ("focal_px" in camera or "fx_px" in camera) and "calibration" not in camera}
+    ways = {
+        "mm_per_px": "mm_per_px" in camera,
+        "calibration": "calibration" in camera,
+        "pinhole": ("focal_px" in camera or "fx_px" in camera) and "calibration" not in camera,
+    }
     way = [name for name, given in ways.items() if given]
     if len(way) != 1:
-        raise bad("[camera] needs exactly one of mm_per_px (+ height_m), focal_px / fx_px (+ position_m), "
-                  "or calibration")
+        raise bad(
+            "[camera] needs exactly one of mm_per_px (+ height_m), focal_px / fx_px (+ position_m), or calibration"
+        )
     unused = sorted(set(camera) - _CAMERA_WAYS[way[0]])
     if unused:
         raise bad(f"[camera] {', '.join(unused)} not used with {way[0]}")
@@ -178,8 +196,9 @@ class ReplayCamera(DepthCamera):
             files = [p for p in self.folder.iterdir() if p.suffix.lower() in (".png", ".npy") and p.is_file()]
         self.files = sorted(files, key=natural_key)
         if not self.files:
-            raise DeviceFault(self.name, f"replay folder {self.folder} holds no frames "
-                              f"({self.settings.pattern or '*.png, *.npy'})")
+            raise DeviceFault(
+                self.name, f"replay folder {self.folder} holds no frames ({self.settings.pattern or '*.png, *.npy'})"
+            )
         self._calibrated = None
         if "calibration" in self.settings.camera:
             self._calibrated = self._calibrated_model()
@@ -193,13 +212,17 @@ class ReplayCamera(DepthCamera):
             raise DeviceFault(self.name, "replay camera is not connected: call connect() first")
         if self.settings.capture_time_s > timeout_s:
             self.clock.sleep(timeout_s)
-            raise DeviceTimeout(self.name, f"a replayed capture takes {self.settings.capture_time_s:g} s, "
-                                f"more than the {timeout_s:g} s timeout")
+            raise DeviceTimeout(
+                self.name,
+                f"a replayed capture takes {self.settings.capture_time_s:g} s, more than the {timeout_s:g} s timeout",
+            )
         self.clock.sleep(self.settings.capture_time_s)
         if self._next >= len(self.files):
             if not self.settings.loop:
-                raise ReplayExhausted(self.name, f"replay of {self.folder} ended after {len(self.files)} frames "
-                                      "(loop = false in the sidecar)")
+                raise ReplayExhausted(
+                    self.name,
+                    f"replay of {self.folder} ended after {len(self.files)} frames (loop = false in the sidecar)",
+                )
             self._next = 0
         path = self.files[self._next]
         self._next += 1
@@ -213,11 +236,17 @@ class ReplayCamera(DepthCamera):
         s, cam = self.settings, self.settings.camera
         if s.kind == "height" and "mm_per_px" in cam and values.dtype == np.uint8 and s.no_data_level in (None, 0):
             try:  # the paper's 8-bit scans: the policy's own conversion
-                return height_image_to_frame(values, mm_per_px=cam["mm_per_px"], mm_per_level=s.scale_m * 1e3,
-                                             camera_height_m=cam["height_m"], floor_level=s.floor_level,
-                                             zero_is_no_data=s.no_data_level == 0,
-                                             camera_xy_m=tuple(cam.get("xy_m", (0.0, 0.0))), stamp_s=stamp_s,
-                                             sequence=sequence)
+                return height_image_to_frame(
+                    values,
+                    mm_per_px=cam["mm_per_px"],
+                    mm_per_level=s.scale_m * 1e3,
+                    camera_height_m=cam["height_m"],
+                    floor_level=s.floor_level,
+                    zero_is_no_data=s.no_data_level == 0,
+                    camera_xy_m=tuple(cam.get("xy_m", (0.0, 0.0))),
+                    stamp_s=stamp_s,
+                    sequence=sequence,
+                )
             except (ValueError, BadObservation) as error:
                 raise DeviceFault(self.name, f"{path}: {error}") from None
         camera = self._camera_for(values.shape, path)
@@ -232,7 +261,7 @@ class ReplayCamera(DepthCamera):
             rays_cell = camera.pixel_rays_camera() @ camera.T_cell_camera[:3, :3].T
             down = rays_cell[..., 2]
             if (down >= 0).any():
-                raise DeviceFault(self.name, f"{path}: kind \"height\" needs a camera whose every ray points down")
+                raise DeviceFault(self.name, f'{path}: kind "height" needs a camera whose every ray points down')
             depth_m = (height_m - camera.T_cell_camera[2, 3]) / down  # where each ray meets that height
         depth_m = np.where(valid & (depth_m > 0), depth_m, np.nan).astype(np.float32)
         return DepthFrame(depth_m=depth_m, camera=camera, stamp_s=stamp_s, sequence=sequence)
@@ -281,16 +310,23 @@ class ReplayCamera(DepthCamera):
             camera = self._calibrated
         elif "mm_per_px" in cam:
             x, y = cam.get("xy_m", (0.0, 0.0))
-            camera = CameraModel.looking_down(w, h, cam["height_m"] / (cam["mm_per_px"] * 1e-3),
-                                              (x, y, cam["height_m"]))
+            camera = CameraModel.looking_down(
+                w, h, cam["height_m"] / (cam["mm_per_px"] * 1e-3), (x, y, cam["height_m"])
+            )
         else:
             fx = cam.get("fx_px", cam.get("focal_px"))
             camera = dataclasses.replace(
                 CameraModel.looking_down(w, h, fx, tuple(cam["position_m"]), cam.get("yaw_rad", 0.0)),
-                fx_px=float(fx), fy_px=float(cam.get("fy_px", fx)),
-                cx_px=float(cam.get("cx_px", (w - 1) / 2.0)), cy_px=float(cam.get("cy_px", (h - 1) / 2.0)))
+                fx_px=float(fx),
+                fy_px=float(cam.get("fy_px", fx)),
+                cx_px=float(cam.get("cx_px", (w - 1) / 2.0)),
+                cy_px=float(cam.get("cy_px", (h - 1) / 2.0)),
+            )
         expected = (int(cam.get("height_px", camera.height_px)), int(cam.get("width_px", camera.width_px)))
         if (camera.height_px, camera.width_px) != (h, w) or expected != (h, w):
-            raise DeviceFault(self.name, f"recorded frame {path} is {w}x{h} px but the camera is "
-                              f"{camera.width_px}x{camera.height_px}: check {self.sidecar}")
+            raise DeviceFault(
+                self.name,
+                f"recorded frame {path} is {w}x{h} px but the camera is "
+                f"{camera.width_px}x{camera.height_px}: check {self.sidecar}",
+            )
         return camera

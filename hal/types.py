@@ -1,4 +1,4 @@
-"""Plain values that cross the HAL boundary: poses, motions, wrenches, progress."""
+"""Plain values that cross the HAL boundary: motions, wrenches, progress (the pose type is `core.poses`)."""
 
 from __future__ import annotations
 
@@ -7,25 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class TcpPose:
-    """Gripper tool-centre point in the cell frame, gripper pointing straight down.
-
-    `yaw_rad` is the direction in which the fingers close, about the cell z axis.
-    """
-
-    x_m: float
-    y_m: float
-    z_m: float
-    yaw_rad: float
-
-    @property
-    def position(self) -> np.ndarray:
-        return np.array([self.x_m, self.y_m, self.z_m])
-
-    def as_list(self) -> list[float]:
-        return [round(self.x_m, 4), round(self.y_m, 4), round(self.z_m, 4), round(self.yaw_rad, 4)]
+from core.poses import TcpPose
 
 
 @dataclass(frozen=True)

@@ -49,18 +49,33 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from policy.actions import ACTIONS
+from core.actions import ACTIONS
 from policy.asp_model import resolve_device, save_checkpoint
 from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
 from policy.threshold import is_full_label
-from policy.training import (FitState, Fitter, Progress, TrainConfig, load_splits, load_state, new_model,
-                             judging_p_thld, predicted_actions, round_metrics, save_state, score_all_actions,
-                             stderr_progress, threshold_summary, write_report)
+from policy.training import (
+    FitState,
+    Fitter,
+    Progress,
+    TrainConfig,
+    judging_p_thld,
+    load_splits,
+    load_state,
+    new_model,
+    predicted_actions,
+    round_metrics,
+    save_state,
+    score_all_actions,
+    stderr_progress,
+    threshold_summary,
+    write_report,
+)
 
 OBJECT_BUCKET_EDGES = (3, 6, 9, 12, 15, 18)  # bucket k holds counts in (edges[k-1], edges[k]]
 
 
 # ---------------------------------------------------------------------------- pure rules
+
 
 def is_success_logical(success: bool, label_action: int, predicted_action: int) -> bool:
     return bool(success) and ACTIONS[predicted_action].complexity <= ACTIONS[label_action].complexity
@@ -71,8 +86,9 @@ def is_failure_logical(success: bool, label_action: int, predicted_action: int) 
 
 
 def is_logical(success: bool, label_action: int, predicted_action: int) -> bool:
-    return is_success_logical(success, label_action, predicted_action) or \
-        is_failure_logical(success, label_action, predicted_action)
+    return is_success_logical(success, label_action, predicted_action) or is_failure_logical(
+        success, label_action, predicted_action
+    )
 
 
 def transfer_quota(pool_size: int, ratio: float) -> int:
@@ -80,8 +96,9 @@ def transfer_quota(pool_size: int, ratio: float) -> int:
     return min(pool_size, int(math.floor(ratio * pool_size + 1e-9)) + 1) if pool_size else 0
 
 
-def select_transfers(pool_rows: list[int], predicted: dict[int, int], label_actions, successes, ratio: float,
-                     rng: np.random.Generator) -> list[int]:
+def select_transfers(
+    pool_rows: list[int], predicted: dict[int, int], label_actions, successes, ratio: float, rng: np.random.Generator
+) -> list[int]:
     """Rows of the pool to move this round, in the order visited (one random pass over the pool)."""
     quota = transfer_quota(len(pool_rows), ratio)
     moved: list[int] = []
@@ -95,8 +112,9 @@ def select_transfers(pool_rows: list[int], predicted: dict[int, int], label_acti
 
 def neighbourhoods(objects) -> np.ndarray:
     """Clutter bucket per sample; unknown counts (None) share one bucket of their own (-1)."""
-    return np.array([-1 if n is None else int(np.searchsorted(OBJECT_BUCKET_EDGES, n, side="left"))
-                     for n in objects], dtype=int)
+    return np.array(
+        [-1 if n is None else int(np.searchsorted(OBJECT_BUCKET_EDGES, n, side="left")) for n in objects], dtype=int
+    )
 
 
 def neighbourhood_optimal_actions(label_actions, successes, hoods, p_thld: float = DEFAULT_P_THLD) -> dict[int, int]:
@@ -105,8 +123,10 @@ def neighbourhood_optimal_actions(label_actions, successes, hoods, p_thld: float
     optimal = {}
     for hood in np.unique(hoods):
         rows = hoods == hood
-        rates = [(successes[rows & (label_actions == a)].sum() + 1) / ((rows & (label_actions == a)).sum() + 2)
-                 for a in range(len(ACTIONS))]
+        rates = [
+            (successes[rows & (label_actions == a)].sum() + 1) / ((rows & (label_actions == a)).sum() + 2)
+            for a in range(len(ACTIONS))
+        ]
         optimal[int(hood)] = predicted_action_index(rates, p_thld)
     return optimal
 
@@ -126,8 +146,15 @@ def observation_optimal_complexity(full_label: dict | None) -> int | None:
     return min(won) if won else NO_ACTION_WORKS
 
 
-def select_seed(label_actions, successes, objects, p_thld: float = DEFAULT_P_THLD, seed: int = 0,
-                seed_fraction: float = SEED_FRACTION, full_labels=None) -> tuple[list[int], dict]:
+def select_seed(
+    label_actions,
+    successes,
+    objects,
+    p_thld: float = DEFAULT_P_THLD,
+    seed: int = 0,
+    seed_fraction: float = SEED_FRACTION,
+    full_labels=None,
+) -> tuple[list[int], dict]:
     """Rows of the seed set (sorted) and how they were chosen (see the module docstring)."""
     label_actions = np.asarray(label_actions, dtype=int)
     successes = np.asarray(successes, dtype=bool)
@@ -146,17 +173,25 @@ def select_seed(label_actions, successes, objects, p_thld: float = DEFAULT_P_THL
         if len(rows) > quota:
             rows = rng.choice(rows, size=quota, replace=False)
         chosen.extend(int(r) for r in rows)
-    info = {"neighbourhood_optimal": {str(h): ACTIONS[a].name for h, a in optimal.items()},
-            "observation_optimal_samples": sum(o is not None for o in own),
-            "candidates_per_action": dict(zip([a.name for a in ACTIONS], counts)), "quota_per_action": quota}
+    info = {
+        "neighbourhood_optimal": {str(h): ACTIONS[a].name for h, a in optimal.items()},
+        "observation_optimal_samples": sum(o is not None for o in own),
+        "candidates_per_action": dict(zip([a.name for a in ACTIONS], counts)),
+        "quota_per_action": quota,
+    }
     return sorted(chosen), info
 
 
 # ---------------------------------------------------------------------------- the training loop
 
-def train_active_learning(data_dir: str | Path | list[str | Path], out_dir: str | Path,
-                          config: TrainConfig = TrainConfig(), resume: bool = False,
-                          progress: Progress = stderr_progress) -> list[dict]:
+
+def train_active_learning(
+    data_dir: str | Path | list[str | Path],
+    out_dir: str | Path,
+    config: TrainConfig = TrainConfig(),
+    resume: bool = False,
+    progress: Progress = stderr_progress,
+) -> list[dict]:
     """Algorithm 1; writes im.pt, round_K.pt, fm.pt, report.md, rounds.json, learning_curve.png."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -180,27 +215,40 @@ def train_active_learning(data_dir: str | Path | list[str | Path], out_dir: str 
             budget = config.epochs if round_index == 0 else config.fine_tune_epochs
             fit_state = FitState.from_state(s["fit"]).extended_to(budget, config.patience)
         best = s["best"]
-        progress(f"resuming active learning in round {round_index} ({len(train_rows)} training, "
-                 f"{len(pool_rows)} pool)")
+        progress(f"resuming active learning in round {round_index} ({len(train_rows)} training, {len(pool_rows)} pool)")
     else:
         seed_p_thld = next(p for p in (config.seed_p_thld, config.p_thld, DEFAULT_P_THLD) if p is not None)
-        train_rows, seed_info = select_seed(labels_action, labels_success, data.objects, seed_p_thld, config.seed,
-                                            full_labels=data.full_labels)
+        train_rows, seed_info = select_seed(
+            labels_action, labels_success, data.objects, seed_p_thld, config.seed, full_labels=data.full_labels
+        )
         chosen = set(train_rows)
         pool_rows = [i for i in range(len(data)) if i not in chosen]
-        progress(f"seed set: {len(train_rows)} samples (optimal action per clutter bucket "
-                 f"{seed_info['neighbourhood_optimal']}, per observation for "
-                 f"{seed_info['observation_optimal_samples']} fully labelled samples; "
-                 f"{seed_info['quota_per_action']} per action at most); pool {len(pool_rows)}")
+        progress(
+            f"seed set: {len(train_rows)} samples (optimal action per clutter bucket "
+            f"{seed_info['neighbourhood_optimal']}, per observation for "
+            f"{seed_info['observation_optimal_samples']} fully labelled samples; "
+            f"{seed_info['quota_per_action']} per action at most); pool {len(pool_rows)}"
+        )
         history, rows, round_index = [], [], 0
         fit_state = FitState("IM", config.epochs, config.learning_rate)
         best = {"round": None, "val_loss": math.inf, "stale_rounds": 0}
 
     def persist(fs: FitState | None) -> None:
-        save_state(out_dir, {"kind": "active", "config": config.as_dict(), "model": model.state_dict(),
-                             "train_ids": [data.ids[i] for i in train_rows], "pool_ids": [data.ids[i] for i in pool_rows],
-                             "history": history, "rows": rows, "round": round_index,
-                             "fit": fs.as_state() if fs else None, "best": best})
+        save_state(
+            out_dir,
+            {
+                "kind": "active",
+                "config": config.as_dict(),
+                "model": model.state_dict(),
+                "train_ids": [data.ids[i] for i in train_rows],
+                "pool_ids": [data.ids[i] for i in pool_rows],
+                "history": history,
+                "rows": rows,
+                "round": round_index,
+                "fit": fs.as_state() if fs else None,
+                "best": best,
+            },
+        )
 
     fitter = Fitter(model, config, device, history, progress, persist)
     while True:
@@ -226,16 +274,19 @@ def train_active_learning(data_dir: str | Path | list[str | Path], out_dir: str 
             pool_rows = [r for r in pool_rows if r not in moved_set]
             round_index += 1
             n_success = int(sum(labels_success[r] for r in moved))
-            progress(f"round {round_index}: moved {len(moved)} logical samples ({n_success} success-, "
-                     f"{len(moved) - n_success} failure-logical) of {len(pool_rows) + len(moved)} "
-                     f"(quota {transfer_quota(len(pool_rows) + len(moved), config.transfer_ratio)}) in "
-                     f"{time.monotonic() - started:.0f} s")
+            progress(
+                f"round {round_index}: moved {len(moved)} logical samples ({n_success} success-, "
+                f"{len(moved) - n_success} failure-logical) of {len(pool_rows) + len(moved)} "
+                f"(quota {transfer_quota(len(pool_rows) + len(moved), config.transfer_ratio)}) in "
+                f"{time.monotonic() - started:.0f} s"
+            )
             fit_state = FitState(f"round {round_index}", config.fine_tune_epochs, config.fine_tune_learning_rate)
             persist(fit_state)
         fit_state = fitter.fit(data.subset(train_rows), validation, fit_state, round_index)
         name = "IM" if round_index == 0 else f"round {round_index}"
-        row = round_metrics(model, name, round_index, data.subset(train_rows), validation,
-                            data.subset(pool_rows), device, config.p_thld)
+        row = round_metrics(
+            model, name, round_index, data.subset(train_rows), validation, data.subset(pool_rows), device, config.p_thld
+        )
         rows.append(row)
         path = save_checkpoint(out_dir / f"round_{round_index}.pt", model, metrics=row, train_config=config.as_dict())
         if round_index == 0:
@@ -245,9 +296,11 @@ def train_active_learning(data_dir: str | Path | list[str | Path], out_dir: str 
                 best = {"round": round_index, "val_loss": row["val_loss"], "stale_rounds": 0}
             else:
                 best = {**best, "stale_rounds": best["stale_rounds"] + 1}
-        progress(f"{name}: {len(train_rows)} training, {len(pool_rows)} pool, val acc {row['val_accuracy']:.1%}, "
-                 f"val loss {row['val_loss']:.4f}, logical S {row['validation_logical']['success_logical']:.1%} "
-                 f"F {row['validation_logical']['failure_logical']:.1%}{threshold_summary(row)}; wrote {path.name}")
+        progress(
+            f"{name}: {len(train_rows)} training, {len(pool_rows)} pool, val acc {row['val_accuracy']:.1%}, "
+            f"val loss {row['val_loss']:.4f}, logical S {row['validation_logical']['success_logical']:.1%} "
+            f"F {row['validation_logical']['failure_logical']:.1%}{threshold_summary(row)}; wrote {path.name}"
+        )
         fit_state = None
         persist(None)
         if round_index > 0 and best["stale_rounds"] >= config.round_patience:

@@ -33,12 +33,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from policy.actions import ACTION_NAMES, ACTIONS
-from policy.observation import CameraModel, DepthFrame
+from core.actions import ACTION_NAMES, ACTIONS
+from core.observation import CameraModel, DepthFrame
 
 IMAGE_SIZE_PX = 224
 # Heights above the bin floor are scaled by this range and clipped to [0, 1]. The fake bin's
-# piles stay under 6 cm and the paper's real ones under ~5 cm (policy/depth_images.py); the rim
+# piles stay under 6 cm and the paper's real ones under ~5 cm (core/depth_images.py); the rim
 # and anything above 10 cm saturate, which is harmless: nothing is grasped there.
 HEIGHT_RANGE_M = 0.10
 N_ACTIONS = len(ACTIONS)
@@ -46,6 +46,7 @@ BACKBONES = ("compact", "compact-local", "resnet50")
 
 
 # ---------------------------------------------------------------------------- normalisation
+
 
 @dataclass(frozen=True)
 class ImageCrop:
@@ -80,8 +81,9 @@ def image_crop(camera: CameraModel, workspace_xy_m: tuple[float, float, float, f
     return ImageCrop(int(round((u_lo + u_hi - side) / 2)), int(round((v_lo + v_hi - side) / 2)), side)
 
 
-def observation_image(frame: DepthFrame, workspace_xy_m: tuple[float, float, float, float] | None
-                      ) -> tuple[np.ndarray, ImageCrop]:
+def observation_image(
+    frame: DepthFrame, workspace_xy_m: tuple[float, float, float, float] | None
+) -> tuple[np.ndarray, ImageCrop]:
     """THE normalisation of a depth frame for ASP, used in training and at run time alike.
 
     1. heights above the bin floor (cell z = 0) from `frame.heights_cell()`, metres;
@@ -101,7 +103,7 @@ def observation_image(frame: DepthFrame, workspace_xy_m: tuple[float, float, flo
     if any(pad):
         scaled = cv2.copyMakeBorder(scaled, *pad, cv2.BORDER_CONSTANT, value=0.0)
         top, left = top + pad[0], left + pad[2]
-    window = scaled[top:top + crop.side_px, left:left + crop.side_px]
+    window = scaled[top : top + crop.side_px, left : left + crop.side_px]
     image = cv2.resize(window, (IMAGE_SIZE_PX, IMAGE_SIZE_PX), interpolation=cv2.INTER_AREA)
     return image.astype(np.float32), crop
 
@@ -113,6 +115,7 @@ def grasp_features(crop: ImageCrop, grasps_uv_px) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- networks
 
+
 class _BasicBlock(nn.Module):
     def __init__(self, c_in: int, c_out: int, stride: int):
         super().__init__()
@@ -120,8 +123,11 @@ class _BasicBlock(nn.Module):
         self.bn1 = nn.BatchNorm2d(c_out)
         self.conv2 = nn.Conv2d(c_out, c_out, 3, 1, 1, bias=False)
         self.bn2 = nn.BatchNorm2d(c_out)
-        self.shortcut = nn.Identity() if stride == 1 and c_in == c_out else nn.Sequential(
-            nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.BatchNorm2d(c_out))
+        self.shortcut = (
+            nn.Identity()
+            if stride == 1 and c_in == c_out
+            else nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.BatchNorm2d(c_out))
+        )
 
     def forward(self, x):
         y = torch.relu(self.bn1(self.conv1(x)))
@@ -179,9 +185,12 @@ class LocalCompactEncoder(CompactEncoder):
         out, start = [], self.global_features
         for channels, side in self.local_shapes:
             size = channels * side * side
-            fmap = features[:, start:start + size].reshape(-1, channels, side, side)
-            out.append(nn.functional.grid_sample(fmap, grid, mode="bilinear", padding_mode="border",
-                                                 align_corners=False).flatten(1))
+            fmap = features[:, start : start + size].reshape(-1, channels, side, side)
+            out.append(
+                nn.functional.grid_sample(
+                    fmap, grid, mode="bilinear", padding_mode="border", align_corners=False
+                ).flatten(1)
+            )
             start += size
         return torch.cat(out, dim=1)
 
@@ -191,8 +200,10 @@ def require_torchvision():
     try:
         import torchvision
     except (ImportError, RuntimeError) as err:  # RuntimeError: a torchvision built for another torch
-        raise RuntimeError(f"the resnet50 backbone needs torchvision ({err}); the default install leaves it out "
-                           "(it brings a 5.5 GB CUDA build of torch): pip install -e '.[resnet50]'") from err
+        raise RuntimeError(
+            f"the resnet50 backbone needs torchvision ({err}); the default install leaves it out "
+            "(it brings a 5.5 GB CUDA build of torch): pip install -e '.[resnet50]'"
+        ) from err
     return torchvision
 
 
@@ -207,8 +218,9 @@ def _resnet50(imagenet_weights: str | Path | None) -> tuple[nn.Module, int]:
         state = {k: v for k, v in state.items() if not k.startswith("fc.")}
         missing, unexpected = net.load_state_dict(state, strict=False)
         if [k for k in missing if not k.startswith("fc.")] or unexpected:
-            raise CheckpointError(f"{path} is not a torchvision ResNet-50 state dict "
-                                  f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
+            raise CheckpointError(
+                f"{path} is not a torchvision ResNet-50 state dict (missing {missing[:3]}, unexpected {unexpected[:3]})"
+            )
     features = net.fc.in_features
     net.fc = nn.Identity()
     return net, features
@@ -242,8 +254,9 @@ class AspNet(nn.Module):
             images = images.expand(-1, 3, -1, -1)
         return self.encoder(images)
 
-    def logits_from_features(self, features: torch.Tensor, grasps_unit: torch.Tensor,
-                             action_index: torch.Tensor) -> torch.Tensor:
+    def logits_from_features(
+        self, features: torch.Tensor, grasps_unit: torch.Tensor, action_index: torch.Tensor
+    ) -> torch.Tensor:
         """(B, F), (B, 2), (B,) int64 -> (B,) logits."""
         return self._head(self._image_part(features, grasps_unit), grasps_unit, action_index)
 
@@ -253,7 +266,7 @@ class AspNet(nn.Module):
         if self.local_fc is None:
             return features
         local = self.local_fc(self.encoder.local_features(features, grasps_unit))
-        return torch.cat([features[:, :self.encoder.global_features], local], dim=1)
+        return torch.cat([features[:, : self.encoder.global_features], local], dim=1)
 
     def _head(self, image_part: torch.Tensor, grasps_unit: torch.Tensor, action_index: torch.Tensor) -> torch.Tensor:
         one_hot = nn.functional.one_hot(action_index, N_ACTIONS).to(image_part.dtype)
@@ -272,12 +285,14 @@ class AspNet(nn.Module):
         g = grasps_unit.shape[0]
         actions = torch.arange(N_ACTIONS, device=features.device).repeat(g)
         per_grasp = self._image_part(features.expand(g, -1), grasps_unit)
-        rows = self._head(per_grasp.repeat_interleave(N_ACTIONS, dim=0),
-                          grasps_unit.repeat_interleave(N_ACTIONS, dim=0), actions)
+        rows = self._head(
+            per_grasp.repeat_interleave(N_ACTIONS, dim=0), grasps_unit.repeat_interleave(N_ACTIONS, dim=0), actions
+        )
         return rows.view(g, N_ACTIONS)
 
 
 # ---------------------------------------------------------------------------- device
+
 
 def resolve_device(name: str) -> torch.device:
     """auto: CUDA when there is one, else the CPU; cuda without one is an error, not a silent CPU."""
@@ -304,16 +319,31 @@ class CheckpointError(ValueError):
 
 def model_signature(backbone: str) -> dict:
     """What a checkpoint must agree with to be used here: the backbone, the normalisation, the actions."""
-    return {"backbone": backbone, "image_size_px": IMAGE_SIZE_PX, "height_range_m": HEIGHT_RANGE_M,
-            "actions": list(ACTION_NAMES)}
+    return {
+        "backbone": backbone,
+        "image_size_px": IMAGE_SIZE_PX,
+        "height_range_m": HEIGHT_RANGE_M,
+        "actions": list(ACTION_NAMES),
+    }
 
 
-def save_checkpoint(path: str | Path, model: AspNet, metrics: dict | None = None, train_config: dict | None = None,
-                    extra: dict | None = None) -> Path:
+def save_checkpoint(
+    path: str | Path,
+    model: AspNet,
+    metrics: dict | None = None,
+    train_config: dict | None = None,
+    extra: dict | None = None,
+) -> Path:
     """Write weights + the config they were trained with + metrics, atomically (temp file, rename)."""
-    state = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model": model_signature(model.backbone),
-             "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
-             "metrics": metrics or {}, "train_config": train_config or {}, "extra": extra or {}}
+    state = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "model": model_signature(model.backbone),
+        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "metrics": metrics or {},
+        "train_config": train_config or {},
+        "extra": extra or {},
+    }
     return _write_state(Path(path), state)
 
 
@@ -344,13 +374,16 @@ def read_checkpoint(path: str | Path) -> dict:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as bad:  # torch raises many kinds for a truncated or foreign file
-        raise CheckpointError(f"ASP checkpoint {path} cannot be read (corrupt or not a checkpoint): "
-                              f"{type(bad).__name__}: {str(bad)[:200]}") from None
+        raise CheckpointError(
+            f"ASP checkpoint {path} cannot be read (corrupt or not a checkpoint): "
+            f"{type(bad).__name__}: {str(bad)[:200]}"
+        ) from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path} is not an ASP checkpoint of this cell (no '{CHECKPOINT_FORMAT}' format tag)")
     if state.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{path} has checkpoint version {state.get('version')!r}; this code reads "
-                              f"version {CHECKPOINT_VERSION}")
+        raise CheckpointError(
+            f"{path} has checkpoint version {state.get('version')!r}; this code reads version {CHECKPOINT_VERSION}"
+        )
     signature = state.get("model") or {}
     backbone = signature.get("backbone")
     if backbone not in BACKBONES:
@@ -358,8 +391,10 @@ def read_checkpoint(path: str | Path) -> dict:
     expected = model_signature(backbone)
     for key, value in expected.items():
         if signature.get(key) != value:
-            raise CheckpointError(f"{path} was trained with {key} = {signature.get(key)!r} but this code uses "
-                                  f"{value!r}: retrain it, or use the code it was made with")
+            raise CheckpointError(
+                f"{path} was trained with {key} = {signature.get(key)!r} but this code uses "
+                f"{value!r}: retrain it, or use the code it was made with"
+            )
     return state
 
 
@@ -370,8 +405,9 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> tuple[As
     try:
         model.load_state_dict(state["state_dict"], strict=True)
     except (RuntimeError, KeyError, TypeError) as bad:
-        raise CheckpointError(f"{path}: weights do not fit the {state['model']['backbone']} ASP network: "
-                              f"{str(bad)[:300]}") from None
+        raise CheckpointError(
+            f"{path}: weights do not fit the {state['model']['backbone']} ASP network: {str(bad)[:300]}"
+        ) from None
     model.to(device).eval()
     info = {k: v for k, v in state.items() if k != "state_dict"}
     return model, info

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.actions import ACTIONS, MOST_COMPLEX
+from core.actions import ACTIONS, MOST_COMPLEX
+from core.observation import DepthFrame
 from policy.baselines import detect_grasps_in
 from policy.fge import FgeParams
-from policy.observation import DepthFrame
 from policy.plan import GraspCandidate, Plan, Policy, ReachCheck, first_reachable
 
 DEFAULT_P_THLD = 0.5  # the paper's
@@ -27,6 +27,12 @@ FALLBACK_INDEX = ACTIONS.index(MOST_COMPLEX)
 # policy.tie_break: which grasp Module III takes among those that qualify for the chosen action
 TIE_BREAKS = ("fge", "asp")
 TIE_BREAK_WORDS = {"fge": "ties to the highest FGE", "asp": "ties to the highest p"}
+
+
+def recorded_p_thld(metrics: dict | None) -> float | None:
+    """The threshold `cell train` tuned for a model, from its metrics row (a checkpoint's `metrics`), if any."""
+    threshold = (metrics or {}).get("threshold") or {}
+    return threshold.get("p_thld")
 
 
 @dataclass(frozen=True)
@@ -76,18 +82,27 @@ def choose_pair(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD, tie_bre
     scores, fge = np.asarray(pair_scores, dtype=float), np.asarray(fge_scores, dtype=float)
     passing = scores >= p_thld
     if not passing.any():
-        return PairChoice(grasp, action, True,
-                          f"ASP: all {scores.size} pairs < {p_thld:.2f} (best {scores.max():.2f}): "
-                          f"{MOST_COMPLEX.name} at grasp #{grasp + 1} ({TIE_BREAK_WORDS[tie_break]})")
-    return PairChoice(grasp, action, False,
-                      f"ASP: lowest complexity with p >= {p_thld:.2f}: {ACTIONS[action].name} "
-                      f"(A={COMPLEXITIES[action]}) p={scores[grasp, action]:.2f} at grasp #{grasp + 1} "
-                      f"(FGE {fge[grasp]:.2f}; {TIE_BREAK_WORDS[tie_break]}); "
-                      f"{int(passing.sum())} of {scores.size} pairs pass")
+        return PairChoice(
+            grasp,
+            action,
+            True,
+            f"ASP: all {scores.size} pairs < {p_thld:.2f} (best {scores.max():.2f}): "
+            f"{MOST_COMPLEX.name} at grasp #{grasp + 1} ({TIE_BREAK_WORDS[tie_break]})",
+        )
+    return PairChoice(
+        grasp,
+        action,
+        False,
+        f"ASP: lowest complexity with p >= {p_thld:.2f}: {ACTIONS[action].name} "
+        f"(A={COMPLEXITIES[action]}) p={scores[grasp, action]:.2f} at grasp #{grasp + 1} "
+        f"(FGE {fge[grasp]:.2f}; {TIE_BREAK_WORDS[tie_break]}); "
+        f"{int(passing.sum())} of {scores.size} pairs pass",
+    )
 
 
-def ranked_pairs(pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD,
-                 tie_break: str = "fge") -> list[tuple[int, int]]:
+def ranked_pairs(
+    pair_scores, fge_scores, p_thld: float = DEFAULT_P_THLD, tie_break: str = "fge"
+) -> list[tuple[int, int]]:
     """Every (grasp index, action index) in Module III's order of preference; `choose_pair` is the first.
 
     The pairs that reach p_thld, lowest complexity first (then as `choose_pair` breaks ties); after them
@@ -110,11 +125,13 @@ def predicted_action_index(action_scores, p_thld: float = DEFAULT_P_THLD) -> int
 
 # ---------------------------------------------------------------------------- scoring with a model
 
+
 class AspScorer:
     """A loaded ASP model: one depth frame + grasps -> (n_grasps, 7) success probabilities."""
 
     def __init__(self, model, device, info: dict | None = None, channels_last: bool | None = None):
         import torch
+
         self.model = model
         self.device = device
         self.info = info or {}
@@ -125,13 +142,16 @@ class AspScorer:
             self.model.to(memory_format=torch.channels_last)
 
     @staticmethod
-    def from_checkpoint(path: str | Path, device: str = "auto", expect_backbone: str = "auto") -> "AspScorer":
+    def from_checkpoint(path: str | Path, device: str = "auto", expect_backbone: str = "auto") -> AspScorer:
         from policy.asp_model import CheckpointError, load_model, resolve_device
+
         torch_device = resolve_device(device)
         model, info = load_model(path, torch_device)
         if expect_backbone not in ("auto", model.backbone):
-            raise CheckpointError(f"{path} holds a {model.backbone} model but the config asks for "
-                                  f"{expect_backbone}: set policy.backbone = 'auto' or '{model.backbone}'")
+            raise CheckpointError(
+                f"{path} holds a {model.backbone} model but the config asks for "
+                f"{expect_backbone}: set policy.backbone = 'auto' or '{model.backbone}'"
+            )
         return AspScorer(model, torch_device, info)
 
     @property
@@ -141,7 +161,6 @@ class AspScorer:
     @property
     def tuned_p_thld(self) -> float | None:
         """The threshold `cell train` chose for this model on fully labelled scenes (policy.threshold), if any."""
-        from policy.threshold import recorded_p_thld  # it imports this module
         return recorded_p_thld(self.info.get("metrics"))
 
     def p_thld_for(self, setting: float | str) -> float:
@@ -153,6 +172,7 @@ class AspScorer:
     def model_input(self, image):
         """(224, 224) tensor -> the (1, 3, 224, 224) batch the encoder takes, in this scorer's memory layout."""
         import torch
+
         x = image.to(self.device).reshape(1, 1, *image.shape).expand(1, 3, -1, -1)
         return x.contiguous(memory_format=torch.channels_last if self.channels_last else torch.contiguous_format)
 
@@ -160,10 +180,13 @@ class AspScorer:
         import torch
 
         from policy.asp_model import grasp_features, observation_image
+
         image, crop = observation_image(frame, workspace_xy_m)
         with torch.inference_mode():
-            logits = self.model.pair_logits(self.model_input(torch.from_numpy(image)),
-                                            torch.from_numpy(grasp_features(crop, grasps_uv_px)).to(self.device))
+            logits = self.model.pair_logits(
+                self.model_input(torch.from_numpy(image)),
+                torch.from_numpy(grasp_features(crop, grasps_uv_px)).to(self.device),
+            )
             return torch.sigmoid(logits).float().cpu().numpy()
 
 
@@ -172,8 +195,14 @@ class AspPolicy(Policy):
 
     name = "asp"
 
-    def __init__(self, scorer: AspScorer, fge: FgeParams, workspace_xy_m=None, p_thld: float = DEFAULT_P_THLD,
-                 tie_break: str = "fge"):
+    def __init__(
+        self,
+        scorer: AspScorer,
+        fge: FgeParams,
+        workspace_xy_m=None,
+        p_thld: float = DEFAULT_P_THLD,
+        tie_break: str = "fge",
+    ):
         if not 0.0 <= p_thld <= 1.0:
             raise ValueError(f"p_thld must be in [0, 1], got {p_thld}")
         check_tie_break(tie_break)
@@ -192,8 +221,11 @@ class AspPolicy(Policy):
         index, action, unreachable = first_reachable(((g, ACTIONS[a]) for g, a in preference), grasps, reach)
         reason = choice.reason
         if unreachable:
-            reason = (f"ASP: {len(unreachable)} preferred pair(s) out of the arm's reach; next in Module III's "
-                      f"order: {action.name} at grasp #{index + 1} "
-                      f"(p={scores[index, ACTIONS.index(action)]:.2f}, FGE {fge[index]:.2f})")
-        return Plan(self.name, grasps, grasps[index], action, pair_scores=scores, reason=reason,
-                    unreachable=unreachable)
+            reason = (
+                f"ASP: {len(unreachable)} preferred pair(s) out of the arm's reach; next in Module III's "
+                f"order: {action.name} at grasp #{index + 1} "
+                f"(p={scores[index, ACTIONS.index(action)]:.2f}, FGE {fge[index]:.2f})"
+            )
+        return Plan(
+            self.name, grasps, grasps[index], action, pair_scores=scores, reason=reason, unreachable=unreachable
+        )

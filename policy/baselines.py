@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from policy.actions import ACTIONS, DIRECT_LIFT, MOST_COMPLEX, Action
+from core.actions import ACTIONS, DIRECT_LIFT, MOST_COMPLEX, Action
+from core.observation import DepthFrame
 from policy.fge import FgeParams, detect_grasps
-from policy.observation import DepthFrame
 from policy.plan import Plan, Policy, ReachCheck, first_reachable
 
 

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from policy.actions import ACTIONS
+from core.actions import ACTIONS
+from core.observation import DepthFrame
 from policy.baselines import detect_grasps_in
 from policy.fge import FgeParams
-from policy.observation import DepthFrame
 from policy.plan import Plan, Policy, ReachCheck, first_reachable
 
 ACTION_MODES = ("cycle", "random")
@@ -28,8 +28,9 @@ GRASP_MODES = ("random", "best")
 class CollectionPolicy(Policy):
     name = "collect"
 
-    def __init__(self, fge: FgeParams, workspace_xy_m=None, actions: str = "cycle", grasps: str = "random",
-                 seed: int = 0):
+    def __init__(
+        self, fge: FgeParams, workspace_xy_m=None, actions: str = "cycle", grasps: str = "random", seed: int = 0
+    ):
         if actions not in ACTION_MODES:
             raise ValueError(f"actions must be one of {', '.join(ACTION_MODES)}, got {actions!r}")
         if grasps not in GRASP_MODES:
@@ -52,6 +53,12 @@ class CollectionPolicy(Policy):
         # the drawn grasp, or the next one the arm can reach with this action
         order = [(drawn + k) % len(candidates) for k in range(len(candidates))]
         rank, _, unreachable = first_reachable(((i, action) for i in order), candidates, reach)
-        return Plan(self.name, candidates, candidates[rank], action, unreachable=unreachable,
-                    reason=f"collection: FGE grasp #{rank + 1} of {len(candidates)} ({self.grasps}), "
-                           f"action {action.name} ({self.actions})")
+        return Plan(
+            self.name,
+            candidates,
+            candidates[rank],
+            action,
+            unreachable=unreachable,
+            reason=f"collection: FGE grasp #{rank + 1} of {len(candidates)} ({self.grasps}), "
+            f"action {action.name} ({self.actions})",
+        )

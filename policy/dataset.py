@@ -32,8 +32,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from policy.actions import ACTION_NAMES, action_by_name
-from policy.observation import CameraModel, DepthFrame
+from core.actions import ACTION_NAMES, action_by_name
+from core.observation import CameraModel, DepthFrame
 
 FORMAT_VERSION = 1
 DEPTH_UNIT_M = 1e-4
@@ -78,12 +78,15 @@ class SampleRecord:
 
 # ---------------------------------------------------------------------------- encoding
 
+
 def encode_depth_png(depth_m: np.ndarray) -> np.ndarray:
     d = np.asarray(depth_m, dtype=np.float64)
     valid = np.isfinite(d)
     if valid.any() and (d[valid].max() >= 65535 * DEPTH_UNIT_M or d[valid].min() <= 0):
-        raise DatasetError(f"depth values must be in (0, {65535 * DEPTH_UNIT_M:.2f}) m to be stored, got "
-                           f"{d[valid].min():.4f}..{d[valid].max():.4f} m")
+        raise DatasetError(
+            f"depth values must be in (0, {65535 * DEPTH_UNIT_M:.2f}) m to be stored, got "
+            f"{d[valid].min():.4f}..{d[valid].max():.4f} m"
+        )
     units = np.zeros(d.shape, np.uint16)
     units[valid] = np.clip(np.rint(d[valid] / DEPTH_UNIT_M), 1, 65534)  # 0 is kept for no data
     return units
@@ -96,29 +99,50 @@ def decode_depth_png(units: np.ndarray) -> np.ndarray:
 
 
 def _camera_dict(camera: CameraModel) -> dict:
-    return {"width_px": camera.width_px, "height_px": camera.height_px, "fx_px": camera.fx_px, "fy_px": camera.fy_px,
-            "cx_px": camera.cx_px, "cy_px": camera.cy_px,
-            "T_cell_camera": np.asarray(camera.T_cell_camera, float).tolist()}
+    return {
+        "width_px": camera.width_px,
+        "height_px": camera.height_px,
+        "fx_px": camera.fx_px,
+        "fy_px": camera.fy_px,
+        "cx_px": camera.cx_px,
+        "cy_px": camera.cy_px,
+        "T_cell_camera": np.asarray(camera.T_cell_camera, float).tolist(),
+    }
 
 
 def _camera_from(d: dict) -> CameraModel:
-    return CameraModel(int(d["width_px"]), int(d["height_px"]), float(d["fx_px"]), float(d["fy_px"]),
-                       float(d["cx_px"]), float(d["cy_px"]), np.array(d["T_cell_camera"], dtype=float).reshape(4, 4))
+    return CameraModel(
+        int(d["width_px"]),
+        int(d["height_px"]),
+        float(d["fx_px"]),
+        float(d["fy_px"]),
+        float(d["cx_px"]),
+        float(d["cy_px"]),
+        np.array(d["T_cell_camera"], dtype=float).reshape(4, 4),
+    )
 
 
 def _record_from_line(line: dict) -> SampleRecord:
     g = line["grasp"]
     ws = line.get("workspace_xy_m")
     return SampleRecord(
-        sample_id=str(line["id"]), image=str(line["image"]), camera=_camera_from(line["camera"]),
+        sample_id=str(line["id"]),
+        image=str(line["image"]),
+        camera=_camera_from(line["camera"]),
         workspace_xy_m=None if ws is None else tuple(float(x) for x in ws),
         grasp=GraspLabel(float(g["u_px"]), float(g["v_px"]), g.get("angle_image_rad"), g.get("fge_score")),
-        action=action_by_name(line["action"]).name, success=bool(line["success"]), objects=line.get("objects"),
-        source=str(line["source"]), scene_id=str(line["scene_id"]), timestamp_s=float(line["timestamp_s"]),
-        extra=dict(line.get("extra") or {}))
+        action=action_by_name(line["action"]).name,
+        success=bool(line["success"]),
+        objects=line.get("objects"),
+        source=str(line["source"]),
+        scene_id=str(line["scene_id"]),
+        timestamp_s=float(line["timestamp_s"]),
+        extra=dict(line.get("extra") or {}),
+    )
 
 
 # ---------------------------------------------------------------------------- reading
+
 
 class Dataset:
     """The samples of a data set folder, in the order they were appended."""
@@ -156,8 +180,10 @@ class Dataset:
         if units is None:
             raise DatasetError(f"sample {record.sample_id}: image {path} is missing or unreadable")
         if units.dtype != np.uint16 or units.shape != (record.camera.height_px, record.camera.width_px):
-            raise DatasetError(f"sample {record.sample_id}: image {path} is {units.dtype} {units.shape}, expected "
-                               f"uint16 ({record.camera.height_px}, {record.camera.width_px})")
+            raise DatasetError(
+                f"sample {record.sample_id}: image {path} is {units.dtype} {units.shape}, expected "
+                f"uint16 ({record.camera.height_px}, {record.camera.width_px})"
+            )
         return DepthFrame(decode_depth_png(units), record.camera, stamp_s=record.timestamp_s)
 
     def scenes(self) -> list[str]:
@@ -181,8 +207,10 @@ class Dataset:
         for part in parts:
             for record in part.records:
                 if record.sample_id in seen:
-                    raise DatasetError(f"sample {record.sample_id} is in both {seen[record.sample_id]} and "
-                                       f"{part.root}: give each data set folder once")
+                    raise DatasetError(
+                        f"sample {record.sample_id} is in both {seen[record.sample_id]} and "
+                        f"{part.root}: give each data set folder once"
+                    )
                 seen[record.sample_id] = part.root
                 records.append(dataclasses.replace(record, image=str((part.root / record.image).resolve())))
         union.records = records
@@ -191,8 +219,9 @@ class Dataset:
         return union
 
 
-def split_by_scene(records: list[SampleRecord], validation_fraction: float = 0.2, salt: str = "asp-split-v1"
-                   ) -> tuple[list[SampleRecord], list[SampleRecord]]:
+def split_by_scene(
+    records: list[SampleRecord], validation_fraction: float = 0.2, salt: str = "asp-split-v1"
+) -> tuple[list[SampleRecord], list[SampleRecord]]:
     """(training, validation), whole scenes to one side, decided by a hash of the scene id.
 
     Deterministic and stable as the data set grows: a scene never changes sides when others
@@ -203,7 +232,7 @@ def split_by_scene(records: list[SampleRecord], validation_fraction: float = 0.2
         raise ValueError(f"validation_fraction must be in [0, 1), got {validation_fraction}")
 
     def key(scene: str) -> float:
-        return int(hashlib.sha256(f"{salt}:{scene}".encode()).hexdigest()[:12], 16) / 16 ** 12
+        return int(hashlib.sha256(f"{salt}:{scene}".encode()).hexdigest()[:12], 16) / 16**12
 
     scenes = sorted({r.scene_id for r in records}, key=key)
     validation = {s for s in scenes if key(s) < validation_fraction}
@@ -216,6 +245,7 @@ def split_by_scene(records: list[SampleRecord], validation_fraction: float = 0.2
 
 
 # ---------------------------------------------------------------------------- writing
+
 
 @dataclass(frozen=True)
 class Sample:
@@ -282,23 +312,36 @@ class DatasetWriter:
             raise DatasetError(f"success must be true/false or 0/1, got {s.success!r}")
         cam = s.frame.camera
         if s.frame.depth_m.shape != (cam.height_px, cam.width_px):
-            raise DatasetError(f"depth is {s.frame.depth_m.shape} but the camera model is "
-                               f"{cam.height_px}x{cam.width_px}")
+            raise DatasetError(
+                f"depth is {s.frame.depth_m.shape} but the camera model is {cam.height_px}x{cam.width_px}"
+            )
         if not (0 <= s.grasp.u_px < cam.width_px and 0 <= s.grasp.v_px < cam.height_px):
-            raise DatasetError(f"grasp ({s.grasp.u_px}, {s.grasp.v_px}) lies outside the "
-                               f"{cam.width_px}x{cam.height_px} image")
+            raise DatasetError(
+                f"grasp ({s.grasp.u_px}, {s.grasp.v_px}) lies outside the {cam.width_px}x{cam.height_px} image"
+            )
         sample_id = uuid.uuid4().hex[:16]
         optional = lambda x: None if x is None else float(x)  # noqa: E731
-        return {"v": FORMAT_VERSION, "id": sample_id, "image": f"{IMAGES_DIR}/{sample_id}.png",
-                "camera": _camera_dict(cam),
-                "workspace_xy_m": None if s.workspace_xy_m is None else [float(x) for x in s.workspace_xy_m],
-                "grasp": {"u_px": float(s.grasp.u_px), "v_px": float(s.grasp.v_px),
-                          "angle_image_rad": optional(s.grasp.angle_image_rad),
-                          "fge_score": optional(s.grasp.fge_score)},
-                "action": action, "complexity": action_by_name(action).complexity, "success": int(bool(s.success)),
-                "objects": None if s.objects is None else int(s.objects), "source": s.source,
-                "scene_id": s.scene_id, "timestamp_s": float(time.time() if s.timestamp_s is None else s.timestamp_s),
-                "extra": s.extra}
+        return {
+            "v": FORMAT_VERSION,
+            "id": sample_id,
+            "image": f"{IMAGES_DIR}/{sample_id}.png",
+            "camera": _camera_dict(cam),
+            "workspace_xy_m": None if s.workspace_xy_m is None else [float(x) for x in s.workspace_xy_m],
+            "grasp": {
+                "u_px": float(s.grasp.u_px),
+                "v_px": float(s.grasp.v_px),
+                "angle_image_rad": optional(s.grasp.angle_image_rad),
+                "fge_score": optional(s.grasp.fge_score),
+            },
+            "action": action,
+            "complexity": action_by_name(action).complexity,
+            "success": int(bool(s.success)),
+            "objects": None if s.objects is None else int(s.objects),
+            "source": s.source,
+            "scene_id": s.scene_id,
+            "timestamp_s": float(time.time() if s.timestamp_s is None else s.timestamp_s),
+            "extra": s.extra,
+        }
 
     def _write_image(self, depth_m: np.ndarray, final: Path) -> None:
         tmp = final.with_name(f".{final.stem}.tmp.png")
@@ -321,7 +364,7 @@ class DatasetWriter:
         if not self._index.closed:
             self._index.close()
 
-    def __enter__(self) -> "DatasetWriter":
+    def __enter__(self) -> DatasetWriter:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -34,7 +34,7 @@ from dataclasses import dataclass, fields
 import cv2
 import numpy as np
 
-from policy.observation import DepthFrame
+from core.observation import DepthFrame
 from policy.plan import GraspCandidate, NoGraspFound
 
 # Height given to cells outside the image: an obstacle nothing clears (m). Outside the
@@ -48,31 +48,40 @@ _CORE_RADIUS_M = 1.5e-3
 
 @dataclass(frozen=True)
 class FgeParams:
-    opening_mm: float = 40.0          # gap between the open fingers, along the closing direction
-    finger_width_mm: float = 12.0     # finger extent across the closing direction
+    opening_mm: float = 40.0  # gap between the open fingers, along the closing direction
+    finger_width_mm: float = 12.0  # finger extent across the closing direction
     finger_thickness_mm: float = 8.0  # finger extent along the closing direction
-    finger_length_mm: float = 30.0    # how deep the fingers can reach below the top of what they grasp
-    n_rotations: int = 8              # gripper rotations over [0, pi)
-    slice_step_mm: float = 2.0        # fingertip levels, every step from the top of the scene down
-    n_slices: int = 64                # with the step: reach below the scene top (128 mm: deeper than a bin rim)
-    min_insertion_mm: float = 4.0     # fingertips at least this far below the top of the grasped thing
+    finger_length_mm: float = 30.0  # how deep the fingers can reach below the top of what they grasp
+    n_rotations: int = 8  # gripper rotations over [0, pi)
+    slice_step_mm: float = 2.0  # fingertip levels, every step from the top of the scene down
+    n_slices: int = 64  # with the step: reach below the scene top (128 mm: deeper than a bin rim)
+    min_insertion_mm: float = 4.0  # fingertips at least this far below the top of the grasped thing
     # ... and at most this far: about one cable's thickness, so the fingers close on the top
     # cable and not also on the one it lies across (two harnesses in hand is a failed pick)
     max_insertion_mm: float = 9.0
-    smoothing_sigma_mm: float = 3.0   # Gaussian on graspability: prefer grasps robust to position error
-    min_distance_mm: float = 20.0     # candidates spread apart at least this far (in the image plane)
-    border_margin_px: int = 10        # candidates kept away from the image border
-    min_score: float = 0.05           # below this (smoothed contact fraction) a pixel is not a candidate
+    smoothing_sigma_mm: float = 3.0  # Gaussian on graspability: prefer grasps robust to position error
+    min_distance_mm: float = 20.0  # candidates spread apart at least this far (in the image plane)
+    border_margin_px: int = 10  # candidates kept away from the image border
+    min_score: float = 0.05  # below this (smoothed contact fraction) a pixel is not a candidate
     top_k: int = 10
-    grid_mm: float = 2.0              # working grid cell; must resolve the finger thickness (>= 2 cells)
+    grid_mm: float = 2.0  # working grid cell; must resolve the finger thickness (>= 2 cells)
     # Unknown pixels hide a surface at most this steep below its occluder (m per m, see
     # `_fill_unknown`): the sensor's grazing line of sight falls ~ camera height / baseline.
     occlusion_slope: float = 2.0
-    alignment_weight: float = 1.0     # 0: plain Domae score; 1: fully weight closing across the gradient
+    alignment_weight: float = 1.0  # 0: plain Domae score; 1: fully weight closing across the gradient
 
     def __post_init__(self) -> None:
-        positive = ("opening_mm", "finger_width_mm", "finger_thickness_mm", "finger_length_mm",
-                    "slice_step_mm", "min_insertion_mm", "max_insertion_mm", "grid_mm", "occlusion_slope")
+        positive = (
+            "opening_mm",
+            "finger_width_mm",
+            "finger_thickness_mm",
+            "finger_length_mm",
+            "slice_step_mm",
+            "min_insertion_mm",
+            "max_insertion_mm",
+            "grid_mm",
+            "occlusion_slope",
+        )
         non_negative = ("smoothing_sigma_mm", "min_distance_mm")
         counts = ("n_rotations", "n_slices", "top_k")
         for f in fields(self):
@@ -80,8 +89,11 @@ class FgeParams:
             if f.name in counts or f.name == "border_margin_px":
                 if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                     raise ValueError(f"FgeParams.{f.name} must be an integer, got {value!r}")
-            elif isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-                    or not math.isfinite(value):
+            elif (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float, np.integer, np.floating))
+                or not math.isfinite(value)
+            ):
                 raise ValueError(f"FgeParams.{f.name} must be a finite number, got {value!r}")
         for name in positive:
             if getattr(self, name) <= 0:
@@ -95,22 +107,29 @@ class FgeParams:
         if self.border_margin_px < 0:
             raise ValueError(f"FgeParams.border_margin_px must be >= 0, got {self.border_margin_px!r}")
         if self.max_insertion_mm < self.min_insertion_mm:
-            raise ValueError(f"FgeParams.max_insertion_mm ({self.max_insertion_mm}) must be at least "
-                             f"min_insertion_mm ({self.min_insertion_mm})")
+            raise ValueError(
+                f"FgeParams.max_insertion_mm ({self.max_insertion_mm}) must be at least "
+                f"min_insertion_mm ({self.min_insertion_mm})"
+            )
         if self.min_insertion_mm >= self.finger_length_mm:
-            raise ValueError(f"FgeParams.min_insertion_mm ({self.min_insertion_mm}) must be below "
-                             f"finger_length_mm ({self.finger_length_mm}): the palm would touch the object")
+            raise ValueError(
+                f"FgeParams.min_insertion_mm ({self.min_insertion_mm}) must be below "
+                f"finger_length_mm ({self.finger_length_mm}): the palm would touch the object"
+            )
         if self.grid_mm > self.finger_thickness_mm / 2:
-            raise ValueError(f"FgeParams.grid_mm ({self.grid_mm}) must be at most half of "
-                             f"finger_thickness_mm ({self.finger_thickness_mm}) to resolve the fingers")
+            raise ValueError(
+                f"FgeParams.grid_mm ({self.grid_mm}) must be at most half of "
+                f"finger_thickness_mm ({self.finger_thickness_mm}) to resolve the fingers"
+            )
         if not 0.0 <= self.min_score <= 1.0:
             raise ValueError(f"FgeParams.min_score must be in [0, 1], got {self.min_score!r}")
         if not 0.0 <= self.alignment_weight <= 1.0:
             raise ValueError(f"FgeParams.alignment_weight must be in [0, 1], got {self.alignment_weight!r}")
 
 
-def detect_grasps(frame: DepthFrame, params: FgeParams = FgeParams(),
-                  allowed_px: np.ndarray | None = None) -> list[GraspCandidate]:
+def detect_grasps(
+    frame: DepthFrame, params: FgeParams = FgeParams(), allowed_px: np.ndarray | None = None
+) -> list[GraspCandidate]:
     """Ranked best first; raises NoGraspFound when nothing is graspable.
 
     `allowed_px` (bool, the frame's shape) restricts grasp centres to a region, e.g. the
@@ -144,29 +163,32 @@ def detect_grasps(frame: DepthFrame, params: FgeParams = FgeParams(),
         swept += slices.size
         below_top_m += sweep_m
         slices = _Slices.build(grid, params, below_top_m)
-    raise NoGraspFound(f"no collision-free grasp scores above {params.min_score} "
-                       f"({params.n_rotations} rotations, {swept} slices down to the floor)")
+    raise NoGraspFound(
+        f"no collision-free grasp scores above {params.min_score} "
+        f"({params.n_rotations} rotations, {swept} slices down to the floor)"
+    )
 
 
 # ---------------------------------------------------------------------------- working grid
+
 
 @dataclass(frozen=True)
 class _WorkingGrid:
     """The frame's heights max-pooled onto cells of about `grid_mm`."""
 
-    pool: int                 # frame pixels per cell side
-    cell_m: float             # cell size on the bin floor plane (at the frame's median depth)
-    core_px: np.ndarray       # (H, W) frame heights eroded over CORE_RADIUS_M; no-data as _NO_CONTACT_M
-    measured: np.ndarray      # cell heights from valid pixels only; _NO_CONTACT_M where none
-    core: np.ndarray          # max-pooled core_px: a grasp centre must be inside the object, not on its edge
-    obstacle: np.ndarray      # measured, with no-data cells filled by an upper bound
+    pool: int  # frame pixels per cell side
+    cell_m: float  # cell size on the bin floor plane (at the frame's median depth)
+    core_px: np.ndarray  # (H, W) frame heights eroded over CORE_RADIUS_M; no-data as _NO_CONTACT_M
+    measured: np.ndarray  # cell heights from valid pixels only; _NO_CONTACT_M where none
+    core: np.ndarray  # max-pooled core_px: a grasp centre must be inside the object, not on its edge
+    obstacle: np.ndarray  # measured, with no-data cells filled by an upper bound
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.measured.shape
 
     @staticmethod
-    def build(frame: DepthFrame, params: FgeParams) -> "_WorkingGrid":
+    def build(frame: DepthFrame, params: FgeParams) -> _WorkingGrid:
         heights = _heights_cell(frame)
         valid = np.isfinite(heights)
         # median depth from every 4th pixel of every 4th row: the same scale, 16x cheaper
@@ -177,8 +199,12 @@ class _WorkingGrid:
         pool = max(1, int(round(params.grid_mm * 1e-3 / m_per_px)))
         heights_px = np.where(valid, heights, _NO_CONTACT_M).astype(np.float32)
         radius = max(1, int(round(_CORE_RADIUS_M / m_per_px)))
-        core_px = cv2.erode(heights_px, np.ones((2 * radius + 1, 2 * radius + 1), np.uint8),
-                            borderType=cv2.BORDER_CONSTANT, borderValue=float(_NO_CONTACT_M))
+        core_px = cv2.erode(
+            heights_px,
+            np.ones((2 * radius + 1, 2 * radius + 1), np.uint8),
+            borderType=cv2.BORDER_CONSTANT,
+            borderValue=float(_NO_CONTACT_M),
+        )
         measured = _max_pool(heights_px, pool)
         known = measured > _NO_CONTACT_M / 2
         cell_m = pool * m_per_px
@@ -200,11 +226,15 @@ def _max_pool(image: np.ndarray, pool: int) -> np.ndarray:
     if pool == 1:
         return image.copy()
     h, w = image.shape
-    padded = cv2.copyMakeBorder(image, 0, (-h) % pool, 0, (-w) % pool, cv2.BORDER_CONSTANT,
-                                value=float(_NO_CONTACT_M))
+    padded = cv2.copyMakeBorder(image, 0, (-h) % pool, 0, (-w) % pool, cv2.BORDER_CONSTANT, value=float(_NO_CONTACT_M))
     # anchor (0, 0): each output pixel is the max of the block starting at it
-    blocks = cv2.dilate(padded, np.ones((pool, pool), np.uint8), anchor=(0, 0),
-                        borderType=cv2.BORDER_CONSTANT, borderValue=float(_NO_CONTACT_M))
+    blocks = cv2.dilate(
+        padded,
+        np.ones((pool, pool), np.uint8),
+        anchor=(0, 0),
+        borderType=cv2.BORDER_CONSTANT,
+        borderValue=float(_NO_CONTACT_M),
+    )
     return np.ascontiguousarray(blocks[::pool, ::pool])
 
 
@@ -249,7 +279,7 @@ class _Slices:
         return self.tip_m.size
 
     @staticmethod
-    def build(grid: _WorkingGrid, params: FgeParams, below_top_m: float = 0.0) -> "_Slices":
+    def build(grid: _WorkingGrid, params: FgeParams, below_top_m: float = 0.0) -> _Slices:
         """`n_slices` from `below_top_m` under the top of the scene down (fewer where the floor comes first)."""
         # top of the scene ignoring specks under 3x3 cells (sensor outliers), which would
         # otherwise pull every slice up; they stay obstacles in the collision test
@@ -266,6 +296,7 @@ class _Slices:
 
 # ---------------------------------------------------------------------------- hand template
 
+
 @dataclass(frozen=True)
 class _HandCells:
     """The gripper's rectangles in working-grid cells, closing along +x of a rotated grid.
@@ -280,13 +311,16 @@ class _HandCells:
     finger_length_m: float
 
     @staticmethod
-    def build(params: FgeParams, cell_m: float) -> "_HandCells":
+    def build(params: FgeParams, cell_m: float) -> _HandCells:
         def cells(mm: float) -> float:
             return mm * 1e-3 / cell_m
-        return _HandCells(gap_half=max(1, int(round(cells(params.opening_mm) / 2 - 0.5))),
-                          finger_cols=max(1, int(round(cells(params.finger_thickness_mm)))),
-                          rows_half=max(0, int(round(cells(params.finger_width_mm) / 2 - 0.5))),
-                          finger_length_m=params.finger_length_mm * 1e-3)
+
+        return _HandCells(
+            gap_half=max(1, int(round(cells(params.opening_mm) / 2 - 0.5))),
+            finger_cols=max(1, int(round(cells(params.finger_thickness_mm)))),
+            rows_half=max(0, int(round(cells(params.finger_width_mm) / 2 - 0.5))),
+            finger_length_m=params.finger_length_mm * 1e-3,
+        )
 
     @property
     def rows(self) -> int:
@@ -299,8 +333,10 @@ class _HandCells:
 
 # ---------------------------------------------------------------------------- per rotation
 
-def _graspability_at_angle(grid: _WorkingGrid, hand: _HandCells, slices: _Slices, angle: float,
-                           params: FgeParams) -> tuple[np.ndarray, np.ndarray]:
+
+def _graspability_at_angle(
+    grid: _WorkingGrid, hand: _HandCells, slices: _Slices, angle: float, params: FgeParams
+) -> tuple[np.ndarray, np.ndarray]:
     """(contact fraction, fingertip level) per cell for fingers closing along `angle`; 0 where not graspable."""
     rotation = _Rotation(grid.shape, angle)
     obstacle = rotation.forward(grid.obstacle, _OUTSIDE_M)
@@ -310,8 +346,12 @@ def _graspability_at_angle(grid: _WorkingGrid, hand: _HandCells, slices: _Slices
     # lowest fingertip level free of collisions: the fingers go down to the top of what is
     # under them, and the palm (finger_length above the tips) must clear the region between
     finger_top = _finger_footprint_max(obstacle, hand)
-    between_top = cv2.dilate(obstacle, np.ones((hand.rows, hand.contact_cols), np.uint8),
-                             borderType=cv2.BORDER_CONSTANT, borderValue=float(_OUTSIDE_M))
+    between_top = cv2.dilate(
+        obstacle,
+        np.ones((hand.rows, hand.contact_cols), np.uint8),
+        borderType=cv2.BORDER_CONSTANT,
+        borderValue=float(_OUTSIDE_M),
+    )
     lowest_tip = np.maximum(finger_top, between_top - np.float32(hand.finger_length_m))
 
     # deepest slice at or above that level (most contact for the same collision margin), but
@@ -329,8 +369,9 @@ def _graspability_at_angle(grid: _WorkingGrid, hand: _HandCells, slices: _Slices
     return rotation.back(contact), rotation.back(tip_level)
 
 
-def _contact_fractions(measured: np.ndarray, cells: np.ndarray, slice_of: np.ndarray, slices: _Slices,
-                       hand: _HandCells) -> np.ndarray:
+def _contact_fractions(
+    measured: np.ndarray, cells: np.ndarray, slice_of: np.ndarray, slices: _Slices, hand: _HandCells
+) -> np.ndarray:
     """Fraction of the contact region at or above each cell's slice contact level (0 elsewhere).
 
     Each cell needs one slice only, so per slice: one integral image of the contact map, read
@@ -354,8 +395,8 @@ def _contact_fractions(measured: np.ndarray, cells: np.ndarray, slice_of: np.nda
         if a == b:
             continue
         table = cv2.integral((measured >= slices.contact_m[s]).view(np.uint8))
-        t, d, l, r = top[a:b], bottom[a:b], left[a:b], right[a:b]
-        counts = table[d, r] - table[t, r] - table[d, l] + table[t, l]
+        t, d, lft, r = top[a:b], bottom[a:b], left[a:b], right[a:b]
+        counts = table[d, r] - table[t, r] - table[d, lft] + table[t, lft]
         out[cells[a:b]] = counts / area
     return out.reshape(h, w)
 
@@ -363,8 +404,9 @@ def _contact_fractions(measured: np.ndarray, cells: np.ndarray, slice_of: np.nda
 def _finger_footprint_max(obstacle: np.ndarray, hand: _HandCells) -> np.ndarray:
     """Max height under either finger, for a hand centred at each cell."""
     cols = hand.finger_cols
-    finger = cv2.dilate(obstacle, np.ones((hand.rows, cols), np.uint8),
-                        borderType=cv2.BORDER_CONSTANT, borderValue=float(_OUTSIDE_M))
+    finger = cv2.dilate(
+        obstacle, np.ones((hand.rows, cols), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=float(_OUTSIDE_M)
+    )
     # `finger` at x covers columns x - cols//2 ... x - cols//2 + cols - 1; the right finger
     # spans gap_half+1 ... gap_half+cols from the centre, the left one the mirror image
     anchor = cols // 2
@@ -380,9 +422,9 @@ def _shift_columns(image: np.ndarray, dx: int) -> np.ndarray:
     if abs(dx) >= w:
         return out
     if dx >= 0:
-        out[:, :w - dx] = image[:, dx:]
+        out[:, : w - dx] = image[:, dx:]
     else:
-        out[:, -dx:] = image[:, :w + dx]
+        out[:, -dx:] = image[:, : w + dx]
     return out
 
 
@@ -395,22 +437,36 @@ class _Rotation:
         rot = np.array([[c, s], [-s, c]])  # takes (cos a, sin a) to (1, 0)
         corners = rot @ np.array([[0, w - 1, 0, w - 1], [0, 0, h - 1, h - 1]], float)
         lo = np.floor(corners.min(axis=1))
-        self.canvas = (int(np.ceil(corners.max(axis=1)[1] - lo[1])) + 1,
-                       int(np.ceil(corners.max(axis=1)[0] - lo[0])) + 1)
+        self.canvas = (
+            int(np.ceil(corners.max(axis=1)[1] - lo[1])) + 1,
+            int(np.ceil(corners.max(axis=1)[0] - lo[0])) + 1,
+        )
         self.shape = shape
         self.matrix = np.hstack([rot, -lo[:, None]])
 
     def forward(self, image: np.ndarray, outside: np.float32) -> np.ndarray:
-        return cv2.warpAffine(image, self.matrix, (self.canvas[1], self.canvas[0]), flags=cv2.INTER_NEAREST,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=float(outside))
+        return cv2.warpAffine(
+            image,
+            self.matrix,
+            (self.canvas[1], self.canvas[0]),
+            flags=cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=float(outside),
+        )
 
     def back(self, canvas_image: np.ndarray) -> np.ndarray:
-        return cv2.warpAffine(canvas_image, self.matrix, (self.shape[1], self.shape[0]),
-                              flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        return cv2.warpAffine(
+            canvas_image,
+            self.matrix,
+            (self.shape[1], self.shape[0]),
+            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0.0,
+        )
 
 
 # ---------------------------------------------------------------------------- scoring
+
 
 @dataclass(frozen=True)
 class _GradientAlignment:
@@ -424,10 +480,10 @@ class _GradientAlignment:
 
     half_a: np.ndarray  # c cos(2 theta_g) / 2
     half_b: np.ndarray  # c sin(2 theta_g) / 2
-    base: np.ndarray    # 1 - c / 2
+    base: np.ndarray  # 1 - c / 2
 
     @staticmethod
-    def build(grid: _WorkingGrid, hand: _HandCells, strength: float) -> "_GradientAlignment":
+    def build(grid: _WorkingGrid, hand: _HandCells, strength: float) -> _GradientAlignment:
         heights = np.maximum(grid.obstacle, np.float32(0.0))
         gx = cv2.Sobel(heights, cv2.CV_32F, 1, 0, ksize=3)
         gy = cv2.Sobel(heights, cv2.CV_32F, 0, 1, ksize=3)
@@ -438,8 +494,8 @@ class _GradientAlignment:
         jxy = cv2.GaussianBlur(gx * gy, (0, 0), sigma)
         trace = jxx + jyy
         scale = np.where(trace > 1e-12, np.float32(strength) / np.maximum(trace, 1e-12), 0.0).astype(np.float32)
-        a = (jxx - jyy) * scale          # c cos(2 theta_g)
-        b = 2.0 * jxy * scale            # c sin(2 theta_g)
+        a = (jxx - jyy) * scale  # c cos(2 theta_g)
+        b = 2.0 * jxy * scale  # c sin(2 theta_g)
         coherence = np.sqrt(a * a + b * b)
         return _GradientAlignment(a / 2, b / 2, 1.0 - coherence / 2)
 
@@ -456,18 +512,20 @@ def _smooth(image: np.ndarray, sigma_cells: float) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- candidates
 
+
 @dataclass(frozen=True)
 class _Candidate:
     u_px: int
     v_px: int
-    row: int       # working-grid cell
+    row: int  # working-grid cell
     col: int
     rotation: int
     score: float
 
 
-def _pick_candidates(scores: np.ndarray, grid: _WorkingGrid, params: FgeParams,
-                     allowed_px: np.ndarray | None = None) -> list[_Candidate]:
+def _pick_candidates(
+    scores: np.ndarray, grid: _WorkingGrid, params: FgeParams, allowed_px: np.ndarray | None = None
+) -> list[_Candidate]:
     best = scores.max(axis=0)
     best_rotation = scores.argmax(axis=0)  # first maximum: deterministic
     peaks = (best >= cv2.dilate(best, np.ones((3, 3), np.uint8))) & (best >= params.min_score) & (best > 0)
@@ -492,11 +550,14 @@ def _pick_candidates(scores: np.ndarray, grid: _WorkingGrid, params: FgeParams,
         if not alive[i]:
             continue
         j = order[i]
-        kept.append(_Candidate(int(u[j]), int(v[j]), int(rows[j]), int(cols[j]),
-                               int(best_rotation[rows[j], cols[j]]), float(score[j])))
+        kept.append(
+            _Candidate(
+                int(u[j]), int(v[j]), int(rows[j]), int(cols[j]), int(best_rotation[rows[j], cols[j]]), float(score[j])
+            )
+        )
         if len(kept) == params.top_k:
             break
-        alive &= (us - us[i]) ** 2 + (vs - vs[i]) ** 2 >= min_distance_px ** 2
+        alive &= (us - us[i]) ** 2 + (vs - vs[i]) ** 2 >= min_distance_px**2
     return kept
 
 
@@ -513,15 +574,25 @@ def _refine_to_pixels(grid: _WorkingGrid, rows: np.ndarray, cols: np.ndarray) ->
     return u.reshape(rows.size, -1)[np.arange(rows.size), pick], v.reshape(rows.size, -1)[np.arange(rows.size), pick]
 
 
-def _to_grasp(frame: DepthFrame, grid: _WorkingGrid, c: _Candidate, angles: np.ndarray,
-              z_maps: np.ndarray) -> GraspCandidate:
+def _to_grasp(
+    frame: DepthFrame, grid: _WorkingGrid, c: _Candidate, angles: np.ndarray, z_maps: np.ndarray
+) -> GraspCandidate:
     cam = frame.camera
     angle = float(angles[c.rotation])
     z_m = float(z_maps[c.rotation, c.row, c.col])
     # grasp centre where the ray through the pixel meets the fingertip level
-    ray_cell = cam.T_cell_camera[:3, :3] @ np.array([(c.u_px - cam.cx_px) / cam.fx_px,
-                                                      (c.v_px - cam.cy_px) / cam.fy_px, 1.0])
+    ray_cell = cam.T_cell_camera[:3, :3] @ np.array(
+        [(c.u_px - cam.cx_px) / cam.fx_px, (c.v_px - cam.cy_px) / cam.fy_px, 1.0]
+    )
     depth = (z_m - cam.T_cell_camera[2, 3]) / ray_cell[2]
     x_m, y_m, _ = cam.pixel_to_cell(c.u_px, c.v_px, depth)
-    return GraspCandidate(u_px=c.u_px, v_px=c.v_px, angle_image_rad=angle, score=c.score,
-                          x_m=float(x_m), y_m=float(y_m), z_m=z_m, yaw_rad=cam.image_angle_to_cell_yaw(angle))
+    return GraspCandidate(
+        u_px=c.u_px,
+        v_px=c.v_px,
+        angle_image_rad=angle,
+        score=c.score,
+        x_m=float(x_m),
+        y_m=float(y_m),
+        z_m=z_m,
+        yaw_rad=cam.image_angle_to_cell_yaw(angle),
+    )

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
 
 import numpy as np
 
-from policy.actions import Action
+from core.actions import Action
 
 
 @dataclass(frozen=True)
@@ -30,9 +30,16 @@ class GraspCandidate:
     yaw_rad: float
 
     def as_dict(self) -> dict:
-        return {"u_px": self.u_px, "v_px": self.v_px, "angle_image_rad": round(self.angle_image_rad, 4),
-                "score": round(self.score, 4), "x_m": round(self.x_m, 4), "y_m": round(self.y_m, 4),
-                "z_m": round(self.z_m, 4), "yaw_rad": round(self.yaw_rad, 4)}
+        return {
+            "u_px": self.u_px,
+            "v_px": self.v_px,
+            "angle_image_rad": round(self.angle_image_rad, 4),
+            "score": round(self.score, 4),
+            "x_m": round(self.x_m, 4),
+            "y_m": round(self.y_m, 4),
+            "z_m": round(self.z_m, 4),
+            "yaw_rad": round(self.yaw_rad, 4),
+        }
 
 
 @dataclass(frozen=True)
@@ -49,8 +56,13 @@ class Plan:
     unreachable: tuple[str, ...] = ()  # better-ranked pairs the arm could not plan, and why
 
     def as_dict(self) -> dict:
-        out = {"policy": self.policy, "action": self.action.name, "grasp": self.grasp.as_dict(),
-               "n_candidates": len(self.grasps), "reason": self.reason}
+        out = {
+            "policy": self.policy,
+            "action": self.action.name,
+            "grasp": self.grasp.as_dict(),
+            "n_candidates": len(self.grasps),
+            "reason": self.reason,
+        }
         if self.unreachable:
             out["unreachable"] = list(self.unreachable)
         return out
@@ -69,8 +81,9 @@ class NoReachablePick(Exception):
 ReachCheck = Callable[[GraspCandidate, Action], "str | None"]
 
 
-def first_reachable(pairs: Iterable[tuple[int, Action]], grasps, reach: ReachCheck | None
-                    ) -> tuple[int, Action, tuple[str, ...]]:
+def first_reachable(
+    pairs: Iterable[tuple[int, Action]], grasps, reach: ReachCheck | None
+) -> tuple[int, Action, tuple[str, ...]]:
     """The first (grasp index, action) of `pairs`, in the policy's order of preference, that `reach`
     passes, and why the ones before it failed. Raises NoReachablePick when none passes."""
     problems = []
@@ -91,5 +104,5 @@ class Policy:
 
     name = "policy"
 
-    def plan(self, frame, reach: ReachCheck | None = None) -> Plan:  # frame: policy.observation.DepthFrame
+    def plan(self, frame, reach: ReachCheck | None = None) -> Plan:  # frame: core.observation.DepthFrame
         raise NotImplementedError

@@ -27,9 +27,9 @@ from pathlib import Path
 
 import cv2
 
-from policy.actions import ACTION_NAMES, ACTIONS
+from core.actions import ACTION_NAMES, ACTIONS
+from core.depth_images import MM_PER_LEVEL, MM_PER_PX, height_image_to_frame
 from policy.dataset import DatasetWriter, GraspLabel, Sample
-from policy.depth_images import MM_PER_LEVEL, MM_PER_PX, height_image_to_frame
 
 log = logging.getLogger(__name__)
 
@@ -116,15 +116,25 @@ def detect_layout(names: list[str], image_sizes_px: list[tuple[int, int] | None]
         others = "; ".join(f"not {k} ({why})" for k, why in failures.items())
         return fitting[0], f"{fitting[0]}: the only field order under which all {len(names)} names parse; {others}"
     if not fitting:
-        raise RealNameError("malformed file names: no known field order fits them all: "
-                            + "; ".join(f"{k}: {why}" for k, why in failures.items()))
-    raise RealNameError(f"ambiguous file names: {len(names)} names parse under each of {', '.join(fitting)} "
-                        "(small values in every field); pass the layout explicitly")
+        raise RealNameError(
+            "malformed file names: no known field order fits them all: "
+            + "; ".join(f"{k}: {why}" for k, why in failures.items())
+        )
+    raise RealNameError(
+        f"ambiguous file names: {len(names)} names parse under each of {', '.join(fitting)} "
+        "(small values in every field); pass the layout explicitly"
+    )
 
 
-def import_real_folder(source_dir: str | Path, dataset_dir: str | Path, layout: str = "auto",
-                       uv_reference_px: tuple[int, int] | None = None, clutter_is_objects: bool = False,
-                       mm_per_px: float = MM_PER_PX, mm_per_level: float = MM_PER_LEVEL) -> ImportReport:
+def import_real_folder(
+    source_dir: str | Path,
+    dataset_dir: str | Path,
+    layout: str = "auto",
+    uv_reference_px: tuple[int, int] | None = None,
+    clutter_is_objects: bool = False,
+    mm_per_px: float = MM_PER_PX,
+    mm_per_level: float = MM_PER_LEVEL,
+) -> ImportReport:
     """Append every `*.png` of `source_dir` to the data set at `dataset_dir` (source "real").
 
     `uv_reference_px` (width, height): the frame the names' (u, v) refer to when it is not the
@@ -155,12 +165,20 @@ def import_real_folder(source_dir: str | Path, dataset_dir: str | Path, layout: 
         for path, image, p, size in zip(files, images, parsed, sizes):
             frame = height_image_to_frame(image, mm_per_px=mm_per_px, mm_per_level=mm_per_level)
             sx, sy = image.shape[1] / size[0], image.shape[0] / size[1]
-            writer.append(Sample(
-                frame=frame, workspace_xy_m=None,  # the real images are cropped to the bin already
-                grasp=GraspLabel(min(p.u_px * sx, image.shape[1] - 1), min(p.v_px * sy, image.shape[0] - 1)),
-                action=p.action, success=p.success, objects=p.clutter if clutter_is_objects else None,
-                source="real", scene_id=f"real-{p.date}", timestamp_s=_date_to_unix(p.date),
-                extra={"file": path.name, "clutter": p.clutter, "layout": layout}))
+            writer.append(
+                Sample(
+                    frame=frame,
+                    workspace_xy_m=None,  # the real images are cropped to the bin already
+                    grasp=GraspLabel(min(p.u_px * sx, image.shape[1] - 1), min(p.v_px * sy, image.shape[0] - 1)),
+                    action=p.action,
+                    success=p.success,
+                    objects=p.clutter if clutter_is_objects else None,
+                    source="real",
+                    scene_id=f"real-{p.date}",
+                    timestamp_s=_date_to_unix(p.date),
+                    extra={"file": path.name, "clutter": p.clutter, "layout": layout},
+                )
+            )
     return ImportReport(layout, why, len(files), Path(dataset_dir))
 
 

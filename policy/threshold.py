@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from policy.actions import ACTION_NAMES, ACTIONS, MOST_COMPLEX
+from core.actions import ACTION_NAMES, ACTIONS, MOST_COMPLEX
 from policy.asp_policy import COMPLEXITIES, FALLBACK_INDEX, predicted_action_index
 
 THRESHOLD_GRID = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))  # 0.50 ... 0.95
@@ -44,12 +44,6 @@ def is_full_label(successes: dict | None) -> bool:
     return bool(successes) and set(successes) == set(ACTION_NAMES)
 
 
-def recorded_p_thld(metrics: dict | None) -> float | None:
-    """The threshold `cell train` tuned for a model, from its metrics row (a checkpoint's `metrics`), if any."""
-    threshold = (metrics or {}).get("threshold") or {}
-    return threshold.get("p_thld")
-
-
 def full_label_matrix(successes: list[dict]) -> np.ndarray:
     """(S, 7) bool: every scene's outcome of every action, from each scene's {action name: 0/1}."""
     for i, s in enumerate(successes):
@@ -72,9 +66,11 @@ def reference_figures(outcomes: np.ndarray) -> list[ChoiceFigures]:
     """Always dl, always tfs, and the oracle (the cheapest action that worked; tfs where none did)."""
     n = len(outcomes)
     cheapest = np.where(outcomes.any(axis=1), outcomes.argmax(axis=1), FALLBACK_INDEX)
-    return [figures("always dl", np.zeros(n, int), outcomes),
-            figures(f"always {MOST_COMPLEX.name}", np.full(n, FALLBACK_INDEX), outcomes),
-            figures("oracle (cheapest win)", cheapest, outcomes)]
+    return [
+        figures("always dl", np.zeros(n, int), outcomes),
+        figures(f"always {MOST_COMPLEX.name}", np.full(n, FALLBACK_INDEX), outcomes),
+        figures("oracle (cheapest win)", cheapest, outcomes),
+    ]
 
 
 def threshold_figures(scores: np.ndarray, outcomes: np.ndarray, grid=THRESHOLD_GRID) -> list[ChoiceFigures]:
@@ -82,19 +78,24 @@ def threshold_figures(scores: np.ndarray, outcomes: np.ndarray, grid=THRESHOLD_G
     scores = np.asarray(scores, dtype=float)
     if scores.shape != outcomes.shape:
         raise ValueError(f"scores {scores.shape} and outcomes {outcomes.shape} must both be (scenes, 7)")
-    return [figures(f"p_thld {p:g}", np.array([predicted_action_index(row, p) for row in scores]), outcomes)
-            for p in grid]
+    return [
+        figures(f"p_thld {p:g}", np.array([predicted_action_index(row, p) for row in scores]), outcomes) for p in grid
+    ]
 
 
-def tune_p_thld(scores: np.ndarray, outcomes: np.ndarray, grid=THRESHOLD_GRID,
-                tolerance: float = DEFAULT_TOLERANCE) -> tuple[float, list[ChoiceFigures]]:
+def tune_p_thld(
+    scores: np.ndarray, outcomes: np.ndarray, grid=THRESHOLD_GRID, tolerance: float = DEFAULT_TOLERANCE
+) -> tuple[float, list[ChoiceFigures]]:
     """(the chosen threshold, the figures at every threshold of the grid): see the module's rule."""
     if not 0.0 <= tolerance < 1.0:
         raise ValueError(f"tolerance must be in [0, 1), got {tolerance}")
     table = threshold_figures(scores, outcomes, grid)
     best = max(f.success_rate for f in table)
-    candidates = [(f.mean_complexity, -f.success_rate, p) for p, f in zip(grid, table)
-                  if f.success_rate >= best - tolerance - 1e-12]
+    candidates = [
+        (f.mean_complexity, -f.success_rate, p)
+        for p, f in zip(grid, table)
+        if f.success_rate >= best - tolerance - 1e-12
+    ]
     return min(candidates)[2], table
 
 
@@ -102,9 +103,15 @@ def threshold_record(scores: np.ndarray, outcomes: np.ndarray, **provenance) -> 
     """What a checkpoint records of its threshold (metrics["threshold"]): the rule's pick on these scenes, the
     figures at every threshold of the grid and of the references; `provenance` says where the scenes came from."""
     p_thld, table = tune_p_thld(scores, outcomes)
-    return {"p_thld": p_thld, "tolerance": DEFAULT_TOLERANCE, "scenes": len(outcomes),
-            "chosen": table[THRESHOLD_GRID.index(p_thld)].as_dict(), "figures": [f.as_dict() for f in table],
-            "references": [f.as_dict() for f in reference_figures(outcomes)], **provenance}
+    return {
+        "p_thld": p_thld,
+        "tolerance": DEFAULT_TOLERANCE,
+        "scenes": len(outcomes),
+        "chosen": table[THRESHOLD_GRID.index(p_thld)].as_dict(),
+        "figures": [f.as_dict() for f in table],
+        "references": [f.as_dict() for f in reference_figures(outcomes)],
+        **provenance,
+    }
 
 
 def format_figures(f: ChoiceFigures) -> str:

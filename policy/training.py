@@ -18,21 +18,27 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import cv2
 import numpy as np
 import torch
 from torch import nn
 
-from policy.actions import ACTION_NAMES, ACTIONS
-from policy.asp_model import (AspNet, grasp_features, observation_image, require_torchvision, resolve_device,
-                              save_checkpoint)
-from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index
+from core.actions import ACTION_NAMES, ACTIONS
+from policy.asp_model import (
+    AspNet,
+    grasp_features,
+    observation_image,
+    require_torchvision,
+    resolve_device,
+    save_checkpoint,
+)
+from policy.asp_policy import DEFAULT_P_THLD, predicted_action_index, recorded_p_thld
 from policy.dataset import Dataset, SampleRecord, split_by_scene
-from policy.threshold import full_label_matrix, is_full_label, recorded_p_thld, threshold_record
+from policy.threshold import full_label_matrix, is_full_label, threshold_record
 
 STATE_NAME = "state.pt"
 
@@ -92,6 +98,7 @@ def stderr_progress(line: str) -> None:
 
 # ---------------------------------------------------------------------------- tensors
 
+
 @dataclass
 class PreparedSet:
     """Samples as tensors; `ids[i]` is the data set sample id of row i."""
@@ -109,12 +116,19 @@ class PreparedSet:
     def __len__(self) -> int:
         return len(self.ids)
 
-    def subset(self, rows) -> "PreparedSet":
+    def subset(self, rows) -> PreparedSet:
         rows = torch.as_tensor(list(rows), dtype=torch.long)
         picked = rows.tolist()
-        return PreparedSet([self.ids[i] for i in picked], self.images[rows], self.grasps[rows],
-                           self.actions[rows], self.labels[rows], [self.objects[i] for i in picked],
-                           [self.scene_ids[i] for i in picked], [self.full_labels[i] for i in picked])
+        return PreparedSet(
+            [self.ids[i] for i in picked],
+            self.images[rows],
+            self.grasps[rows],
+            self.actions[rows],
+            self.labels[rows],
+            [self.objects[i] for i in picked],
+            [self.scene_ids[i] for i in picked],
+            [self.full_labels[i] for i in picked],
+        )
 
     def fully_labelled_scene_rows(self) -> list[int]:
         """One row per scene whose every action's outcome is known (all its rows share one grasp)."""
@@ -140,17 +154,22 @@ def prepare_samples(dataset: Dataset, records: list[SampleRecord], progress: Pro
         grasps[i] = grasp_features(crop, [(record.grasp.u_px, record.grasp.v_px)])[0]
         if progress and (i + 1) % 1000 == 0:
             progress(f"  prepared {i + 1}/{n} samples ({time.monotonic() - started:.0f} s)")
-    return PreparedSet([r.sample_id for r in records], images, torch.from_numpy(grasps),
-                       torch.tensor([r.action_index for r in records], dtype=torch.long),
-                       torch.tensor([float(r.success) for r in records], dtype=torch.float32),
-                       [r.objects for r in records], [r.scene_id for r in records],
-                       [r.extra.get("successes") for r in records])
+    return PreparedSet(
+        [r.sample_id for r in records],
+        images,
+        torch.from_numpy(grasps),
+        torch.tensor([r.action_index for r in records], dtype=torch.long),
+        torch.tensor([float(r.success) for r in records], dtype=torch.float32),
+        [r.objects for r in records],
+        [r.scene_id for r in records],
+        [r.extra.get("successes") for r in records],
+    )
 
 
 def _batches(n: int, size: int, generator: torch.Generator | None = None):
     order = torch.randperm(n, generator=generator) if generator is not None else torch.arange(n)
     for start in range(0, n, size):
-        yield order[start:start + size]
+        yield order[start : start + size]
 
 
 def _augment(images: torch.Tensor, grasps: torch.Tensor, generator: torch.Generator):
@@ -166,6 +185,7 @@ def _augment(images: torch.Tensor, grasps: torch.Tensor, generator: torch.Genera
 
 
 # ---------------------------------------------------------------------------- evaluation
+
 
 def score_all_actions(model: AspNet, data: PreparedSet, device, batch_size: int = 128) -> np.ndarray:
     """(N, 7) success probabilities of every action at each sample's observation and grasp."""
@@ -190,8 +210,9 @@ def evaluate(model: AspNet, data: PreparedSet, device, batch_size: int = 128) ->
     bce = nn.BCEWithLogitsLoss(reduction="sum")
     with torch.inference_mode():
         for rows in _batches(len(data), batch_size):
-            logits = model(data.images[rows].to(device, torch.float32), data.grasps[rows].to(device),
-                           data.actions[rows].to(device))
+            logits = model(
+                data.images[rows].to(device, torch.float32), data.grasps[rows].to(device), data.actions[rows].to(device)
+            )
             labels = data.labels[rows].to(device)
             loss_sum += float(bce(logits, labels))
             correct += int(((logits >= 0) == (labels >= 0.5)).sum())
@@ -210,9 +231,12 @@ def logical_ratios(scores: np.ndarray, data: PreparedSet, p_thld: float) -> dict
     success = data.labels.numpy() >= 0.5
     s_logical = success & (predicted <= label)
     f_logical = ~success & (predicted > label)
-    return {"success_logical": float(s_logical.sum() / max(success.sum(), 1)),
-            "failure_logical": float(f_logical.sum() / max((~success).sum(), 1)),
-            "n_success": int(success.sum()), "n_failure": int((~success).sum())}
+    return {
+        "success_logical": float(s_logical.sum() / max(success.sum(), 1)),
+        "failure_logical": float(f_logical.sum() / max((~success).sum(), 1)),
+        "n_success": int(success.sum()),
+        "n_failure": int((~success).sum()),
+    }
 
 
 def action_score_table(scores: np.ndarray, data: PreparedSet) -> dict:
@@ -230,6 +254,7 @@ def action_score_table(scores: np.ndarray, data: PreparedSet) -> dict:
 
 
 # ---------------------------------------------------------------------------- fitting
+
 
 @dataclass
 class FitState:
@@ -249,10 +274,10 @@ class FitState:
         return dataclasses.asdict(self)
 
     @staticmethod
-    def from_state(d: dict) -> "FitState":
+    def from_state(d: dict) -> FitState:
         return FitState(**d)
 
-    def extended_to(self, epochs: int, patience: int) -> "FitState":
+    def extended_to(self, epochs: int, patience: int) -> FitState:
         """The same fit with a (new) epoch budget, as `--resume` with another --epochs asks; an early stop stays."""
         self.epochs = epochs
         self.finished = self.bad_epochs >= patience or self.epoch_done >= epochs
@@ -262,8 +287,15 @@ class FitState:
 class Fitter:
     """Trains `model` on a training set, early-stopping on the validation loss; keeps the best weights."""
 
-    def __init__(self, model: AspNet, config: TrainConfig, device, history: list[dict], progress: Progress,
-                 persist: Callable[[FitState], None] | None = None):
+    def __init__(
+        self,
+        model: AspNet,
+        config: TrainConfig,
+        device,
+        history: list[dict],
+        progress: Progress,
+        persist: Callable[[FitState], None] | None = None,
+    ):
         self.model = model
         self.config = config
         self.device = device
@@ -297,9 +329,18 @@ class Fitter:
                 seen += len(rows)
             val = evaluate(self.model, validation, self.device)
             train_loss = loss_sum / max(seen, 1)
-            self.history.append({"label": state.label, "round": round_index, "epoch": epoch, "train_loss": train_loss,
-                                 "val_loss": val["loss"], "val_accuracy": val["accuracy"],
-                                 "n_train": len(train), "seconds": time.monotonic() - started})
+            self.history.append(
+                {
+                    "label": state.label,
+                    "round": round_index,
+                    "epoch": epoch,
+                    "train_loss": train_loss,
+                    "val_loss": val["loss"],
+                    "val_accuracy": val["accuracy"],
+                    "n_train": len(train),
+                    "seconds": time.monotonic() - started,
+                }
+            )
             improved = val["loss"] < state.best_loss - 1e-4
             if improved:
                 state.best_loss = val["loss"]
@@ -309,9 +350,11 @@ class Fitter:
                 state.bad_epochs += 1
             state.epoch_done = epoch
             state.optimizer = optimizer.state_dict()
-            self.progress(f"[{state.label}] epoch {epoch}/{state.epochs}: train loss {train_loss:.4f}, val loss "
-                          f"{val['loss']:.4f}, val acc {val['accuracy']:.1%}{' *' if improved else ''} "
-                          f"({time.monotonic() - started:.0f} s, {len(train)} samples)")
+            self.progress(
+                f"[{state.label}] epoch {epoch}/{state.epochs}: train loss {train_loss:.4f}, val loss "
+                f"{val['loss']:.4f}, val acc {val['accuracy']:.1%}{' *' if improved else ''} "
+                f"({time.monotonic() - started:.0f} s, {len(train)} samples)"
+            )
             if state.bad_epochs >= c.patience:
                 self.progress(f"[{state.label}] early stop: no better validation loss for {c.patience} epochs")
                 state.finished = True
@@ -324,6 +367,7 @@ class Fitter:
 
 # ---------------------------------------------------------------------------- plain supervised training
 
+
 def load_splits(data_dir: str | Path | list[str | Path], config: TrainConfig, progress: Progress):
     """(data set, training split, validation split) of one data set folder or the union of several."""
     dataset = Dataset.merged(list(data_dir) if isinstance(data_dir, (list, tuple)) else [data_dir])
@@ -333,9 +377,11 @@ def load_splits(data_dir: str | Path | list[str | Path], config: TrainConfig, pr
     train_records, val_records = split_by_scene(records, config.validation_fraction)
     if not val_records:
         raise ValueError(f"{dataset.name}: all samples come from one scene; need two or more for a validation split")
-    progress(f"data set {dataset.name}: {len(records)} usable samples ({len(dataset) - len(records)} left out), "
-             f"{len(train_records)} training / {len(val_records)} validation, by scene "
-             f"({len(dataset.scenes())} scenes)")
+    progress(
+        f"data set {dataset.name}: {len(records)} usable samples ({len(dataset) - len(records)} left out), "
+        f"{len(train_records)} training / {len(val_records)} validation, by scene "
+        f"({len(dataset.scenes())} scenes)"
+    )
     started = time.monotonic()
     train = prepare_samples(dataset, train_records, progress)
     validation = prepare_samples(dataset, val_records, progress)
@@ -371,9 +417,13 @@ def load_state(out_dir: Path, kind: str, config: TrainConfig) -> dict:
     return state
 
 
-def train_supervised(data_dir: str | Path | list[str | Path], out_dir: str | Path,
-                     config: TrainConfig = TrainConfig(), resume: bool = False,
-                     progress: Progress = stderr_progress) -> dict:
+def train_supervised(
+    data_dir: str | Path | list[str | Path],
+    out_dir: str | Path,
+    config: TrainConfig = TrainConfig(),
+    resume: bool = False,
+    progress: Progress = stderr_progress,
+) -> dict:
     """Plain recipe: fit on the whole training split; writes model.pt, report.md, learning_curve.png."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -390,15 +440,25 @@ def train_supervised(data_dir: str | Path | list[str | Path], out_dir: str | Pat
         progress(f"resuming supervised training after epoch {fit_state.epoch_done}")
 
     def persist(fs: FitState) -> None:
-        save_state(out_dir, {"kind": "supervised", "config": config.as_dict(), "model": model.state_dict(),
-                             "fit": fs.as_state(), "history": history})
+        save_state(
+            out_dir,
+            {
+                "kind": "supervised",
+                "config": config.as_dict(),
+                "model": model.state_dict(),
+                "fit": fs.as_state(),
+                "history": history,
+            },
+        )
 
     Fitter(model, config, device, history, progress, persist).fit(train, validation, fit_state, 0)
     row = round_metrics(model, "supervised", 0, train, validation, None, device, config.p_thld)
     save_checkpoint(out_dir / "model.pt", model, metrics=row, train_config=config.as_dict())
     write_report(out_dir, [row], history, config, title="ASP, plain supervised training")
-    progress(f"wrote {out_dir / 'model.pt'}: val acc {row['val_accuracy']:.1%}, val loss {row['val_loss']:.4f}"
-             + threshold_summary(row))
+    progress(
+        f"wrote {out_dir / 'model.pt'}: val acc {row['val_accuracy']:.1%}, val loss {row['val_loss']:.4f}"
+        + threshold_summary(row)
+    )
     return row
 
 
@@ -406,19 +466,37 @@ def threshold_summary(row: dict) -> str:
     t = row.get("threshold")
     if not t:
         return ""
-    return (f"; p_thld {t['p_thld']:g} on {t['scenes']} labelled scenes: success {t['chosen']['success_rate']:.1%}, "
-            f"mean A {t['chosen']['mean_complexity']:.2f}")
+    return (
+        f"; p_thld {t['p_thld']:g} on {t['scenes']} labelled scenes: success {t['chosen']['success_rate']:.1%}, "
+        f"mean A {t['chosen']['mean_complexity']:.2f}"
+    )
 
 
-def round_metrics(model: AspNet, name: str, round_index: int, train: PreparedSet, validation: PreparedSet,
-                  pool: PreparedSet | None, device, p_thld: float | None) -> dict:
+def round_metrics(
+    model: AspNet,
+    name: str,
+    round_index: int,
+    train: PreparedSet,
+    validation: PreparedSet,
+    pool: PreparedSet | None,
+    device,
+    p_thld: float | None,
+) -> dict:
     """One column of Table II (and Table III) for a model; logical ratios at `p_thld` (None: its tuned one)."""
     val_eval = evaluate(model, validation, device)
     val_scores = score_all_actions(model, validation, device)
     threshold = tuned_threshold(val_scores, validation)
-    row = {"model": name, "round": round_index, "n_train": len(train), "n_pool": len(pool) if pool is not None else 0,
-           "val_loss": val_eval["loss"], "val_accuracy": val_eval["accuracy"], "n_validation": len(validation),
-           "threshold": threshold, "action_scores": action_score_table(val_scores, validation)}
+    row = {
+        "model": name,
+        "round": round_index,
+        "n_train": len(train),
+        "n_pool": len(pool) if pool is not None else 0,
+        "val_loss": val_eval["loss"],
+        "val_accuracy": val_eval["accuracy"],
+        "n_validation": len(validation),
+        "threshold": threshold,
+        "action_scores": action_score_table(val_scores, validation),
+    }
     row["p_thld"] = judging_p_thld(p_thld, row)
     row["validation_logical"] = logical_ratios(val_scores, validation, row["p_thld"])
     if pool is not None and len(pool):
@@ -445,6 +523,7 @@ def tuned_threshold(val_scores: np.ndarray, validation: PreparedSet) -> dict | N
 
 # ---------------------------------------------------------------------------- report
 
+
 def _pct(x) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}"
 
@@ -454,24 +533,40 @@ def markdown_tables(rows: list[dict]) -> str:
     lines = ["| | " + " | ".join(names) + " |", "|---|" + "---|" * len(rows)]
     lines.append("| # samples in training data | " + " | ".join(str(r["n_train"]) for r in rows) + " |")
     lines.append("| # samples in data pool | " + " | ".join(str(r["n_pool"]) for r in rows) + " |")
-    lines.append("| ratio of success-logical, validation (%) | "
-                 + " | ".join(_pct(r["validation_logical"]["success_logical"]) for r in rows) + " |")
-    lines.append("| ratio of failure-logical, validation (%) | "
-                 + " | ".join(_pct(r["validation_logical"]["failure_logical"]) for r in rows) + " |")
+    lines.append(
+        "| ratio of success-logical, validation (%) | "
+        + " | ".join(_pct(r["validation_logical"]["success_logical"]) for r in rows)
+        + " |"
+    )
+    lines.append(
+        "| ratio of failure-logical, validation (%) | "
+        + " | ".join(_pct(r["validation_logical"]["failure_logical"]) for r in rows)
+        + " |"
+    )
     if any("pool_logical" in r for r in rows):
-        lines.append("| ratio of success-logical, pool (%) | "
-                     + " | ".join(_pct(r.get("pool_logical", {}).get("success_logical")) for r in rows) + " |")
-        lines.append("| ratio of failure-logical, pool (%) | "
-                     + " | ".join(_pct(r.get("pool_logical", {}).get("failure_logical")) for r in rows) + " |")
+        lines.append(
+            "| ratio of success-logical, pool (%) | "
+            + " | ".join(_pct(r.get("pool_logical", {}).get("success_logical")) for r in rows)
+            + " |"
+        )
+        lines.append(
+            "| ratio of failure-logical, pool (%) | "
+            + " | ".join(_pct(r.get("pool_logical", {}).get("failure_logical")) for r in rows)
+            + " |"
+        )
     lines.append("| validation accuracy (%) | " + " | ".join(_pct(r["val_accuracy"]) for r in rows) + " |")
     lines.append("| validation loss | " + " | ".join(f"{r['val_loss']:.4f}" for r in rows) + " |")
     out = "\n".join(lines) + threshold_lines(rows)
     for r in rows:
         table = r["action_scores"]
-        out += (f"\n\nAverage predicted score of the labelled action, validation samples, {r['model']}:\n\n"
-                "| | " + " | ".join(ACTION_NAMES) + " |\n|---|" + "---|" * len(ACTION_NAMES) + "\n")
+        out += (
+            f"\n\nAverage predicted score of the labelled action, validation samples, {r['model']}:\n\n"
+            "| | " + " | ".join(ACTION_NAMES) + " |\n|---|" + "---|" * len(ACTION_NAMES) + "\n"
+        )
         for s_name in ("S=1", "S=0"):
-            cells = [("-" if c["mean"] is None else f"{c['mean']:.3f}") + f" ({c['n']})" for c in table[s_name].values()]
+            cells = [
+                ("-" if c["mean"] is None else f"{c['mean']:.3f}") + f" ({c['n']})" for c in table[s_name].values()
+            ]
             out += f"| {s_name} | " + " | ".join(cells) + " |\n"
     return out
 
@@ -482,24 +577,31 @@ def threshold_lines(rows: list[dict]) -> str:
     if not tuned:
         return ""
     first = tuned[0]["threshold"]
-    out = (f"\n\nModule III on the {first['scenes']} fully labelled validation scenes (p_thld chosen by "
-           f"policy.threshold: the lowest mean A within {100 * first['tolerance']:g} points of the best success):\n\n"
-           "| | p_thld | success (%) | mean A |\n|---|---|---|---|\n")
+    out = (
+        f"\n\nModule III on the {first['scenes']} fully labelled validation scenes (p_thld chosen by "
+        f"policy.threshold: the lowest mean A within {100 * first['tolerance']:g} points of the best success):\n\n"
+        "| | p_thld | success (%) | mean A |\n|---|---|---|---|\n"
+    )
     for ref in first["references"]:
         out += f"| {ref['name']} | - | {_pct(ref['success_rate'])} | {ref['mean_complexity']:.2f} |\n"
     for r in tuned:
         t = r["threshold"]
         chosen = t["chosen"]
-        out += f"| {r['model']} | {t['p_thld']:g} | {_pct(chosen['success_rate'])} | {chosen['mean_complexity']:.2f} |\n"
+        out += (
+            f"| {r['model']} | {t['p_thld']:g} | {_pct(chosen['success_rate'])} | {chosen['mean_complexity']:.2f} |\n"
+        )
     return out.rstrip("\n")
 
 
 def write_report(out_dir: Path, rows: list[dict], history: list[dict], config: TrainConfig, title: str) -> None:
-    (out_dir / "rounds.json").write_text(json.dumps({"rounds": rows, "history": history, "config": config.as_dict()},
-                                                    indent=1, default=float) + "\n")
+    (out_dir / "rounds.json").write_text(
+        json.dumps({"rounds": rows, "history": history, "config": config.as_dict()}, indent=1, default=float) + "\n"
+    )
     judged = config.p_thld if config.p_thld is not None else "each model's tuned one"
-    (out_dir / "report.md").write_text(f"# {title}\n\nbackbone {config.backbone}, p_thld {judged}, "
-                                       f"transfer ratio {config.transfer_ratio}\n\n" + markdown_tables(rows) + "\n")
+    (out_dir / "report.md").write_text(
+        f"# {title}\n\nbackbone {config.backbone}, p_thld {judged}, "
+        f"transfer ratio {config.transfer_ratio}\n\n" + markdown_tables(rows) + "\n"
+    )
     draw_learning_curve(out_dir / "learning_curve.png", history)
 
 
@@ -514,8 +616,9 @@ def draw_learning_curve(path: Path, history: list[dict], size=(900, 420)) -> Non
     panel_h = (h - 3 * pad) // 2
     n = len(history)
     xs = [left + (w - left - right) * (i / max(n - 1, 1)) for i in range(n)]
-    for panel, (key, name) in enumerate((("val_accuracy", "validation accuracy"),
-                                         ("val_loss", "BCE loss: validation (dark), training (light)"))):
+    for panel, (key, name) in enumerate(
+        (("val_accuracy", "validation accuracy"), ("val_loss", "BCE loss: validation (dark), training (light)"))
+    ):
         top = pad + panel * (panel_h + pad)
         values = np.array([e[key] for e in history], float)
         if key == "val_loss":
@@ -526,8 +629,16 @@ def draw_learning_curve(path: Path, history: list[dict], size=(900, 420)) -> Non
             lo, hi = lo - 0.5, hi + 0.5
         y = lambda v: int(top + panel_h - (v - lo) / (hi - lo) * panel_h)  # noqa: E731
         cv2.rectangle(image, (left, top), (w - right, top + panel_h), (200, 200, 200), 1)
-        cv2.putText(image, f"{name}  [{lo:.3f}, {hi:.3f}]", (left + 5, top + 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                    (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(
+            image,
+            f"{name}  [{lo:.3f}, {hi:.3f}]",
+            (left + 5, top + 15),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.45,
+            (0, 0, 0),
+            1,
+            cv2.LINE_AA,
+        )
         series = [("val_accuracy", None)] if key == "val_accuracy" else [("val_loss", None), ("train_loss", 1)]
         for series_key, dashed in series:
             for i in range(1, n):
@@ -541,6 +652,14 @@ def draw_learning_curve(path: Path, history: list[dict], size=(900, 420)) -> Non
         for i in range(1, n):  # round boundaries
             if history[i]["round"] != history[i - 1]["round"]:
                 cv2.line(image, (int(xs[i]), top), (int(xs[i]), top + panel_h), (220, 180, 180), 1)
-    cv2.putText(image, "epochs; gray: initial model (IM), green: fine-tuning rounds; thin lines: round starts",
-                (left, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(
+        image,
+        "epochs; gray: initial model (IM), green: fine-tuning rounds; thin lines: round starts",
+        (left, h - 8),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.45,
+        (0, 0, 0),
+        1,
+        cv2.LINE_AA,
+    )
     cv2.imwrite(str(path), image)

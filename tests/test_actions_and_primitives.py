@@ -3,9 +3,10 @@ import math
 import numpy as np
 import pytest
 
+from core.actions import ACTION_NAMES, ACTIONS, MOST_COMPLEX, action_by_name, nominal_phase_durations_s
+from core.poses import TcpPose
 from hal import primitives
-from hal.types import Motion, TcpPose
-from policy.actions import ACTIONS, ACTION_NAMES, MOST_COMPLEX, action_by_name, nominal_phase_durations_s
+from hal.types import Motion
 
 
 def test_action_table_matches_paper_table_one():
@@ -35,8 +36,10 @@ def test_helix_follows_the_ellipse_and_rises_in_proportion():
         end = path[-1]
         assert end.z_m == pytest.approx(helix.start_height_m + helix.rise_m * action.helix_angle_rad / (4 * math.pi))
         # after the blend-in quarter turn every waypoint lies on the ellipse around c_H
-        for p in path[len(path) // 2:]:
-            r = ((p.x_m - helix.center_x_m) / helix.radius_x_m) ** 2 + ((p.y_m - helix.center_y_m) / helix.radius_y_m) ** 2
+        for p in path[len(path) // 2 :]:
+            r = ((p.x_m - helix.center_x_m) / helix.radius_x_m) ** 2 + (
+                (p.y_m - helix.center_y_m) / helix.radius_y_m
+            ) ** 2
             assert r == pytest.approx(1.0, abs=1e-9)
         assert all(p.yaw_rad == start.yaw_rad for p in path)  # gripper keeps the grasp yaw
         steps = np.diff([[p.x_m, p.y_m, p.z_m] for p in (start,) + path], axis=0)
@@ -74,8 +77,9 @@ def test_after_a_put_back_the_arm_clears_the_bin_by_way_of_travel_height():
     assert (first.x_m, first.y_m, first.z_m) == (released.x_m, released.y_m, geometry.travel_height_m)  # up first
     assert (last.x_m, last.y_m, last.z_m) == (geometry.place_x_m, geometry.place_y_m, geometry.place_z_m)
     # the attempt's plan holds it: place, or put back and clear, both from where the action ends
-    pick = primitives.PickSteps(TcpPose(0.5, 0.0, 0.03, 0.0), ACTIONS[0], primitives.HelixParams(), geometry,
-                                (0.525, 0.065))
+    pick = primitives.PickSteps(
+        TcpPose(0.5, 0.0, 0.03, 0.0), ACTIONS[0], primitives.HelixParams(), geometry, (0.525, 0.065)
+    )
     motions = pick.nominal_motions(released)
     assert [m.kind for _, m in motions][-4:] == ["place", "recover", "home", "home"]
     put_back_clear, empty_grasp_clear = motions[-2][0], motions[-1][0]

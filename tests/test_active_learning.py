@@ -3,21 +3,32 @@
 import numpy as np
 import pytest
 
-from policy.actions import ACTION_NAMES
-from policy.active_learning import (is_failure_logical, is_logical, is_success_logical, neighbourhood_optimal_actions,
-                                    neighbourhoods, select_seed, select_transfers, transfer_quota)
+from core.actions import ACTION_NAMES
+from policy.active_learning import (
+    is_failure_logical,
+    is_logical,
+    is_success_logical,
+    neighbourhood_optimal_actions,
+    neighbourhoods,
+    select_seed,
+    select_transfers,
+    transfer_quota,
+)
 
 A = {name: i for i, name in enumerate(ACTION_NAMES)}
 
 
-@pytest.mark.parametrize("success, label, predicted, s_logical, f_logical", [
-    (True, "tfs", "hs", True, False),  # redundant label: a simpler action would do
-    (True, "hs", "hs", True, False),  # equal complexity is success-logical
-    (True, "dl", "f", False, False),  # succeeded with less than the model thinks it needs: not logical
-    (False, "h", "f", False, True),  # failed with too simple an action
-    (False, "f", "f", False, False),  # the model says f suffices, yet it failed: not logical
-    (False, "tfs", "hs", False, False),
-])
+@pytest.mark.parametrize(
+    "success, label, predicted, s_logical, f_logical",
+    [
+        (True, "tfs", "hs", True, False),  # redundant label: a simpler action would do
+        (True, "hs", "hs", True, False),  # equal complexity is success-logical
+        (True, "dl", "f", False, False),  # succeeded with less than the model thinks it needs: not logical
+        (False, "h", "f", False, True),  # failed with too simple an action
+        (False, "f", "f", False, False),  # the model says f suffices, yet it failed: not logical
+        (False, "tfs", "hs", False, False),
+    ],
+)
 def test_logical_definitions(success, label, predicted, s_logical, f_logical):
     assert is_success_logical(success, A[label], A[predicted]) is s_logical
     assert is_failure_logical(success, A[label], A[predicted]) is f_logical
@@ -123,9 +134,11 @@ def test_seed_keeps_samples_consistent_with_the_neighbourhood_optimum_balanced_o
 def test_seed_judges_a_fully_labelled_sample_by_its_own_cheapest_success():
     # three scenes of 10 objects, every action tried on each: one where only f and above work, one where
     # nothing works, and one where dl works but h does not (a sample that contradicts Table I's premise)
-    scenes = {"from_f": dict(zip(ACTION_NAMES, [0, 0, 0, 1, 1, 1, 1])),
-              "none": dict.fromkeys(ACTION_NAMES, 0),
-              "dl_not_h": dict(zip(ACTION_NAMES, [1, 0, 1, 1, 1, 1, 1]))}
+    scenes = {
+        "from_f": dict(zip(ACTION_NAMES, [0, 0, 0, 1, 1, 1, 1])),
+        "none": dict.fromkeys(ACTION_NAMES, 0),
+        "dl_not_h": dict(zip(ACTION_NAMES, [1, 0, 1, 1, 1, 1, 1])),
+    }
     actions, successes, full_labels, names = [], [], [], []
     for name, outcome in scenes.items():
         for action in ACTION_NAMES:
@@ -133,13 +146,17 @@ def test_seed_judges_a_fully_labelled_sample_by_its_own_cheapest_success():
             successes.append(bool(outcome[action]))
             full_labels.append(outcome)
             names.append(name)
-    rows, info = select_seed(actions, successes, [10] * len(actions), p_thld=0.5, seed=0, seed_fraction=1.0,
-                             full_labels=full_labels)
+    rows, info = select_seed(
+        actions, successes, [10] * len(actions), p_thld=0.5, seed=0, seed_fraction=1.0, full_labels=full_labels
+    )
     assert info["observation_optimal_samples"] == 21
     chosen = {(names[r], ACTION_NAMES[actions[r]]) for r in rows}
     # every action's candidates: from_f 1 each, none: 1 each, dl_not_h: all but h -> median 3, quota 3
-    assert chosen == ({("from_f", a) for a in ACTION_NAMES} | {("none", a) for a in ACTION_NAMES}
-                      | {("dl_not_h", a) for a in ACTION_NAMES if a != "h"})
+    assert chosen == (
+        {("from_f", a) for a in ACTION_NAMES}
+        | {("none", a) for a in ACTION_NAMES}
+        | {("dl_not_h", a) for a in ACTION_NAMES if a != "h"}
+    )
     # without the full labels the bucket's optimum (f: dl won 1 of 3) decides for all three scenes
     rows, info = select_seed(actions, successes, [10] * len(actions), p_thld=0.5, seed=0, seed_fraction=1.0)
     assert info["observation_optimal_samples"] == 0 and info["neighbourhood_optimal"] == {"3": "f"}

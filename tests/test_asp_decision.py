@@ -8,7 +8,7 @@ import pytest
 
 from cell.experiment import configure
 from cell.factory import bin_workspace, make_backend
-from policy.actions import ACTION_NAMES, ACTIONS
+from core.actions import ACTION_NAMES, ACTIONS
 from policy.asp_policy import AspPolicy, choose_pair, predicted_action_index, ranked_pairs
 from policy.plan import Plan
 
@@ -95,13 +95,16 @@ def test_predicted_action_of_one_grasp():
     assert predicted_action_index([0.9] * 7) == 0
 
 
-@pytest.mark.parametrize("scores, fge, p", [
-    (np.zeros((2, 6)), [0, 0], 0.5),  # wrong number of actions
-    (np.zeros((0, 7)), [], 0.5),  # no grasp
-    (np.zeros((2, 7)), [0], 0.5),  # one FGE score for two grasps
-    (np.full((1, 7), np.nan), [0], 0.5),
-    (np.zeros((1, 7)), [0], 1.5),
-])
+@pytest.mark.parametrize(
+    "scores, fge, p",
+    [
+        (np.zeros((2, 6)), [0, 0], 0.5),  # wrong number of actions
+        (np.zeros((0, 7)), [], 0.5),  # no grasp
+        (np.zeros((2, 7)), [0], 0.5),  # one FGE score for two grasps
+        (np.full((1, 7), np.nan), [0], 0.5),
+        (np.zeros((1, 7)), [0], 1.5),
+    ],
+)
 def test_bad_tables_are_clear_errors(scores, fge, p):
     with pytest.raises(ValueError):
         choose_pair(scores, fge, p)

@@ -8,11 +8,21 @@ import torch
 
 from cell.experiment import configure
 from cell.factory import bin_workspace, make_backend
-from policy.asp_model import (HEIGHT_RANGE_M, IMAGE_SIZE_PX, AspNet, CheckpointError, grasp_features, image_crop,
-                              load_model, observation_image, require_torchvision, resolve_device,
-                              save_checkpoint)
+from core.observation import CameraModel, DepthFrame
+from policy.asp_model import (
+    HEIGHT_RANGE_M,
+    IMAGE_SIZE_PX,
+    AspNet,
+    CheckpointError,
+    grasp_features,
+    image_crop,
+    load_model,
+    observation_image,
+    require_torchvision,
+    resolve_device,
+    save_checkpoint,
+)
 from policy.asp_policy import AspPolicy, AspScorer
-from policy.observation import CameraModel, DepthFrame
 from policy.training import TrainConfig
 
 
@@ -37,6 +47,7 @@ def flat_frame(width=200, height=100, camera_height_m=1.0, focal_px=500.0):
 
 
 # ---------------------------------------------------------------------------- normalisation
+
 
 def test_normalisation_scales_heights_fills_no_data_and_keeps_the_aspect():
     frame = flat_frame()
@@ -70,6 +81,7 @@ def test_workspace_crop_is_a_square_around_the_bin(fake):
 
 # ---------------------------------------------------------------------------- shapes and batch scoring
 
+
 def _has_torchvision() -> bool:
     try:
         require_torchvision()
@@ -93,7 +105,7 @@ def test_shapes_and_batch_scoring_equals_pair_by_pair(backbone):
         table = model.pair_logits(image, grasps)
         assert table.shape == (3, 7)
         for g, a in pairs:
-            one = model(image[None, None].expand(1, 3, -1, -1), grasps[g:g + 1], torch.tensor([a]))
+            one = model(image[None, None].expand(1, 3, -1, -1), grasps[g : g + 1], torch.tensor([a]))
             assert one.shape == (1,)
             assert float(one) == pytest.approx(float(table[g, a]), abs=1e-4)
         # a batch of different images: one logit per row
@@ -111,8 +123,8 @@ def test_local_backbone_reads_the_maps_at_the_grasp():
         features = model.encode(torch.rand(1, IMAGE_SIZE_PX, IMAGE_SIZE_PX))
         (c28, n28), (c14, n14) = encoder.local_shapes
         start = encoder.global_features
-        map28 = features[0, start:start + c28 * n28 * n28].reshape(c28, n28, n28)
-        map14 = features[0, start + c28 * n28 * n28:].reshape(c14, n14, n14)
+        map28 = features[0, start : start + c28 * n28 * n28].reshape(c28, n28, n28)
+        map14 = features[0, start + c28 * n28 * n28 :].reshape(c14, n14, n14)
         row, col = 5, 20  # the centre of cell (5, 20) of the 28x28 map is (col + 0.5) / 28 across
         grasp = torch.tensor([[(col + 0.5) / n28, (row + 0.5) / n28]])
         local = encoder.local_features(features, grasp)[0]
@@ -121,8 +133,12 @@ def test_local_backbone_reads_the_maps_at_the_grasp():
         v, u = (row + 0.5) / 2 - 0.5, (col + 0.5) / 2 - 0.5
         v0, u0 = int(np.floor(v)), int(np.floor(u))
         fv, fu = v - v0, u - u0
-        expected = ((1 - fv) * (1 - fu) * map14[:, v0, u0] + (1 - fv) * fu * map14[:, v0, u0 + 1]
-                    + fv * (1 - fu) * map14[:, v0 + 1, u0] + fv * fu * map14[:, v0 + 1, u0 + 1])
+        expected = (
+            (1 - fv) * (1 - fu) * map14[:, v0, u0]
+            + (1 - fv) * fu * map14[:, v0, u0 + 1]
+            + fv * (1 - fu) * map14[:, v0 + 1, u0]
+            + fv * fu * map14[:, v0 + 1, u0 + 1]
+        )
         assert torch.allclose(local[c28:], expected, atol=1e-5)
 
 
@@ -147,6 +163,7 @@ def test_unknown_backbone_is_an_error():
 
 
 # ---------------------------------------------------------------------------- checkpoints
+
 
 def test_checkpoint_round_trip_and_policy(tmp_path, fake):
     torch.manual_seed(2)

@@ -68,15 +68,18 @@ def test_ambiguous_names_are_refused_unless_the_layout_is_given(tmp_path):
     assert report.layout == "action-u-v-clutter" and (record.action, record.grasp.u_px) == ("tf", 4)
 
 
-@pytest.mark.parametrize("name, message", [
-    ("depth0.png", "fields"),
-    ("20210827_30_40_0_6.png", "fields"),
-    ("20210827_30_40_9_8_1.png", "action 9"),
-    ("20210827_30_40_0_6_2.png", "success"),
-    ("2021x0827_30_40_0_6_1.png", "date"),
-    ("20210827_30_40_0_6_1.jpg", "not a .png"),
-    ("20210827_300_40_0_6_1.png", "outside"),
-])
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("depth0.png", "fields"),
+        ("20210827_30_40_0_6.png", "fields"),
+        ("20210827_30_40_9_8_1.png", "action 9"),
+        ("20210827_30_40_0_6_2.png", "success"),
+        ("2021x0827_30_40_0_6_1.png", "date"),
+        ("20210827_30_40_0_6_1.jpg", "not a .png"),
+        ("20210827_300_40_0_6_1.png", "outside"),
+    ],
+)
 def test_malformed_names_are_clear_errors(name, message):
     with pytest.raises(RealNameError, match=message):
         parse_name(name, "u-v-action-clutter", (120, 100))

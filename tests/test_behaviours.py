@@ -14,8 +14,8 @@ from behaviors.force_check import ForceCheck
 from behaviors.grasp import Approach, CloseGripper
 from behaviors.perception import Capture, PlanPick
 from cell.factory import make_backend, make_policy
+from core.actions import action_by_name
 from hal.types import MotionState
-from policy.actions import action_by_name
 from tests.conftest import small_config
 
 
@@ -62,6 +62,7 @@ def capture_and_plan(config, backend, board, action=None):
 
 def grasp(config, backend, board):
     from behaviors.grasp import Descend
+
     for behaviour in (Approach(backend.arm, config.pick), Descend(backend.arm), CloseGripper(backend.gripper)):
         assert tick_until_done(behaviour, backend) is Status.SUCCESS, behaviour.feedback_message
 
@@ -119,22 +120,27 @@ def test_close_on_nothing_fails_without_a_fault(cell):
     capture_and_plan(config, backend, board)
     backend.faults.inject("empty_grasp")
     from behaviors.grasp import Descend
+
     for behaviour in (Approach(backend.arm, config.pick), Descend(backend.arm)):
         tick_until_done(behaviour, backend)
     assert tick_until_done(CloseGripper(backend.gripper), backend) is Status.FAILURE
     assert board.holding is False and board.fault is None
 
 
-@pytest.mark.parametrize("action, expect_helix, expect_spin", [
-    ("dl", False, False), ("h", True, False), ("hs", True, True), ("tfs", True, True)])
+@pytest.mark.parametrize(
+    "action, expect_helix, expect_spin",
+    [("dl", False, False), ("h", True, False), ("hs", True, True), ("tfs", True, True)],
+)
 def test_helix_and_spin_run_only_when_the_action_has_them(cell, action, expect_helix, expect_spin):
     config, backend, board = cell
     capture_and_plan(config, backend, board, action=action)
     grasp(config, backend, board)
     before = len(backend.arm.motion_log)
-    for behaviour in (Lift(backend.arm, backend.wrist, config.helix, 0.2),
-                      Helix(backend.arm, backend.wrist, config.helix, 0.2),
-                      Spin(backend.arm, backend.wrist, config.helix, 0.2)):
+    for behaviour in (
+        Lift(backend.arm, backend.wrist, config.helix, 0.2),
+        Helix(backend.arm, backend.wrist, config.helix, 0.2),
+        Spin(backend.arm, backend.wrist, config.helix, 0.2),
+    ):
         assert tick_until_done(behaviour, backend) is Status.SUCCESS
     kinds = [k for _, k in backend.arm.motion_log[before:]]
     assert kinds == ["lift"] + ["helix"] * expect_helix + ["spin"] * expect_spin
@@ -146,8 +152,10 @@ def test_force_check_verdict_matches_the_hidden_truth(seed):
     config, backend, board = make_cell(objects=10, seed=seed)
     capture_and_plan(config, backend, board, action="tfs")
     grasp(config, backend, board)
-    for behaviour in (Lift(backend.arm, backend.wrist, config.helix, 0.2),
-                      Helix(backend.arm, backend.wrist, config.helix, 0.2)):
+    for behaviour in (
+        Lift(backend.arm, backend.wrist, config.helix, 0.2),
+        Helix(backend.arm, backend.wrist, config.helix, 0.2),
+    ):
         tick_until_done(behaviour, backend)
     check = ForceCheck(backend.wrist, backend.gripper, backend.clock, config.force_check)
     started = backend.clock.now()
@@ -160,8 +168,10 @@ def test_force_check_verdict_matches_the_hidden_truth(seed):
         assert board.force_verdict == ("free" if truth.is_free else "entangled"), board.force_verdict
 
 
-@pytest.mark.parametrize("recovery, verdict, expected", [
-    (True, "entangled", Status.SUCCESS), (False, "entangled", Status.FAILURE), (True, "free", Status.FAILURE)])
+@pytest.mark.parametrize(
+    "recovery, verdict, expected",
+    [(True, "entangled", Status.SUCCESS), (False, "entangled", Status.FAILURE), (True, "free", Status.FAILURE)],
+)
 def test_should_recover_only_when_enabled_and_entangled(cell, recovery, verdict, expected):
     _, backend, board = cell
     board.force_verdict = verdict
@@ -172,6 +182,7 @@ def test_should_recover_only_when_enabled_and_entangled(cell, recovery, verdict,
 def test_place_delivers_and_recover_puts_back(cell, kind):
     from behaviors.finish import CarryTo
     from behaviors.grasp import OpenGripper
+
     config, backend, board = cell
     capture_and_plan(config, backend, board, action="tfs")
     grasp(config, backend, board)
@@ -192,13 +203,15 @@ def test_place_delivers_and_recover_puts_back(cell, kind):
 
 def test_a_harness_lost_on_the_way_leaves_the_arm_out_of_the_bin(cell):
     from behaviors.finish import place_or_recover
+
     config, backend, board = cell
     capture_and_plan(config, backend, board, action="dl")
     grasp(config, backend, board)
     tick_until_done(Lift(backend.arm, backend.wrist, config.helix, 0.2), backend)
     board.force_verdict = "dropped"
-    finish = place_or_recover(backend.arm, backend.gripper, config.pick,
-                              (config.bin.center_x_m, config.bin.center_y_m), recovery_enabled=True)
+    finish = place_or_recover(
+        backend.arm, backend.gripper, config.pick, (config.bin.center_x_m, config.bin.center_y_m), recovery_enabled=True
+    )
     assert tick_until_done(finish, backend) is Status.SUCCESS
     assert board.result == "dropped"
     # the verdict is the wrist's: what the fingers still held was let go over the bin, not carried out
@@ -206,5 +219,6 @@ def test_a_harness_lost_on_the_way_leaves_the_arm_out_of_the_bin(cell):
     assert backend.referee.objects_in_bin() == config.task.objects
     assert backend.arm.motion_log[-1][1] == "home"  # not captured next with the arm over the bin
     tcp = backend.arm.tcp_pose()
-    assert (tcp.x_m, tcp.y_m, tcp.z_m) == pytest.approx((config.pick.place_x_m, config.pick.place_y_m,
-                                                         config.pick.place_z_m))  # where a place ends
+    assert (tcp.x_m, tcp.y_m, tcp.z_m) == pytest.approx(
+        (config.pick.place_x_m, config.pick.place_y_m, config.pick.place_z_m)
+    )  # where a place ends

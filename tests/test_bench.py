@@ -34,6 +34,7 @@ def one_torch_thread():
 def checkpoints(tmp_path_factory):
     """Untrained compact ASP checkpoints: they load and plan like trained ones (the scores mean nothing)."""
     from policy.asp_model import AspNet, save_checkpoint
+
     folder = tmp_path_factory.mktemp("models")
     torch.manual_seed(0)
     return save_checkpoint(folder / "im.pt", AspNet("compact")), save_checkpoint(folder / "fm.pt", AspNet("compact"))
@@ -84,11 +85,17 @@ def test_every_method_and_setting_is_in_the_csv_and_the_markdown_and_they_agree(
         assert float(row["success_rate_pct"]) == pytest.approx(100 * successes / placing if placing else 0.0, abs=0.05)
         low, high = (100 * v for v in wilson_interval(successes, placing))
         assert (float(row["success_rate_ci95_low_pct"]), float(row["success_rate_ci95_high_pct"])) == pytest.approx(
-            (low, high), abs=0.05)
-        assert (float(row["success_rate_ci95_low_pct"]) <= float(row["success_rate_pct"])
-                <= float(row["success_rate_ci95_high_pct"]))
-        assert f"{successes}/{placing} ({row['attempts']}), {low:.0f}-{high:.0f} %, A " in (
-            result.out_dir / "table.md").read_text()
+            (low, high), abs=0.05
+        )
+        assert (
+            float(row["success_rate_ci95_low_pct"])
+            <= float(row["success_rate_pct"])
+            <= float(row["success_rate_ci95_high_pct"])
+        )
+        assert (
+            f"{successes}/{placing} ({row['attempts']}), {low:.0f}-{high:.0f} %, A "
+            in (result.out_dir / "table.md").read_text()
+        )
         assert 1 <= int(row["attempts"]) <= 2 * setting.max_attempts
     # the paper's rows sit under ours, with its numbers where it has them
     assert cells[("DL (paper)", "consecutive 2")] == "-"
@@ -132,6 +139,7 @@ def test_fixed_action_baselines_show_their_action_complexity(tiny_result):
 
 def test_the_plot_is_a_valid_png(tiny_result):
     import cv2
+
     path = tiny_result[0].out_dir / "table.png"
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     image = cv2.imread(str(path))
@@ -184,10 +192,13 @@ def test_a_corrupt_checkpoint_is_an_error_before_any_run(tmp_path, capsys):
     assert "cannot be read" in capsys.readouterr().err and not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--seeds", "0"], "--seeds must be >= 1, got 0"),
-    (["--workers", "0"], "--workers must be >= 1, got 0"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--seeds", "0"], "--seeds must be >= 1, got 0"),
+        (["--workers", "0"], "--workers must be >= 1, got 0"),
+    ],
+)
 def test_bad_numbers_are_usage_errors(argv, message, tmp_path, capsys):
     assert main(["bench", "--backend", "fake", "--out", str(tmp_path / "o"), *argv]) == 2
     assert message in capsys.readouterr().err
@@ -229,8 +240,26 @@ def test_the_command_line_runs_only_the_rows_and_columns_asked_for(tmp_path, mon
     monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
     out = tmp_path / "out"
     column = TINY_SETTINGS[0].key
-    assert main(["bench", "--backend", "fake", "--quick", "--workers", "1", "--out", str(out),
-                 "--methods", "DL", "TFS", "--settings", column]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "--backend",
+                "fake",
+                "--quick",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+                "--methods",
+                "DL",
+                "TFS",
+                "--settings",
+                column,
+            ]
+        )
+        == 0
+    )
     rows = read_csv(out / "table.csv")
     assert {r["method"] for r in rows} == {"DL", "TFS"} and {r["setting"] for r in rows} == {column}
     assert main(["bench", "--backend", "fake", "--quick", "--out", str(tmp_path / "o"), "--methods", "XX"]) == 2
@@ -243,8 +272,11 @@ def test_parallel_workers_give_the_runs_the_serial_bench_gives(tmp_path):
     parallel = bench.run_bench(protocol, fake_config(), tmp_path / "parallel", workers=2, emit=lambda _: None)
 
     def runs(result):
-        return [(r["setting"], r["seed"], r["bin_sizes"], r["attempts"], r["successes"])
-                for r in read_csv(result.out_dir / "runs.csv")]
+        return [
+            (r["setting"], r["seed"], r["bin_sizes"], r["attempts"], r["successes"])
+            for r in read_csv(result.out_dir / "runs.csv")
+        ]
+
     assert runs(serial) == runs(parallel)
 
 
@@ -296,8 +328,14 @@ def test_range_referee_draws_every_reload_from_the_range():
 
 def test_the_protocols_are_the_papers():
     full = bench.table_v()
-    assert [s.key for s in full.settings] == ["consecutive-5", "consecutive-10", "consecutive-15",
-                                              "randomized-18-20", "randomized-20-22", "randomized-22-25"]
+    assert [s.key for s in full.settings] == [
+        "consecutive-5",
+        "consecutive-10",
+        "consecutive-15",
+        "randomized-18-20",
+        "randomized-20-22",
+        "randomized-22-25",
+    ]
     assert full.seeds == (0, 1, 2, 3, 4)
     assert [s.max_attempts for s in full.settings] == [0, 0, 0, 6, 6, 6]
     assert [s.max_attempts for s in bench.quick().settings] == [3, 3, 3, 1, 1, 1] and bench.quick().seeds == (0,)
@@ -365,8 +403,12 @@ def test_a_config_field_added_since_a_run_matches_it_while_the_field_has_its_def
     result = bench.run_bench(protocol, fake_config(), tmp_path, workers=1, emit=lambda _: None)
     assert result.cells[("DL", "consecutive-2")].runs[0]["summary"] == record["summary"]
     config = fake_config()
-    headed = dataclasses.replace(config, backend=dataclasses.replace(config.backend, sim=dataclasses.replace(
-        config.backend.sim, clip_head_size_m=(0.01, 0.004, 0.008))))
+    headed = dataclasses.replace(
+        config,
+        backend=dataclasses.replace(
+            config.backend, sim=dataclasses.replace(config.backend.sim, clip_head_size_m=(0.01, 0.004, 0.008))
+        ),
+    )
     with pytest.raises(ConfigError, match="backend.sim.clip_head_size_m"):
         bench.run_bench(protocol, headed, tmp_path, workers=1, emit=lambda _: None)
     # a field whose default changed what the code did (fresh bins now rest before they are looked at)
@@ -395,18 +437,59 @@ def test_table_only_writes_the_table_of_the_runs_there_and_runs_nothing(tmp_path
     monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
     out = tmp_path / "out"
     dl_column, rand_column = TINY_SETTINGS[0].key, TINY_SETTINGS[1].key
-    assert main(["bench", "--backend", "fake", "--quick", "--seeds", "2", "--workers", "1", "--out", str(out),
-                 "--methods", "DL", "--settings", dl_column]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "--backend",
+                "fake",
+                "--quick",
+                "--seeds",
+                "2",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+                "--methods",
+                "DL",
+                "--settings",
+                dl_column,
+            ]
+        )
+        == 0
+    )
     monkeypatch.setattr(bench, "run_job", lambda job: pytest.fail(f"--table-only ran {job.key}"))
-    assert main(["bench", "--backend", "fake", "--quick", "--seeds", "3", "--out", str(out),
-                 "--methods", "DL", "RAND", "--settings", dl_column, rand_column, "--table-only"]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "--backend",
+                "fake",
+                "--quick",
+                "--seeds",
+                "3",
+                "--out",
+                str(out),
+                "--methods",
+                "DL",
+                "RAND",
+                "--settings",
+                dl_column,
+                rand_column,
+                "--table-only",
+            ]
+        )
+        == 0
+    )
     rows = {(r["method"], r["setting"]): r for r in read_csv(out / "table.csv")}
     assert rows[("DL", dl_column)]["seeds"] == "0 1" and rows[("RAND", rand_column)]["runs"] == "0"
     text = (out / "table.md").read_text()
     assert markdown_cells(text)[("RAND", "randomized 3-5")] == "no run"
     assert "| RAND | no run | no run |" in text.split("average action complexity A:")[1]
-    assert (f"not run (table only), so these cells pool fewer seeds: DL {dl_column} (seeds 2), "
-            f"DL {rand_column} (seeds 0 1 2), RAND {dl_column} (seeds 0 1 2)") in text
+    assert (
+        f"not run (table only), so these cells pool fewer seeds: DL {dl_column} (seeds 2), "
+        f"DL {rand_column} (seeds 0 1 2), RAND {dl_column} (seeds 0 1 2)"
+    ) in text
     assert main(["bench", "--backend", "fake", "--table-only"]) == 2
     assert "name it with --out" in capsys.readouterr().err
 
@@ -414,19 +497,56 @@ def test_table_only_writes_the_table_of_the_runs_there_and_runs_nothing(tmp_path
 def test_table_only_without_methods_or_settings_tables_what_the_folder_holds(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
     out, column = tmp_path / "out", TINY_SETTINGS[0].key
-    assert main(["bench", "--backend", "fake", "--quick", "--workers", "1", "--out", str(out),
-                 "--methods", "DL", "--settings", column]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "--backend",
+                "fake",
+                "--quick",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+                "--methods",
+                "DL",
+                "--settings",
+                column,
+            ]
+        )
+        == 0
+    )
     assert main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only"]) == 0
     assert [(r["method"], r["setting"]) for r in read_csv(out / "table.csv")] == [("DL", column)]
     assert "no run" not in (out / "table.md").read_text()
     assert "not asked for this time" not in (out / "table.md").read_text()  # nothing is, with --table-only
     other = tmp_path / "other.toml"
     other.write_text("[force_check]\nentangled_ratio = 2.0\n")
-    assert main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only", "--config", str(other)]) == 0
+    assert (
+        main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only", "--config", str(other)]) == 0
+    )
     assert "under other conditions than this bench's" in (out / "table.md").read_text()
     assert f"DL {column} (1 runs)" in (out / "table.md").read_text()
-    assert main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only", "--config", str(other),
-                 "--methods", "DL", "--settings", column]) == 2
+    assert (
+        main(
+            [
+                "bench",
+                "--backend",
+                "fake",
+                "--quick",
+                "--out",
+                str(out),
+                "--table-only",
+                "--config",
+                str(other),
+                "--methods",
+                "DL",
+                "--settings",
+                column,
+            ]
+        )
+        == 2
+    )
     assert "force_check.entangled_ratio" in capsys.readouterr().err
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -466,8 +586,27 @@ def test_bench_compare_tells_the_runs_that_came_out_the_same_from_the_others(tmp
 
     monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
     first, column = tmp_path / "first", TINY_SETTINGS[0].key
-    assert main(["bench", "--backend", "fake", "--quick", "--seeds", "2", "--workers", "1", "--out", str(first),
-                 "--methods", "DL", "--settings", column]) == 0
+    assert (
+        main(
+            [
+                "bench",
+                "--backend",
+                "fake",
+                "--quick",
+                "--seeds",
+                "2",
+                "--workers",
+                "1",
+                "--out",
+                str(first),
+                "--methods",
+                "DL",
+                "--settings",
+                column,
+            ]
+        )
+        == 0
+    )
     records = [json.loads(line) for line in (first / "runs.jsonl").read_text().splitlines()]
     changed = next(r for r in records if r["seed"] == 1)
     before = f"{changed['summary']['successes']}/{changed['summary']['attempts']}"

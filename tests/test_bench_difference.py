@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import bench_difference  # noqa: E402
+import bench_difference
 
 
 def write_runs(folder: Path, runs) -> Path:
@@ -16,20 +16,41 @@ def write_runs(folder: Path, runs) -> Path:
     lines = []
     for method, setting, seed, successes, placing in runs:
         summary = None if successes is None else {"successes": successes, "placing_attempts": placing}
-        lines.append({"method": method, "setting": setting, "seed": seed, "summary": summary,
-                      "error": "boom" if summary is None else None})
+        lines.append(
+            {
+                "method": method,
+                "setting": setting,
+                "seed": seed,
+                "summary": summary,
+                "error": "boom" if summary is None else None,
+            }
+        )
     (folder / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in lines))
     return folder
 
 
 def test_pooled_difference_over_shared_seeds_and_first_folder_wins(tmp_path):
-    first = write_runs(tmp_path / "a", [("FM", "c15", 0, 8, 10), ("FM", "c15", 1, 9, 10), ("DL", "c15", 0, 5, 10),
-                                        ("DL", "c15", 1, 3, 10), ("DL", "c15", 2, 0, 10),  # FM lacks seed 2
-                                        ("FM", "c5", 0, 0, 5),  # another setting
-                                        ("DL", "c15", 4, None, None)])  # crashed here, finished in the second
-    second = write_runs(tmp_path / "b", [("FM", "c15", 1, 0, 10),  # already in the first folder: not taken
-                                         ("FM", "c15", 3, None, None), ("DL", "c15", 3, 4, 8),  # crashed: left out
-                                         ("DL", "c15", 4, 6, 10)])
+    first = write_runs(
+        tmp_path / "a",
+        [
+            ("FM", "c15", 0, 8, 10),
+            ("FM", "c15", 1, 9, 10),
+            ("DL", "c15", 0, 5, 10),
+            ("DL", "c15", 1, 3, 10),
+            ("DL", "c15", 2, 0, 10),  # FM lacks seed 2
+            ("FM", "c5", 0, 0, 5),  # another setting
+            ("DL", "c15", 4, None, None),
+        ],
+    )  # crashed here, finished in the second
+    second = write_runs(
+        tmp_path / "b",
+        [
+            ("FM", "c15", 1, 0, 10),  # already in the first folder: not taken
+            ("FM", "c15", 3, None, None),
+            ("DL", "c15", 3, 4, 8),  # crashed: left out
+            ("DL", "c15", 4, 6, 10),
+        ],
+    )
     runs = bench_difference.records_of([first, second])
     fm = bench_difference.picks_by_seed(runs, "FM", "c15")
     dl = bench_difference.picks_by_seed(runs, "DL", "c15")
@@ -46,8 +67,9 @@ def test_identical_methods_differ_by_nothing(tmp_path):
     runs = [(m, "c15", s, k, 10) for s, k in enumerate((2, 7, 9, 5)) for m in ("FM", "DL")]
     folder = write_runs(tmp_path / "a", runs)
     runs = bench_difference.records_of([folder])
-    result = bench_difference.rate_difference(bench_difference.picks_by_seed(runs, "FM", "c15"),
-                                              bench_difference.picks_by_seed(runs, "DL", "c15"), draws=500)
+    result = bench_difference.rate_difference(
+        bench_difference.picks_by_seed(runs, "FM", "c15"), bench_difference.picks_by_seed(runs, "DL", "c15"), draws=500
+    )
     assert result["difference"] == 0.0 and result["low"] == 0.0 and result["high"] == 0.0
 
 
@@ -64,8 +86,12 @@ def test_no_shared_seed_is_a_clear_error(tmp_path, capsys):
 def test_prints_the_gap_and_the_share_of_draws_above_a_target(tmp_path, capsys):
     runs = [("FM", "c15", s, 8, 10) for s in range(4)] + [("DL", "c15", s, k, 10) for s, k in enumerate((5, 6, 4, 5))]
     folder = write_runs(tmp_path / "a", runs)
-    assert bench_difference.main(["FM", "DL", "--setting", "c15", "--runs", str(folder), "--target", "10",
-                                  "--draws", "300"]) == 0
+    assert (
+        bench_difference.main(
+            ["FM", "DL", "--setting", "c15", "--runs", str(folder), "--target", "10", "--draws", "300"]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "4 seeds both ran (0-3): FM 80.0 %, DL 50.0 %" in out
     assert "FM - DL: +30.0 points" in out

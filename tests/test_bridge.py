@@ -23,7 +23,6 @@ SERVER_FILE = Path(__file__).resolve().parents[1] / "hal" / "nextage" / "bridge_
 PERIOD_S = 0.005
 
 
-
 @pytest.fixture
 def sim():
     controller = SimController(control_period_s=PERIOD_S)
@@ -35,8 +34,9 @@ def sim():
 def served(sim):
     server = BridgeServer(sim, "127.0.0.1", 0).start()
     host, port = server.address
-    client = BridgeClient(BridgeConfig(host=host, port=port, call_timeout_s=1.0, reconnect_attempts=1,
-                                       reconnect_delay_s=0.02))
+    client = BridgeClient(
+        BridgeConfig(host=host, port=port, call_timeout_s=1.0, reconnect_attempts=1, reconnect_delay_s=0.02)
+    )
     yield sim, server, client
     server.shutdown()
 
@@ -256,16 +256,22 @@ def test_watchdog_stops_motion_when_the_cell_goes_quiet(sim):
 
 # ---- the server as its own process: killed, and under Python 2 ---------------------------------
 
+
 def _free_port():
     import socket
+
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
 def _spawn_server(python, *extra):
-    process = subprocess.Popen([python, str(SERVER_FILE), "--dry-run", "--host", "127.0.0.1", "--port", "0",
-                                *extra], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    process = subprocess.Popen(
+        [python, str(SERVER_FILE), "--dry-run", "--host", "127.0.0.1", "--port", "0", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     line = _readline(process, timeout_s=10.0)
     if not line.startswith("bridge listening on"):
         process.kill()
@@ -320,6 +326,7 @@ def test_a_dropped_bridge_stops_the_cell(sim):
                 server.shutdown()  # the robot PC goes away mid-motion
             client.status()
             return poll()
+
         backend.arm.poll_motion = poll_with_heartbeat
 
     result, _ = run_cell(small_config(objects=2), prepare=prepare)
@@ -334,8 +341,12 @@ def _python2():
     candidates += sorted(glob.glob(os.path.expanduser("~/.pyenv/versions/2.7*/bin/python2.7")))
     for exe in filter(None, candidates):
         try:
-            ok = subprocess.run([exe, "-c", "import sys; sys.exit(sys.version_info[0] != 2)"],
-                                capture_output=True, timeout=10).returncode == 0
+            ok = (
+                subprocess.run(
+                    [exe, "-c", "import sys; sys.exit(sys.version_info[0] != 2)"], capture_output=True, timeout=10
+                ).returncode
+                == 0
+            )
         except (OSError, subprocess.TimeoutExpired):
             ok = False
         if ok:

@@ -6,8 +6,16 @@ from cell.cli import main
 from cell.run_log import read_attempts
 from tests.conftest import run_cell, small_config
 
-SUMMARY_KEYS = {"attempts", "successes", "success_rate", "pph", "avg_action_complexity", "objects_left",
-                "sim_time_s", "wall_time_s"}
+SUMMARY_KEYS = {
+    "attempts",
+    "successes",
+    "success_rate",
+    "pph",
+    "avg_action_complexity",
+    "objects_left",
+    "sim_time_s",
+    "wall_time_s",
+}
 
 
 @pytest.mark.parametrize("objects", [5, 10])
@@ -35,8 +43,9 @@ def test_randomized_task_reloads_the_bin_after_every_pick(tmp_path):
 
 def test_recovery_puts_entangled_harnesses_back(tmp_path):
     # DL leaves many harnesses entangled; with recovery they go back instead of out as a bundle.
-    result, backend = run_cell(small_config(objects=12, policy="dl", recovery=True, max_attempts=15), seed=3,
-                               tmp_path=tmp_path)
+    result, backend = run_cell(
+        small_config(objects=12, policy="dl", recovery=True, max_attempts=15), seed=3, tmp_path=tmp_path
+    )
     assert result.fault is None
     outcomes = [r["outcome"] for r in result.records]
     assert "recovered" in outcomes
@@ -52,15 +61,36 @@ def test_recovery_puts_entangled_harnesses_back(tmp_path):
 def test_same_seed_same_run():
     a, _ = run_cell(small_config(objects=5, policy="rand"), seed=7)
     b, _ = run_cell(small_config(objects=5, policy="rand"), seed=7)
+
     # cell time includes measured planning time (wall clock), so it differs by milliseconds
-    strip = lambda records: [{k: v for k, v in r.items() if k not in ("plan_image", "cell_time_s")} for r in records]
+    def strip(records):
+        return [{k: v for k, v in r.items() if k not in ("plan_image", "cell_time_s")} for r in records]
+
     assert strip(a.records) == strip(b.records)
 
 
 def test_cli_run_writes_summary_json(tmp_path, capsys):
     out = tmp_path / "summary.json"
-    code = main(["run", "--backend", "fake", "--task", "consecutive", "--objects", "3", "--policy", "tfs",
-                 "--seed", "4", "--no-display", "--summary-json", str(out), "--runs-dir", str(tmp_path / "runs")])
+    code = main(
+        [
+            "run",
+            "--backend",
+            "fake",
+            "--task",
+            "consecutive",
+            "--objects",
+            "3",
+            "--policy",
+            "tfs",
+            "--seed",
+            "4",
+            "--no-display",
+            "--summary-json",
+            str(out),
+            "--runs-dir",
+            str(tmp_path / "runs"),
+        ]
+    )
     assert code == 0
     summary = json.loads(out.read_text())
     assert SUMMARY_KEYS <= summary.keys()
@@ -72,8 +102,12 @@ def test_cli_run_writes_summary_json(tmp_path, capsys):
 def test_attempt_listeners_see_every_finished_attempt_with_its_frame_and_plan():
     seen = []
     from cell.experiment import run_task
-    result, _ = run_task(small_config(objects=4, policy="dl"), seed=2,
-                         attempt_listeners=[lambda record, frame, plan: seen.append((record, frame, plan))])
+
+    result, _ = run_task(
+        small_config(objects=4, policy="dl"),
+        seed=2,
+        attempt_listeners=[lambda record, frame, plan: seen.append((record, frame, plan))],
+    )
     assert [r["attempt"] for r, _, _ in seen] == [r["attempt"] for r in result.records]
     for record, frame, plan in seen:
         frame.validate()

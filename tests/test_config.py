@@ -28,19 +28,22 @@ def test_overlay_changes_only_what_the_file_names(tmp_path):
     assert config.helix.radius_x_m == CellConfig().helix.radius_x_m
 
 
-@pytest.mark.parametrize("text, names", [
-    ("[task]\nobjcts = 3\n", ["task.objcts", "objects"]),  # unknown key, valid ones listed
-    ("[taks]\nobjects = 3\n", ["taks"]),
-    ("[task]\nobjects = 'ten'\n", ["task.objects", "integer"]),
-    ("[task]\nrecovery = 1\n", ["task.recovery", "true or false"]),
-    ("[task]\nkind = 'shuffle'\n", ["task.kind", "consecutive"]),
-    ("[task]\nobjects = 0\n", ["task.objects", "> 0"]),
-    ("[policy]\nname = 'magic'\n", ["policy.name"]),
-    ("[backend]\nname = 'robot'\n", ["backend.name"]),
-    ("[camera]\nfocal_px = -1.0\n", ["camera.focal_px"]),
-    ("task = 3\n", ["'task' must be a table"]),
-    ("[task\n", ["not valid TOML"]),
-])
+@pytest.mark.parametrize(
+    "text, names",
+    [
+        ("[task]\nobjcts = 3\n", ["task.objcts", "objects"]),  # unknown key, valid ones listed
+        ("[taks]\nobjects = 3\n", ["taks"]),
+        ("[task]\nobjects = 'ten'\n", ["task.objects", "integer"]),
+        ("[task]\nrecovery = 1\n", ["task.recovery", "true or false"]),
+        ("[task]\nkind = 'shuffle'\n", ["task.kind", "consecutive"]),
+        ("[task]\nobjects = 0\n", ["task.objects", "> 0"]),
+        ("[policy]\nname = 'magic'\n", ["policy.name"]),
+        ("[backend]\nname = 'robot'\n", ["backend.name"]),
+        ("[camera]\nfocal_px = -1.0\n", ["camera.focal_px"]),
+        ("task = 3\n", ["'task' must be a table"]),
+        ("[task\n", ["not valid TOML"]),
+    ],
+)
 def test_bad_config_names_what_is_wrong(tmp_path, text, names):
     with pytest.raises(ConfigError) as error:
         load_config(write(tmp_path, text))
@@ -67,21 +70,3 @@ def test_init_config_writes_every_section(tmp_path):
     for section in ("[task]", "[hand]", "[camera]", "[helix]", "[backend.fake]", "[force_check]"):
         assert section in text
     assert load_config(path) == CellConfig()
-
-
-def test_the_sim_protocol_uses_the_cell_defaults():
-    # hal may not import cell, so the data-collection protocol keeps its own copy of the cell geometry
-    import numpy as np
-
-    from cell.factory import camera_model
-    from hal.sim import protocol
-
-    config = CellConfig()
-    camera = camera_model(config)
-    assert (protocol.CAMERA.width_px, protocol.CAMERA.height_px) == (camera.width_px, camera.height_px)
-    assert (protocol.CAMERA.fx_px, protocol.CAMERA.cx_px, protocol.CAMERA.cy_px) == (camera.fx_px, camera.cx_px, camera.cy_px)
-    assert np.allclose(protocol.CAMERA.T_cell_camera, camera.T_cell_camera)
-    assert protocol.BIN == config.bin
-    assert protocol.HAND == config.hand.geometry()
-    assert protocol.PICK == config.pick
-    assert protocol.HELIX == config.helix

@@ -12,18 +12,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from policy.dataset import (DEPTH_UNIT_M, Dataset, DatasetError, DatasetWriter, GraspLabel, Sample, decode_depth_png,
-                            encode_depth_png, split_by_scene)
-from policy.observation import CameraModel, DepthFrame
+from policy.dataset import (
+    DEPTH_UNIT_M,
+    Dataset,
+    DatasetError,
+    DatasetWriter,
+    GraspLabel,
+    decode_depth_png,
+    encode_depth_png,
+    split_by_scene,
+)
 from policy.training import TrainConfig, load_splits
 
 REPO = Path(__file__).resolve().parents[1]
 
 # The same helpers, as source, for the child processes that are killed.
-HELPERS = '''
+HELPERS = """
 import numpy as np
 from policy.dataset import GraspLabel, Sample
-from policy.observation import CameraModel, DepthFrame
+from core.observation import CameraModel, DepthFrame
 
 def make_sample(i, scene="scene-0"):
     rng = np.random.default_rng(i)
@@ -33,7 +40,7 @@ def make_sample(i, scene="scene-0"):
     return Sample(DepthFrame(depth, camera, 0.0), (0.4, 0.6, -0.1, 0.1),
                   GraspLabel(10 + i % 40, 20, 0.5, 0.3), ["dl", "h", "hs", "f", "fs", "tf", "tfs"][i % 7],
                   bool(i % 2), 10, "fake", scene, timestamp_s=1000.0 + i, extra={"i": i})
-'''
+"""
 exec(HELPERS)
 
 
@@ -52,8 +59,13 @@ def test_round_trip_keeps_every_field(tmp_path):
     dataset = Dataset(tmp_path / "ds")
     (record,) = dataset.records
     assert (record.sample_id, record.image, record.grasp) == (written.sample_id, written.image, written.grasp)
-    assert (record.action, record.success, record.objects, record.source, record.scene_id) == \
-           ("f", True, 10, "fake", "scene-0")
+    assert (record.action, record.success, record.objects, record.source, record.scene_id) == (
+        "f",
+        True,
+        10,
+        "fake",
+        "scene-0",
+    )
     assert record.grasp == GraspLabel(13.0, 20.0, 0.5, 0.3) and record.extra == {"i": 3}
     assert record.workspace_xy_m == (0.4, 0.6, -0.1, 0.1) and record.timestamp_s == 1003.0
     np.testing.assert_allclose(record.camera.T_cell_camera, sample.frame.camera.T_cell_camera)
@@ -85,15 +97,19 @@ def test_appending_never_rewrites_earlier_samples(tmp_path):
     assert image in [p.read_bytes() for p in (tmp_path / "images").iterdir()]
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"action": "spin"}, "unknown action"),
-    ({"source": "youtube"}, "source"),
-    ({"scene_id": ""}, "scene_id"),
-    ({"objects": -1}, "objects"),
-    ({"grasp": GraspLabel(64, 0)}, "outside"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"action": "spin"}, "unknown action"),
+        ({"source": "youtube"}, "source"),
+        ({"scene_id": ""}, "scene_id"),
+        ({"objects": -1}, "objects"),
+        ({"grasp": GraspLabel(64, 0)}, "outside"),
+    ],
+)
 def test_bad_samples_are_refused_before_anything_is_written(tmp_path, change, message):
     import dataclasses
+
     with DatasetWriter(tmp_path) as writer:
         with pytest.raises((DatasetError, KeyError), match=message):
             writer.append(dataclasses.replace(make_sample(0), **change))  # noqa: F821
@@ -143,8 +159,9 @@ def test_several_folders_are_read_as_one_data_set(tmp_path):
     for record in union:  # every image resolves, whichever folder it came from
         expected = make_sample(record.extra["i"]).frame.depth_m  # noqa: F821
         np.testing.assert_allclose(union.frame(record).depth_m[1:], expected[1:], atol=DEPTH_UNIT_M / 2 + 1e-7)
-    _, train, validation = load_splits([tmp_path / "fresh", tmp_path / "worn"],
-                                       TrainConfig(validation_fraction=0.5), progress=lambda message: None)
+    _, train, validation = load_splits(
+        [tmp_path / "fresh", tmp_path / "worn"], TrainConfig(validation_fraction=0.5), progress=lambda message: None
+    )
     assert sorted(train.ids + validation.ids) == sorted(r.sample_id for r in union)
     assert len(Dataset.merged([tmp_path / "worn"])) == 3
     with pytest.raises(DatasetError, match="give each data set folder once"):
@@ -155,10 +172,16 @@ def test_several_folders_are_read_as_one_data_set(tmp_path):
 
 # ---------------------------------------------------------------------------- kills
 
+
 def _child(tmp_path, body: str) -> subprocess.Popen:
     code = HELPERS + "import sys, time\nfrom policy.dataset import DatasetWriter\n" + textwrap.dedent(body)
-    return subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "ds")], cwd=REPO,
-                            stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+    return subprocess.Popen(
+        [sys.executable, "-c", code, str(tmp_path / "ds")],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
 
 
 def _wait_for(process: subprocess.Popen, word: str, timeout_s: float = 60.0) -> None:
@@ -179,7 +202,9 @@ def _kill(process: subprocess.Popen) -> None:
 
 
 def test_a_kill_in_the_middle_of_an_index_line_leaves_a_readable_data_set(tmp_path):
-    child = _child(tmp_path, '''
+    child = _child(
+        tmp_path,
+        """
         writer = DatasetWriter(sys.argv[1])
         for i in range(5):
             writer.append(make_sample(i))
@@ -188,7 +213,8 @@ def test_a_kill_in_the_middle_of_an_index_line_leaves_a_readable_data_set(tmp_pa
             print("TORN", flush=True); time.sleep(600)
         writer._append_line = torn
         writer.append(make_sample(5))
-    ''')
+    """,
+    )
     _wait_for(child, "TORN")
     _kill(child)
     raw = (tmp_path / "ds" / "index.jsonl").read_bytes()
@@ -203,7 +229,9 @@ def test_a_kill_in_the_middle_of_an_index_line_leaves_a_readable_data_set(tmp_pa
 
 
 def test_a_kill_between_image_and_index_line_leaves_only_an_ignored_image(tmp_path):
-    child = _child(tmp_path, '''
+    child = _child(
+        tmp_path,
+        """
         writer = DatasetWriter(sys.argv[1])
         for i in range(3):
             writer.append(make_sample(i))
@@ -211,7 +239,8 @@ def test_a_kill_between_image_and_index_line_leaves_only_an_ignored_image(tmp_pa
             print("IMAGE-WRITTEN", flush=True); time.sleep(600)
         writer._append_line = stall
         writer.append(make_sample(3))
-    ''')
+    """,
+    )
     _wait_for(child, "IMAGE-WRITTEN")
     _kill(child)
     assert len(list((tmp_path / "ds" / "images").glob("*.png"))) == 4
@@ -221,14 +250,17 @@ def test_a_kill_between_image_and_index_line_leaves_only_an_ignored_image(tmp_pa
 def test_kills_at_random_moments_of_a_busy_writer(tmp_path):
     rng = np.random.default_rng(0)
     counts = []
-    for attempt in range(3):
-        child = _child(tmp_path, '''
+    for _ in range(3):
+        child = _child(
+            tmp_path,
+            """
             writer = DatasetWriter(sys.argv[1])
             print("OPEN", flush=True)
             i = 0
             while True:
                 writer.append(make_sample(i)); i += 1
-        ''')
+        """,
+        )
         _wait_for(child, "OPEN")
         time.sleep(float(rng.uniform(0.05, 0.4)))
         _kill(child)

@@ -9,13 +9,22 @@ import time
 import numpy as np
 import pytest
 
+from core.actions import action_by_name
+from core.poses import TcpPose
 from hal.errors import DeviceFault, DeviceTimeout, SafetyStop, Unreachable
 from hal.fake import FakeConfig, build_fake_backend
-from hal.fake.calibrate import (default_camera, disentangle, grasp, lift_motion, measure_table, run_attempt,
-                                run_motion, PLACE_POSE)
+from hal.fake.calibrate import (
+    PLACE_POSE,
+    default_camera,
+    disentangle,
+    grasp,
+    lift_motion,
+    measure_table,
+    run_attempt,
+    run_motion,
+)
 from hal.geometry import BinGeometry, GripperGeometry
-from hal.types import Motion, MotionState, TcpPose
-from policy.actions import action_by_name
+from hal.types import Motion, MotionState
 
 CAMERA = default_camera()
 CAMERA_Z_M = 1.0
@@ -33,15 +42,20 @@ def cable_grasp(backend, harness_id=None, end_clearance_m=0.2) -> TcpPose:
     i = int(np.argmax(ends))
     assert ends[i] >= end_clearance_m
     tangent = line[i + 1, :2] - line[i - 1, :2]
-    return TcpPose(float(line[i, 0]), float(line[i, 1]), float(line[i, 2]),
-                   math.atan2(tangent[1], tangent[0]) + math.pi / 2)
+    return TcpPose(
+        float(line[i, 0]), float(line[i, 1]), float(line[i, 2]), math.atan2(tangent[1], tangent[0]) + math.pi / 2
+    )
 
 
 def free_floor_point(backend) -> TcpPose:
     """A floor point inside the bin at least 5 cm from every cable and connector."""
     world, b = backend.world, backend.world.bin_geometry
-    points = np.concatenate([np.concatenate([h.points()[:, :2]] + [c.center_xy[None] for c in h.connectors])
-                             for h in world.harnesses.values()])
+    points = np.concatenate(
+        [
+            np.concatenate([h.points()[:, :2]] + [c.center_xy[None] for c in h.connectors])
+            for h in world.harnesses.values()
+        ]
+    )
     for x in np.linspace(b.center_x_m - 0.17, b.center_x_m + 0.17, 18):
         for y in np.linspace(b.center_y_m - 0.19, b.center_y_m + 0.19, 20):
             if np.min(np.linalg.norm(points - (x, y), axis=1)) > 0.05:

@@ -18,8 +18,9 @@ def test_fault_in_every_phase(fault):
 def test_the_matrix_detects_a_tree_that_keeps_going_after_a_fault(monkeypatch):
     # Break the rule that a fault aborts the tick: the put-back fault then falls through to
     # the place branch and the matrix must report an unsafe command.
-    from behaviors import base
     from py_trees.common import Status
+
+    from behaviors import base
 
     def record_only(self, kind, message):
         self.bb.set(base.keys.FAULT, base.keys.Fault(self.name, kind, message), overwrite=True)
@@ -30,6 +31,7 @@ def test_the_matrix_detects_a_tree_that_keeps_going_after_a_fault(monkeypatch):
             return self.step()
         except (base.HalError, base.BadObservation) as error:
             return record_only(self, type(error).__name__, str(error))
+
     monkeypatch.setattr(base.CellBehaviour, "update", update)
     result = run_cell_with_fault("unreachable", "put back")
     assert result.unsafe_commands > 0 or not result.survived

@@ -4,9 +4,9 @@ import dataclasses
 
 import pytest
 
+from core.poses import TcpPose
 from hal.errors import SafetyStop
 from hal.primitives import descend
-from hal.types import TcpPose
 from tests.conftest import run_cell, small_config
 
 MOTION_KINDS_OF_A_PICK = ("approach", "descend", "lift", "helix", "spin", "place")
@@ -43,10 +43,13 @@ def assert_stopped(result, kind, *words):
     assert result.summary["fault"]["kind"] == kind
 
 
-@pytest.mark.parametrize("fault, kind, word", [
-    ("camera_timeout", "DeviceTimeout", "camera"),
-    ("nan_frame", "BadObservation", "NaN"),
-])
+@pytest.mark.parametrize(
+    "fault, kind, word",
+    [
+        ("camera_timeout", "DeviceTimeout", "camera"),
+        ("nan_frame", "BadObservation", "NaN"),
+    ],
+)
 def test_camera_faults_stop_before_any_motion(fault, kind, word):
     result, backend, stops = run_with(fault)
     assert_stopped(result, kind, word, "capture")
@@ -108,8 +111,13 @@ def test_estop_stops_and_latches(during):
 
 def test_the_run_log_says_why_the_cell_stopped(tmp_path):
     from cell.run_log import read_log
-    result, _ = run_cell(small_config(objects=5), seed=5, tmp_path=tmp_path,
-                         prepare=lambda backend: backend.faults.inject("motion_fault", during="helix"))
+
+    result, _ = run_cell(
+        small_config(objects=5),
+        seed=5,
+        tmp_path=tmp_path,
+        prepare=lambda backend: backend.faults.inject("motion_fault", during="helix"),
+    )
     last = read_log(tmp_path / "run")[-1]
     assert last["event"] == "stop" and last["fault"]["kind"] == "DeviceFault"
     assert "injected fault motion_fault" in last["stop_reason"]
@@ -128,6 +136,7 @@ def test_a_device_error_while_the_clock_advances_names_the_running_step():
     # on the sim the physics steps inside clock.sleep (a diverged state raises there): the fault belongs to
     # the behaviour that was running, and the arm is stopped, as for any other fault
     from hal.errors import DeviceFault
+
     stops = []
 
     def prepare(backend):
@@ -138,6 +147,7 @@ def test_a_device_error_while_the_clock_advances_names_the_running_step():
             if len(calls) == 40:
                 raise DeviceFault("sim", "physics diverged at t = 1.000 s")
             original(duration_s)
+
         backend.clock.sleep = sleep
         stops.append(spy_stops(backend))
 

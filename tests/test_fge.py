@@ -10,30 +10,38 @@ import cv2
 import numpy as np
 import pytest
 
-from policy.depth_images import FLOOR_LEVEL, height_image_to_frame, load_height_png
+from core.depth_images import FLOOR_LEVEL, height_image_to_frame, load_height_png
+from core.observation import BadObservation, CameraModel, DepthFrame
 from policy.fge import FgeParams, _heights_cell, detect_grasps
-from policy.observation import BadObservation, CameraModel, DepthFrame
 from policy.plan import NoGraspFound
 
 MM_PER_PX = 0.65  # synthetic scenes use the real images' scale
 CABLE_MM = 9.0
 REAL_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real-depth"
 REAL_IMAGES = [REAL_DIR / f"depth{i}.png" for i in range(6)]
-needs_real = pytest.mark.skipif(not all(p.is_file() for p in REAL_IMAGES),
-                                reason=f"real depth images not found in {REAL_DIR} (public data kept outside the repo)")
+needs_real = pytest.mark.skipif(
+    not all(p.is_file() for p in REAL_IMAGES),
+    reason=f"real depth images not found in {REAL_DIR} (public data kept outside the repo)",
+)
 
 
 # ---------------------------------------------------------------------------- synthetic scenes
 
+
 def frame_from_heights(height_m: np.ndarray, camera_height_m: float = 1.0, yaw_rad: float = 0.0) -> DepthFrame:
     h, w = height_m.shape
-    camera = CameraModel.looking_down(w, h, focal_px=camera_height_m / (MM_PER_PX * 1e-3),
-                                      position_cell_m=(0.3, -0.1, camera_height_m), yaw_rad=yaw_rad)
+    camera = CameraModel.looking_down(
+        w,
+        h,
+        focal_px=camera_height_m / (MM_PER_PX * 1e-3),
+        position_cell_m=(0.3, -0.1, camera_height_m),
+        yaw_rad=yaw_rad,
+    )
     return DepthFrame((camera_height_m - height_m).astype(np.float32), camera, stamp_s=0.0)
 
 
 def pixel_grid(shape):
-    v, u = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float64)
+    v, u = np.mgrid[0 : shape[0], 0 : shape[1]].astype(np.float64)
     return u, v
 
 
@@ -68,6 +76,7 @@ def several_cables(seed=3, shape=(420, 480), n=7):
 
 
 # ---------------------------------------------------------------------------- one straight cable
+
 
 @pytest.mark.parametrize("cable_angle_deg", [0.0, 30.0, 75.0, 90.0, 140.0])
 def test_single_cable_is_grasped_across_it_below_its_top(cable_angle_deg):
@@ -126,8 +135,7 @@ def test_fingers_that_would_hit_a_tall_block_give_no_grasp_there():
     grasps = detect_grasps(frame_from_heights(heights), params)
 
     assert grasps, "the far cable is graspable"
-    assert all(abs(g.u_px - far[0]) <= CABLE_MM / 2 / MM_PER_PX for g in grasps), \
-        [(g.u_px, g.v_px) for g in grasps]
+    assert all(abs(g.u_px - far[0]) <= CABLE_MM / 2 / MM_PER_PX for g in grasps), [(g.u_px, g.v_px) for g in grasps]
     # without the block, the near cable is graspable too (so the block is what forbids it)
     heights[:, :140] = 0.0
     add_cable(heights, near, math.pi / 2)
@@ -150,7 +158,7 @@ def test_palm_limits_how_deep_the_fingers_go_beside_a_tall_narrow_post():
 
 def test_a_ribbon_lower_than_the_insertion_depth_is_not_graspable():
     heights = np.zeros((300, 320), np.float32)
-    heights[:, 160 - 7:160 + 7] = 0.003  # 9 mm wide, 3 mm high: the fingertips cannot get 4 mm below its top
+    heights[:, 160 - 7 : 160 + 7] = 0.003  # 9 mm wide, 3 mm high: the fingertips cannot get 4 mm below its top
     frame = frame_from_heights(heights)
     with pytest.raises(NoGraspFound):
         detect_grasps(frame, FgeParams(min_insertion_mm=4.0))
@@ -196,7 +204,7 @@ def test_candidates_are_ranked_spread_apart_and_off_the_border():
     assert all(params.min_score <= s <= 1.0 for s in scores)
     min_px = params.min_distance_mm / MM_PER_PX
     for i, a in enumerate(grasps):
-        for b in grasps[i + 1:]:
+        for b in grasps[i + 1 :]:
             assert math.hypot(a.u_px - b.u_px, a.v_px - b.v_px) >= min_px - 1e-9
     h, w = heights.shape
     m = params.border_margin_px
@@ -220,11 +228,12 @@ def test_top_k_and_min_score_are_obeyed():
 
 # ---------------------------------------------------------------------------- unknown (NaN) pixels
 
+
 def test_occlusion_shadow_beside_a_cable_does_not_block_the_fingers():
     heights = add_cable(np.zeros((420, 480), np.float32), (240, 210), math.pi / 2)
     frame = frame_from_heights(heights)
     shadow = np.zeros(heights.shape, bool)
-    shadow[:, 240 + int(CABLE_MM / 2 / MM_PER_PX):240 + int(30 / MM_PER_PX)] = True  # 25 mm strip
+    shadow[:, 240 + int(CABLE_MM / 2 / MM_PER_PX) : 240 + int(30 / MM_PER_PX)] = True  # 25 mm strip
     frame.depth_m[shadow] = np.nan
     grasps = detect_grasps(frame)
     assert grasps
@@ -244,7 +253,7 @@ def test_unknown_pixels_next_to_a_tall_block_count_as_obstacle():
     assert any(abs(g.u_px - cable_u) <= CABLE_MM / 2 / MM_PER_PX for g in seen), "graspable when the gap is seen"
 
     frame = frame_from_heights(heights)
-    frame.depth_m[:, face:int(cable_u - CABLE_MM / 2 / MM_PER_PX)] = np.nan  # the block's shadow hides the gap
+    frame.depth_m[:, face : int(cable_u - CABLE_MM / 2 / MM_PER_PX)] = np.nan  # the block's shadow hides the gap
     try:
         hidden = detect_grasps(frame, params)
     except NoGraspFound:
@@ -261,7 +270,7 @@ def test_unknown_pixels_are_never_grasped():
     cable = frame_from_heights(add_cable(np.zeros((300, 320), np.float32), (160, 150), 0.0))
     cable.depth_m[:, 140:180] = np.nan  # a stretch of the cable is not seen
     for g in detect_grasps(cable):
-        assert np.isfinite(cable.depth_m[max(g.v_px - 2, 0):g.v_px + 3, max(g.u_px - 2, 0):g.u_px + 3]).all()
+        assert np.isfinite(cable.depth_m[max(g.v_px - 2, 0) : g.v_px + 3, max(g.u_px - 2, 0) : g.u_px + 3]).all()
 
 
 def test_an_invalid_frame_is_rejected():
@@ -274,19 +283,38 @@ def test_an_invalid_frame_is_rejected():
 
 # ---------------------------------------------------------------------------- parameters
 
-@pytest.mark.parametrize("field, value", [
-    ("opening_mm", 0.0), ("finger_width_mm", -1.0), ("finger_thickness_mm", float("nan")),
-    ("finger_length_mm", 3.0), ("n_rotations", 0), ("n_rotations", 2.5), ("slice_step_mm", 0.0),
-    ("n_slices", 0), ("min_insertion_mm", -1.0), ("smoothing_sigma_mm", -0.5), ("min_distance_mm", -1.0),
-    ("border_margin_px", -1), ("min_score", 1.5), ("top_k", 0), ("top_k", True), ("grid_mm", 5.0),
-    ("occlusion_slope", 0.0), ("alignment_weight", 2.0), ("opening_mm", "40"),
-])
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("opening_mm", 0.0),
+        ("finger_width_mm", -1.0),
+        ("finger_thickness_mm", float("nan")),
+        ("finger_length_mm", 3.0),
+        ("n_rotations", 0),
+        ("n_rotations", 2.5),
+        ("slice_step_mm", 0.0),
+        ("n_slices", 0),
+        ("min_insertion_mm", -1.0),
+        ("smoothing_sigma_mm", -0.5),
+        ("min_distance_mm", -1.0),
+        ("border_margin_px", -1),
+        ("min_score", 1.5),
+        ("top_k", 0),
+        ("top_k", True),
+        ("grid_mm", 5.0),
+        ("occlusion_slope", 0.0),
+        ("alignment_weight", 2.0),
+        ("opening_mm", "40"),
+    ],
+)
 def test_bad_params_raise_value_error_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         FgeParams(**{field: value})
 
 
 # ---------------------------------------------------------------------------- the loader
+
 
 def test_loader_builds_the_assumed_scale(tmp_path):
     levels = np.full((60, 80), FLOOR_LEVEL, np.uint8)
@@ -325,6 +353,7 @@ def test_loader_rejects_missing_corrupt_and_colour_files(tmp_path):
 
 # ---------------------------------------------------------------------------- the six real images
 
+
 @pytest.fixture(scope="module")
 def real_frames():
     return [load_height_png(p) for p in REAL_IMAGES]
@@ -347,7 +376,7 @@ def test_real_image_candidates_lie_on_harnesses(real_frames):
         # max_insertion of the top, a few spots beside its connectors drop out
         assert len(grasps) >= params.top_k - 2, path.name
         for g in grasps:
-            around = grey[g.v_px - 2:g.v_px + 3, g.u_px - 2:g.u_px + 3]
+            around = grey[g.v_px - 2 : g.v_px + 3, g.u_px - 2 : g.u_px + 3]
             assert around.min() >= clearly_above_floor, (path.name, g.as_dict(), around)
             # the fingertips go below the harness top seen at the centre
             top_m = (int(grey[g.v_px, g.u_px]) - FLOOR_LEVEL) * 0.2e-3
@@ -364,7 +393,7 @@ def test_fingers_close_on_the_top_cable_of_a_crossing_not_the_one_under_it():
         # fingertips never sink past max_insertion below the top between the fingers, so at the
         # crossing they stay well above the lower cable's centre line and cannot pinch it too
         u0, u1 = g.u_px - 40, g.u_px + 40
-        top_m = float(heights[max(g.v_px - 40, 0):g.v_px + 40, max(u0, 0):u1].max())
+        top_m = float(heights[max(g.v_px - 40, 0) : g.v_px + 40, max(u0, 0) : u1].max())
         assert g.z_m >= top_m - params.max_insertion_mm * 1e-3 - 1e-6, g.as_dict()
         if top_m > 1.5 * CABLE_MM * 1e-3:  # near the crossing
             assert g.z_m > lower_centre_m + 3e-3, g.as_dict()

@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import force_check_sim  # noqa: E402
+import force_check_sim
 
 
 def record(action, hold_n, outcome, peak_n=3.0):
@@ -18,10 +18,16 @@ def write_piles(path: Path, *piles) -> Path:
 
 
 def test_verdicts_and_sweep_count_caught_failures_and_needless_put_backs(tmp_path):
-    path = write_piles(tmp_path / "runs.jsonl",
-                       [record("dl", 2.5, "multiple"), record("tfs", 0.9, "single")],
-                       [record("dl", 1.5, "single"), record("tfs", 1.1, "dragged"), record("h", 0.1, "single"),
-                        record("f", 9.9, "diverged")])
+    path = write_piles(
+        tmp_path / "runs.jsonl",
+        [record("dl", 2.5, "multiple"), record("tfs", 0.9, "single")],
+        [
+            record("dl", 1.5, "single"),
+            record("tfs", 1.1, "dragged"),
+            record("h", 0.1, "single"),
+            record("f", 9.9, "diverged"),
+        ],
+    )
     rows = force_check_sim.read_records(path)
     assert len(rows) == 5  # the diverged one is left out
     # defaults: entangled above 2.5 x 0.8 N = 2.0 N, dropped below 0.32 N
@@ -48,8 +54,12 @@ def test_the_load_on_the_way_is_read_at_a_share_of_the_place(tmp_path):
     assert force_check_sim.load_at_share(trace, 0.1) == 2.0
     assert force_check_sim.load_at_share(trace, 0.6) == 3.0
     assert force_check_sim.load_at_share(trace, 0.9) is None  # the run never got there
-    path = write_piles(tmp_path / "traced.jsonl",
-                       [{**record("dl", 1.0, "multiple"), "place_load": [[0.5, 2.5, 0, 0]]},
-                        {**record("tfs", 1.0, "single"), "place_load": [[0.5, 0.8, 0, 0]]}])
+    path = write_piles(
+        tmp_path / "traced.jsonl",
+        [
+            {**record("dl", 1.0, "multiple"), "place_load": [[0.5, 2.5, 0, 0]]},
+            {**record("tfs", 1.0, "single"), "place_load": [[0.5, 0.8, 0, 0]]},
+        ],
+    )
     text = force_check_sim.report(path)
     assert "2 traced places" in text and "0.50: AUC 1.00, 1/1 failures, 0/1 singles" in text

@@ -11,11 +11,31 @@ from hal.nextage.bridge_client import BridgeClient, BridgeConfig
 from hal.nextage.bridge_server import BridgeServer
 from hal.nextage.sim_controller import SimController
 
-METHODS = ["ping", "servo_on", "servo_off", "go_initial", "play", "stop", "joint_angles", "status", "groups",
-           "nonexistent", "__init__", "_private"]
-values = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(-2**31, 2**31 - 1),
-                                st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8)),
-                      lambda inner: st.lists(inner, max_size=5), max_leaves=20)
+METHODS = [
+    "ping",
+    "servo_on",
+    "servo_off",
+    "go_initial",
+    "play",
+    "stop",
+    "joint_angles",
+    "status",
+    "groups",
+    "nonexistent",
+    "__init__",
+    "_private",
+]
+values = st.recursive(
+    st.one_of(
+        st.none(),
+        st.booleans(),
+        st.integers(-(2**31), 2**31 - 1),
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.text(max_size=8),
+    ),
+    lambda inner: st.lists(inner, max_size=5),
+    max_leaves=20,
+)
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +75,9 @@ def test_raw_calls_get_an_answer_or_an_xmlrpc_fault_and_the_server_lives(server,
 @given(st.text(max_size=10), values, values)
 def test_the_client_turns_every_bad_request_into_a_typed_error(server, group, angles, durations):
     host, port = server.address
-    client = BridgeClient(BridgeConfig(host=host, port=port, call_timeout_s=1.0, reconnect_attempts=1,
-                                       reconnect_delay_s=0.01))
+    client = BridgeClient(
+        BridgeConfig(host=host, port=port, call_timeout_s=1.0, reconnect_attempts=1, reconnect_delay_s=0.01)
+    )
     try:
         client.play(group, angles, durations)
     except (HalError, ValueError, TypeError):

@@ -1,18 +1,43 @@
 """The config loader takes arbitrary input and answers only with a config or a ConfigError."""
 
-import tomllib
-
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cell.config import CellConfig, ConfigError, load_config, overlay
 
-KEYS = ["task", "policy", "hand", "camera", "backend", "fake", "objects", "kind", "recovery", "name",
-        "focal_px", "opening_mm", "seed", "run", "sim_speed", "helix", "rise_m", "x", "bogus"]
-scalars = st.one_of(st.integers(-10**6, 10**6), st.floats(allow_nan=True), st.booleans(),
-                    st.text(max_size=12), st.lists(st.integers(-5, 5), max_size=4))
-tables = st.recursive(st.dictionaries(st.sampled_from(KEYS), scalars, max_size=4),
-                      lambda inner: st.dictionaries(st.sampled_from(KEYS), inner | scalars, max_size=4), max_leaves=12)
+KEYS = [
+    "task",
+    "policy",
+    "hand",
+    "camera",
+    "backend",
+    "fake",
+    "objects",
+    "kind",
+    "recovery",
+    "name",
+    "focal_px",
+    "opening_mm",
+    "seed",
+    "run",
+    "sim_speed",
+    "helix",
+    "rise_m",
+    "x",
+    "bogus",
+]
+scalars = st.one_of(
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True),
+    st.booleans(),
+    st.text(max_size=12),
+    st.lists(st.integers(-5, 5), max_size=4),
+)
+tables = st.recursive(
+    st.dictionaries(st.sampled_from(KEYS), scalars, max_size=4),
+    lambda inner: st.dictionaries(st.sampled_from(KEYS), inner | scalars, max_size=4),
+    max_leaves=12,
+)
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -7,7 +7,7 @@ import torch
 
 from cell.cli import main
 from cell.run_log import read_attempts
-from policy.actions import ACTION_NAMES
+from core.actions import ACTION_NAMES
 from policy.asp_model import load_model
 from policy.dataset import Dataset
 
@@ -24,8 +24,24 @@ def one_torch_thread():
 @pytest.fixture(scope="module")
 def collected(tmp_path_factory):
     data = tmp_path_factory.mktemp("learning") / "data"
-    code = main(["collect", "--backend", "fake", "--objects", "3", "4", "--actions", "cycle", "--attempts", "24",
-                 "--out", str(data), "--seed", "7"])
+    code = main(
+        [
+            "collect",
+            "--backend",
+            "fake",
+            "--objects",
+            "3",
+            "4",
+            "--actions",
+            "cycle",
+            "--attempts",
+            "24",
+            "--out",
+            str(data),
+            "--seed",
+            "7",
+        ]
+    )
     assert code == 0
     return data
 
@@ -54,16 +70,37 @@ def test_plain_training_writes_a_checkpoint_report_and_curve_and_resumes(collect
     assert (out / "learning_curve.png").stat().st_size > 0 and "validation accuracy" in (out / "report.md").read_text()
     first = json.loads((out / "rounds.json").read_text())["history"]
     assert len(first) == 1
-    assert main(["train", "--data", str(collected), "--out", str(out), "--epochs", "2", "--device", "cpu",
-                 "--resume"]) == 0
+    assert (
+        main(["train", "--data", str(collected), "--out", str(out), "--epochs", "2", "--device", "cpu", "--resume"])
+        == 0
+    )
     history = json.loads((out / "rounds.json").read_text())["history"]
     assert [h["epoch"] for h in history] == [1, 2] and history[0] == first[0]  # epoch 1 was not redone
 
 
 def test_active_learning_then_the_cell_runs_the_final_model_with_recovery(collected, tmp_path):
     out = tmp_path / "al"
-    assert main(["train", "--data", str(collected), "--out", str(out), "--active-learning", "--epochs", "1",
-                 "--fine-tune-epochs", "1", "--rounds", "2", "--device", "cpu"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--data",
+                str(collected),
+                "--out",
+                str(out),
+                "--active-learning",
+                "--epochs",
+                "1",
+                "--fine-tune-epochs",
+                "1",
+                "--rounds",
+                "2",
+                "--device",
+                "cpu",
+            ]
+        )
+        == 0
+    )
     for name in ("im.pt", "fm.pt", "round_0.pt", "report.md", "learning_curve.png", "rounds.json"):
         assert (out / name).is_file(), name
     rounds = json.loads((out / "rounds.json").read_text())["rounds"]
@@ -74,9 +111,27 @@ def test_active_learning_then_the_cell_runs_the_final_model_with_recovery(collec
     assert fm["model"]["backbone"] == "compact"
 
     summary_path = tmp_path / "summary.json"
-    code = main(["run", "--backend", "fake", "--objects", "3", "--policy", "asp", "--model", str(out / "fm.pt"),
-                 "--recovery", "--seed", "1", "--no-display", "--summary-json", str(summary_path),
-                 "--runs-dir", str(tmp_path / "runs")])
+    code = main(
+        [
+            "run",
+            "--backend",
+            "fake",
+            "--objects",
+            "3",
+            "--policy",
+            "asp",
+            "--model",
+            str(out / "fm.pt"),
+            "--recovery",
+            "--seed",
+            "1",
+            "--no-display",
+            "--summary-json",
+            str(summary_path),
+            "--runs-dir",
+            str(tmp_path / "runs"),
+        ]
+    )
     assert code == 0
     summary = json.loads(summary_path.read_text())
     assert summary["policy"] == "asp" and summary["recovery"] and summary["attempts"] >= 1
@@ -88,11 +143,21 @@ def test_active_learning_then_the_cell_runs_the_final_model_with_recovery(collec
     assert all((run_dir / a["plan_image"]).is_file() for a in attempts)
 
 
-def test_without_a_model_path_asp_runs_the_shipped_model_and_says_so_when_it_is_missing(tmp_path, capsys,
-                                                                                          monkeypatch):
+def test_without_a_model_path_asp_runs_the_shipped_model_and_says_so_when_it_is_missing(tmp_path, capsys, monkeypatch):
     import policy.shipped_models
-    base = ["run", "--backend", "fake", "--objects", "2", "--policy", "asp", "--no-display",
-            "--runs-dir", str(tmp_path / "runs")]
+
+    base = [
+        "run",
+        "--backend",
+        "fake",
+        "--objects",
+        "2",
+        "--policy",
+        "asp",
+        "--no-display",
+        "--runs-dir",
+        str(tmp_path / "runs"),
+    ]
     assert main(base) == 0
     (run_dir,) = list((tmp_path / "runs").iterdir())
     assert all(a["plan"]["reason"].startswith("ASP") for a in read_attempts(run_dir))
@@ -103,8 +168,18 @@ def test_without_a_model_path_asp_runs_the_shipped_model_and_says_so_when_it_is_
 
 
 def test_running_asp_with_a_bad_model_is_a_usage_error(tmp_path, capsys):
-    base = ["run", "--backend", "fake", "--objects", "2", "--policy", "asp", "--no-display",
-            "--runs-dir", str(tmp_path / "runs")]
+    base = [
+        "run",
+        "--backend",
+        "fake",
+        "--objects",
+        "2",
+        "--policy",
+        "asp",
+        "--no-display",
+        "--runs-dir",
+        str(tmp_path / "runs"),
+    ]
     bad = tmp_path / "bad.pt"
     torch.save({"hello": 1}, bad)
     assert main(base + ["--model", str(bad)]) == 2
@@ -120,8 +195,20 @@ def test_training_on_a_folder_that_is_no_data_set_is_a_usage_error(tmp_path, cap
 
 def test_active_learning_resumes_where_it_stopped(collected, tmp_path):
     out = tmp_path / "al"
-    common = ["train", "--data", str(collected), "--out", str(out), "--active-learning", "--epochs", "1",
-              "--fine-tune-epochs", "1", "--device", "cpu"]
+    common = [
+        "train",
+        "--data",
+        str(collected),
+        "--out",
+        str(out),
+        "--active-learning",
+        "--epochs",
+        "1",
+        "--fine-tune-epochs",
+        "1",
+        "--device",
+        "cpu",
+    ]
     assert main(common + ["--rounds", "0"]) == 0  # the initial model only: FM is IM
     first = json.loads((out / "rounds.json").read_text())
     assert [r["model"] for r in first["rounds"]] == ["IM"] and (out / "fm.pt").is_file()
@@ -134,22 +221,27 @@ def test_active_learning_resumes_where_it_stopped(collected, tmp_path):
 
 def test_p_thld_is_the_checkpoints_own_unless_a_number_is_given(tmp_path):
     from cell.config import load_config
+
     assert load_config().policy.p_thld == "model"
     path = tmp_path / "cell.toml"
     path.write_text("[policy]\np_thld = 0.7\n")
     assert load_config(path).policy.p_thld == 0.7
 
 
-@pytest.mark.parametrize("text, message", [
-    ("[policy]\np_thld = 1.5\n", "policy.p_thld"),
-    ("[policy]\np_thld = 'auto'\n", "policy.p_thld"),
-    ("[policy]\np_thld = true\n", "'policy.p_thld' must be a finite number or a string"),
-    ("[policy]\ndevice = 'tpu'\n", "policy.device"),
-    ("[policy]\nbackbone = 'vgg'\n", "policy.backbone"),
-    ("[policy]\ntie_break = 'height'\n", "policy.tie_break"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[policy]\np_thld = 1.5\n", "policy.p_thld"),
+        ("[policy]\np_thld = 'auto'\n", "policy.p_thld"),
+        ("[policy]\np_thld = true\n", "'policy.p_thld' must be a finite number or a string"),
+        ("[policy]\ndevice = 'tpu'\n", "policy.device"),
+        ("[policy]\nbackbone = 'vgg'\n", "policy.backbone"),
+        ("[policy]\ntie_break = 'height'\n", "policy.tie_break"),
+    ],
+)
 def test_learned_policy_settings_are_checked(tmp_path, text, message):
     from cell.config import ConfigError, load_config
+
     path = tmp_path / "cell.toml"
     path.write_text(text)
     with pytest.raises(ConfigError, match=message):

@@ -1,16 +1,16 @@
 """`cell run --backend nextage --dry-run`: every motion of a whole task planned, played on the simulated
 controller over the real bridge, and checked, with the cell running on the fake bin."""
 
-import numpy as np
+import dataclasses
+
+import pytest
 
 from cell.cli import main
 from cell.config import ConfigError
+from cell.display import SilentView
 from cell.experiment import configure
 from cell.factory import make_backend, make_policy
-from cell.display import SilentView
 from cell.runner import CellRunner
-import dataclasses
-import pytest
 
 
 def dry_run_config(objects=3):
@@ -41,8 +41,14 @@ def test_grasps_the_arm_cannot_plan_are_passed_over_and_the_task_still_completes
     nextage = dataclasses.replace(config.backend.nextage, path_halvings=0)
     config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, nextage=nextage))
     skipped = []
-    runner = CellRunner(config, make_backend(config, 9), make_policy(config, 9), view=SilentView(), seed=9,
-                        attempt_listeners=[lambda record, frame, plan: skipped.extend(plan.unreachable)])
+    runner = CellRunner(
+        config,
+        make_backend(config, 9),
+        make_policy(config, 9),
+        view=SilentView(),
+        seed=9,
+        attempt_listeners=[lambda record, frame, plan: skipped.extend(plan.unreachable)],
+    )
     result = runner.run()
     assert result.fault is None, result.summary["stop_reason"]
     assert result.summary["stop_reason"].startswith("bin empty")
@@ -58,5 +64,21 @@ def test_without_dry_run_the_nextage_backend_says_what_is_missing():
 
 
 def test_cli_dry_run(tmp_path):
-    assert main(["run", "--backend", "nextage", "--dry-run", "--objects", "2", "--seed", "1", "--no-display",
-                 "--runs-dir", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--backend",
+                "nextage",
+                "--dry-run",
+                "--objects",
+                "2",
+                "--seed",
+                "1",
+                "--no-display",
+                "--runs-dir",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )

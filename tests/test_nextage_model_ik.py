@@ -10,11 +10,21 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from core.poses import TcpPose
 from hal.errors import Unreachable
 from hal.nextage.ik import DlsIkSolver, IkParams
-from hal.nextage.model import (LARM_JOINT_NAMES, TCP_FRAME_NAME, URDF_PATH, WRIST_FRAME_NAME, NextageConfig,
-                               load_arm_model, reference_configuration, tcp_pose_of, tool_target, tool_tilt_rad)
-from hal.types import TcpPose
+from hal.nextage.model import (
+    LARM_JOINT_NAMES,
+    TCP_FRAME_NAME,
+    URDF_PATH,
+    WRIST_FRAME_NAME,
+    NextageConfig,
+    load_arm_model,
+    reference_configuration,
+    tcp_pose_of,
+    tool_target,
+    tool_tilt_rad,
+)
 from tests.test_nextage_trajectory import _polyline_distance
 
 # The README's joint table: parent offset xyz, rpy, axis, limits.
@@ -57,7 +67,7 @@ def test_urdf_is_the_project_file_and_loads_with_the_readme_joints(nextage):
     names = list(model.names)[1:]
     assert names[:1] == ["CHEST_JOINT0"]
     assert [n for n in names if n.startswith("LARM")] == list(LARM_JOINT_NAMES)
-    for name, (xyz, rpy, axis, (lower, upper)) in README_TABLE.items():
+    for name, (xyz, rpy, _axis, (lower, upper)) in README_TABLE.items():
         jid = model.getJointId(name)
         idx = model.joints[jid].idx_q
         assert model.lowerPositionLimit[idx] == pytest.approx(lower, abs=1e-6), name
@@ -82,12 +92,15 @@ def test_right_arm_mirrors_the_left(nextage):
     assert model.upperPositionLimit[jr] == pytest.approx(-model.lowerPositionLimit[jl])
 
 
-@pytest.mark.parametrize("q_deg", [
-    {},  # zero pose: the arm hangs straight down
-    {"LARM_JOINT1": -90.0},  # upper and forearm straight forward
-    {"CHEST_JOINT0": 30.0, "LARM_JOINT0": 23, "LARM_JOINT1": -25.7, "LARM_JOINT2": -127.5, "LARM_JOINT3": -7.0},
-    {"LARM_JOINT1": -40, "LARM_JOINT2": -90, "LARM_JOINT3": 60, "LARM_JOINT4": -70, "LARM_JOINT5": 120},
-])
+@pytest.mark.parametrize(
+    "q_deg",
+    [
+        {},  # zero pose: the arm hangs straight down
+        {"LARM_JOINT1": -90.0},  # upper and forearm straight forward
+        {"CHEST_JOINT0": 30.0, "LARM_JOINT0": 23, "LARM_JOINT1": -25.7, "LARM_JOINT2": -127.5, "LARM_JOINT3": -7.0},
+        {"LARM_JOINT1": -40, "LARM_JOINT2": -90, "LARM_JOINT3": 60, "LARM_JOINT4": -70, "LARM_JOINT5": 120},
+    ],
+)
 def test_forward_kinematics_matches_the_joint_table_by_hand(nextage, q_deg):
     model, tcp_id = nextage
     data = model.createData()
@@ -135,10 +148,17 @@ def test_config_defaults_valid_and_bad_values_name_their_field():
     config = NextageConfig()
     assert len(config.velocity_limits_rad_s) == 7 and config.control_period_s == 0.005
     assert NextageConfig(velocity_limits_rad_s=[1.0] * 7).velocity_limits_rad_s == (1.0,) * 7  # TOML lists
-    for field, value in (("velocity_limits_rad_s", (1.0,) * 6), ("velocity_limits_rad_s", (9.0,) * 7),
-                         ("acceleration_limits_rad_s2", (0.0,) * 7), ("tcp_offset_m", -0.1),
-                         ("sample_period_s", 0.001), ("ik_max_iterations", 1), ("limit_tolerance", 0.5),
-                         ("home_larm_rad", (0.0,) * 5), ("path_step_m", 0.0)):
+    for field, value in (
+        ("velocity_limits_rad_s", (1.0,) * 6),
+        ("velocity_limits_rad_s", (9.0,) * 7),
+        ("acceleration_limits_rad_s2", (0.0,) * 7),
+        ("tcp_offset_m", -0.1),
+        ("sample_period_s", 0.001),
+        ("ik_max_iterations", 1),
+        ("limit_tolerance", 0.5),
+        ("home_larm_rad", (0.0,) * 5),
+        ("path_step_m", 0.0),
+    ):
         with pytest.raises(ValueError, match=field):
             dataclasses.replace(config, **{field: value})
 
@@ -169,8 +189,13 @@ def _robots():
     ur5 = _example_robot("robots/ur_description/urdf/ur5_robot.urdf")
     yield "ur5", ur5, ur5.getFrameId("tool0"), [n for n in list(ur5.names)[1:]], None
     panda = _example_robot("robots/panda_description/urdf/panda.urdf")
-    yield ("panda", panda, panda.getFrameId("panda_hand_tcp"), [f"panda_joint{i}" for i in range(1, 8)],
-           pin.neutral(panda))
+    yield (
+        "panda",
+        panda,
+        panda.getFrameId("panda_hand_tcp"),
+        [f"panda_joint{i}" for i in range(1, 8)],
+        pin.neutral(panda),
+    )
 
 
 @pytest.mark.parametrize("robot", list(_robots()), ids=lambda r: r[0])
@@ -267,11 +292,20 @@ def test_redundant_chain_weights_and_posture_keep_the_spare_joint_still():
     q0 = np.radians([0, 0, -90, -90, 0, 0, 0])
 
     def chest_travel(weights, gains):
-        ik = DlsIkSolver(model, tcp_id, joints, reference_configuration(model), joint_weights=weights,
-                         posture_gains=gains, q_posture=np.zeros(7))
+        ik = DlsIkSolver(
+            model,
+            tcp_id,
+            joints,
+            reference_configuration(model),
+            joint_weights=weights,
+            posture_gains=gains,
+            q_posture=np.zeros(7),
+        )
         start = ik.forward(q0)
-        targets = [pin.SE3(start.rotation, start.translation + [0.0, 0.1 * math.sin(k / 10), 0.05 * math.sin(k / 7)])
-                   for k in range(1, 80)]
+        targets = [
+            pin.SE3(start.rotation, start.translation + [0.0, 0.1 * math.sin(k / 10), 0.05 * math.sin(k / 7)])
+            for k in range(1, 80)
+        ]
         path = ik.solve_path(targets, q0)
         for target, q in zip(targets, path):
             assert np.linalg.norm(ik.forward(q).translation - target.translation) < 1e-4

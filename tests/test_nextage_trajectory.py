@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 import toppra.algorithm
 
+from core.actions import ACTIONS, action_by_name
+from core.poses import TcpPose
 from hal import primitives
 from hal.errors import DeviceFault, Unreachable
 from hal.geometry import BinGeometry
@@ -16,11 +18,14 @@ from hal.nextage import trajectory as trajectory_module
 from hal.nextage.model import NextageConfig, chest_assisted_config
 from hal.nextage.planner import NextagePlanner, densify
 from hal.nextage.trajectory import JointLimits, TimingParams, check_trajectory, time_parametrize
-from hal.types import Motion, TcpPose
-from policy.actions import ACTIONS, action_by_name
+from hal.types import Motion
 
-LIMITS = JointLimits(lower_rad=[-2.0, -2.0, -2.0], upper_rad=[2.0, 2.0, 2.0],
-                     velocity_rad_s=[1.0, 0.5, 2.0], acceleration_rad_s2=[2.0, 1.0, 4.0])
+LIMITS = JointLimits(
+    lower_rad=[-2.0, -2.0, -2.0],
+    upper_rad=[2.0, 2.0, 2.0],
+    velocity_rad_s=[1.0, 0.5, 2.0],
+    acceleration_rad_s2=[2.0, 1.0, 4.0],
+)
 NAMES = ("a", "b", "c")
 
 
@@ -104,8 +109,7 @@ def test_a_joint_held_at_its_limit_after_a_fast_run_in_stays_inside_the_range(mo
     _assert_within(time_parametrize(short, NAMES, LIMITS), LIMITS)
     assert len(trajectory_module._spline_inside_range(short, LIMITS)[0]) > 3
     # a path the spline keeps inside the range comes back as it was
-    np.testing.assert_array_equal(trajectory_module._spline_inside_range(_cornered_path(), LIMITS)[0],
-                                  _cornered_path())
+    np.testing.assert_array_equal(trajectory_module._spline_inside_range(_cornered_path(), LIMITS)[0], _cornered_path())
     # without the added rows the spline swings past the limit, and the timing is refused
     monkeypatch.setattr(trajectory_module, "_MAX_KNOT_ROUNDS", 0)
     with pytest.raises(DeviceFault, match="a position"):
@@ -126,11 +130,15 @@ def test_default_toppra_spline_would_overshoot_and_is_not_used():
     path = _bent_path()
     ss = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
     spline = toppra.SplineInterpolator(ss, path)
-    constraints = [toppra.constraint.JointVelocityConstraint(LIMITS.velocity_rad_s),
-                   toppra.constraint.JointAccelerationConstraint(
-                       np.column_stack((-LIMITS.acceleration_rad_s2, LIMITS.acceleration_rad_s2)))]
-    default = toppra.algorithm.TOPPRA(constraints, spline, gridpoints=np.linspace(0, ss[-1], 60),
-                                      solver_wrapper="seidel").compute_trajectory(0, 0)
+    constraints = [
+        toppra.constraint.JointVelocityConstraint(LIMITS.velocity_rad_s),
+        toppra.constraint.JointAccelerationConstraint(
+            np.column_stack((-LIMITS.acceleration_rad_s2, LIMITS.acceleration_rad_s2))
+        ),
+    ]
+    default = toppra.algorithm.TOPPRA(
+        constraints, spline, gridpoints=np.linspace(0, ss[-1], 60), solver_wrapper="seidel"
+    ).compute_trajectory(0, 0)
     times = np.linspace(0, default.duration, 2000)
     assert np.max(np.abs(default(times, 2)) / LIMITS.acceleration_rad_s2) > 1.05
     ours = time_parametrize(path, NAMES, LIMITS, TimingParams(min_grid_points=60, max_grid_points=60))
@@ -196,16 +204,18 @@ def planner():
 def _grasps(margin_m: float, heights_m=(0.01, 0.06), yaws_deg=range(-180, 180, 45)):
     xs = np.linspace(BIN.center_x_m - BIN.size_x_m / 2 + margin_m, BIN.center_x_m + BIN.size_x_m / 2 - margin_m, 5)
     ys = np.linspace(BIN.center_y_m - BIN.size_y_m / 2 + margin_m, BIN.center_y_m + BIN.size_y_m / 2 - margin_m, 5)
-    return [TcpPose(float(x), float(y), z, math.radians(yaw)) for x in xs for y in ys for z in heights_m
-            for yaw in yaws_deg]
+    return [
+        TcpPose(float(x), float(y), z, math.radians(yaw)) for x in xs for y in ys for z in heights_m for yaw in yaws_deg
+    ]
 
 
 def _polyline_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
     """Distance of each point to the polyline through `polyline`'s rows."""
     a, b = polyline[:-1], polyline[1:]
     ab = b - a
-    t = np.clip(np.einsum("pij,ij->pi", points[:, None, :] - a[None], ab) / np.maximum((ab * ab).sum(1), 1e-12),
-                0.0, 1.0)
+    t = np.clip(
+        np.einsum("pij,ij->pi", points[:, None, :] - a[None], ab) / np.maximum((ab * ab).sum(1), 1e-12), 0.0, 1.0
+    )
     closest = a[None] + t[..., None] * ab[None]
     return np.min(np.linalg.norm(points[:, None, :] - closest, axis=2), axis=1)
 
@@ -232,9 +242,14 @@ def test_solve_pose_round_trips_through_tcp_pose(planner):
 def test_unreachable_waypoint_of_a_motion_is_named(planner):
     q = planner.solve_pose(TcpPose(0.45, 0.05, 0.10, 0.5))
     here = planner.tcp_pose(q)
-    motion = Motion("waypoints", (TcpPose(here.x_m, here.y_m, here.z_m + 0.02, here.yaw_rad),
-                                  TcpPose(here.x_m + 0.02, here.y_m, here.z_m + 0.02, here.yaw_rad),
-                                  TcpPose(1.5, 0.0, 0.3, here.yaw_rad)))
+    motion = Motion(
+        "waypoints",
+        (
+            TcpPose(here.x_m, here.y_m, here.z_m + 0.02, here.yaw_rad),
+            TcpPose(here.x_m + 0.02, here.y_m, here.z_m + 0.02, here.yaw_rad),
+            TcpPose(1.5, 0.0, 0.3, here.yaw_rad),
+        ),
+    )
     with pytest.raises(Unreachable) as caught:
         planner.plan(motion, q)
     assert caught.value.waypoint_index == 2
@@ -287,8 +302,10 @@ def test_spin_turns_by_plus_and_minus_theta_s_from_a_flipped_grasp_too(planner):
 def test_approach_from_home_ends_on_the_grasp_or_its_flip(planner):
     grasp = TcpPose(0.525, 0.02, 0.03, 0.5)
     q = planner.home_q
-    for motion in (primitives.approach(planner.tcp_pose(q), grasp, primitives.PickGeometry()),
-                   primitives.descend(grasp)):
+    for motion in (
+        primitives.approach(planner.tcp_pose(q), grasp, primitives.PickGeometry()),
+        primitives.descend(grasp),
+    ):
         q = planner.plan(motion, q).end
     end = planner.tcp_pose(q)
     assert np.linalg.norm(end.position - grasp.position) < 1e-3
@@ -331,8 +348,9 @@ def _missing_actions(planner: NextagePlanner, grasps) -> list[tuple[list[float],
 def test_every_action_is_reachable_from_the_bin_corners_and_centre_with_the_chest_joint():
     # the hardest grasps of the full grid below (corners, at both heights and all yaws) and its centre
     planner = NextagePlanner(chest_assisted_config())
-    grasps = [g for g in _grasps(margin_m=0.03, heights_m=(0.01, 0.06), yaws_deg=range(0, 180, 45))
-              if _is_corner_or_centre(g)]
+    grasps = [
+        g for g in _grasps(margin_m=0.03, heights_m=(0.01, 0.06), yaws_deg=range(0, 180, 45)) if _is_corner_or_centre(g)
+    ]
     assert len(grasps) == 40
     assert _missing_actions(planner, grasps) == []
 
@@ -357,7 +375,7 @@ def test_chest_assisted_actions_time_within_the_limits(planner):
     chest = NextagePlanner(chest_assisted_config())
     corner = TcpPose(0.695, 0.255, 0.01, math.radians(135))  # the far left corner of the tested grid
     for action in (action_by_name("tfs"), action_by_name("hs")):
-        for motion, trajectory in chest.plan_action(corner, action, HELIX, chest.solve_pose(corner)):
+        for _motion, trajectory in chest.plan_action(corner, action, HELIX, chest.solve_pose(corner)):
             assert check_trajectory(trajectory, chest.limits, chest.config.limit_tolerance) is None
 
 
@@ -376,8 +394,7 @@ def test_default_arm_alone_covers_what_its_reach_allows(planner):
     assert planner.actions_possible_from(planner.solve_pose(representative)) == len(ACTIONS)
 
 
-def test_the_way_to_a_grasp_is_planned_once_for_all_its_actions_and_plans_as_without_the_cache(planner,
-                                                                                                  monkeypatch):
+def test_the_way_to_a_grasp_is_planned_once_for_all_its_actions_and_plans_as_without_the_cache(planner, monkeypatch):
     geometry = primitives.PickGeometry()
     start = planner.solve_pose(TcpPose(geometry.place_x_m, geometry.place_y_m, geometry.place_z_m, 0.0))
     grasp = TcpPose(0.525, 0.02, 0.03, 0.5)
@@ -389,11 +406,13 @@ def test_the_way_to_a_grasp_is_planned_once_for_all_its_actions_and_plans_as_wit
         planner.clear_plan_cache()
     chains = []
     real_plan_chain = planner.plan_chain
+
     def first_kind(steps, q):  # what a chain starts with: "approach" for the way to the grasp
         return steps[0](planner.tcp_pose(q)).kind
 
-    monkeypatch.setattr(planner, "plan_chain",
-                        lambda steps, q: chains.append(first_kind(steps, q)) or real_plan_chain(steps, q))
+    monkeypatch.setattr(
+        planner, "plan_chain", lambda steps, q: chains.append(first_kind(steps, q)) or real_plan_chain(steps, q)
+    )
     cached = [planner.plan_pick(pick, start) for pick in picks]
     assert chains.count("approach") == 1  # approach + descend once; then each action's own chain
     for before, after in zip(uncached, cached):
@@ -411,6 +430,7 @@ def test_a_place_from_a_wrist_at_its_limit_turns_so_that_the_next_approach_plans
     # a lift top seen in the sim's Table V: wrist roll 0.09 rad from its limit. Kept at the grasp yaw, the place
     # ended with the wrist roll and the elbow at their limits, and no approach into the bin planned from there
     from hal.nextage import planner as planner_module
+
     chest = NextagePlanner(chest_assisted_config())
     q_lifted = np.array([0.3963, -0.972, -0.9326, -1.961, -1.3695, 1.4213, -2.739])  # TCP at (0.412, 0.043, 0.32)
     geometry = primitives.PickGeometry()
@@ -422,8 +442,9 @@ def test_a_place_from_a_wrist_at_its_limit_turns_so_that_the_next_approach_plans
 
     q_placed = chest.plan(place, q_lifted).end
     end = chest.tcp_pose(q_placed)
-    assert (end.x_m, end.y_m, end.z_m) == pytest.approx((geometry.place_x_m, geometry.place_y_m, geometry.place_z_m),
-                                                        abs=1e-3)
+    assert (end.x_m, end.y_m, end.z_m) == pytest.approx(
+        (geometry.place_x_m, geometry.place_y_m, geometry.place_z_m), abs=1e-3
+    )
     wrist = chest.joint_names.index("LARM_JOINT5")
     assert min(q_placed[wrist] - chest.ik.lower[wrist], chest.ik.upper[wrist] - q_placed[wrist]) >= 0.5
     next_approach(q_placed)  # plans
@@ -441,8 +462,13 @@ def test_an_approach_past_the_elbow_limit_plans_in_smaller_steps_where_the_wrist
     grasp = TcpPose(0.3786, 0.0465, 0.0045, 3.3111)
     motion = primitives.approach(chest.tcp_pose(chest.q_home), grasp, geometry)
     path = chest.solve_motion(motion, chest.q_home)
-    poses, _ = densify(chest.tool_pose(chest.q_home), motion.waypoints, list(path.yaws_rad),
-                       chest.config.path_step_m, chest.config.path_step_rad)
+    poses, _ = densify(
+        chest.tool_pose(chest.q_home),
+        motion.waypoints,
+        list(path.yaws_rad),
+        chest.config.path_step_m,
+        chest.config.path_step_rad,
+    )
     assert len(path.poses) > len(poses)  # poses were put in between
     assert np.max(np.abs(np.diff(path.joints_rad, axis=0))) <= chest.config.max_joint_step_rad
     for pose, q in zip(path.poses, path.joints_rad[1:]):
@@ -451,4 +477,3 @@ def test_an_approach_past_the_elbow_limit_plans_in_smaller_steps_where_the_wrist
     strict = NextagePlanner(dataclasses.replace(chest_assisted_config(), path_halvings=0))
     with pytest.raises(Unreachable, match="changed branch"):
         strict.solve_motion(motion, strict.q_home)
-

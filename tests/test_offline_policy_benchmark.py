@@ -11,8 +11,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-import offline_policy  # noqa: E402
-from cell.datagen import JobSpec, run_datagen  # noqa: E402
+import offline_policy
+
+from cell.datagen import JobSpec, run_datagen
 
 
 @pytest.fixture(scope="module")
@@ -25,10 +26,12 @@ def labelled(tmp_path_factory):
 
 def test_models_and_baselines_are_scored_on_the_held_out_scenes(labelled, tmp_path, capsys):
     from policy.asp_model import AspNet, save_checkpoint
+
     torch.manual_seed(0)
     model = save_checkpoint(tmp_path / "m.pt", AspNet("compact"))  # untrained: its choices mean nothing
-    offline_policy.main(["--data", str(labelled), "--model", f"m={model}", "--p-thld", "0.0", "1.0",
-                         "--validation-fraction", "0.5"])
+    offline_policy.main(
+        ["--data", str(labelled), "--model", f"m={model}", "--p-thld", "0.0", "1.0", "--validation-fraction", "0.5"]
+    )
     out = capsys.readouterr().out
     held_out = int(re.match(r"(\d+) held-out", out).group(1))
     assert held_out >= 1
@@ -41,14 +44,16 @@ def test_models_and_baselines_are_scored_on_the_held_out_scenes(labelled, tmp_pa
 def test_a_retuned_copy_records_the_rules_pick_and_keeps_the_weights(labelled, tmp_path, capsys):
     from policy.asp_model import AspNet, read_checkpoint, save_checkpoint
     from policy.asp_policy import AspScorer
+
     torch.manual_seed(0)
     model = save_checkpoint(tmp_path / "m.pt", AspNet("compact"), metrics={"threshold": {"p_thld": 0.123}})
     args = ["--data", str(labelled), "--validation-fraction", "0.99", "--model", f"m={model}"]
     with pytest.raises(SystemExit, match="exactly one --model"):
         offline_policy.main(args + [f"n={model}", "--save-retuned", str(tmp_path / "r.pt")])
     offline_policy.main(args + ["--save-retuned", str(tmp_path / "r.pt")])
-    pick = float(re.search(r"m: the rule \(policy.threshold\) picks p_thld ([\d.]+) on these", capsys.readouterr().out)
-                 .group(1))
+    pick = float(
+        re.search(r"m: the rule \(policy.threshold\) picks p_thld ([\d.]+) on these", capsys.readouterr().out).group(1)
+    )
     assert AspScorer.from_checkpoint(tmp_path / "r.pt", device="cpu").tuned_p_thld == pick
     source, copy = read_checkpoint(model), read_checkpoint(tmp_path / "r.pt")
     assert copy["metrics"]["threshold"]["previous"] == {"p_thld": 0.123}
@@ -65,6 +70,7 @@ def test_a_data_set_without_full_labels_is_refused(tmp_path):
 
 def test_grasp_choice_scores_count_right():
     import offline_grasp_choice as g
+
     assert g.roc_auc([0.9, 0.8, 0.1], [1, 0, 0]) == 1.0
     assert g.roc_auc([0.1, 0.8, 0.9], [1, 0, 0]) == 0.0
     assert g.roc_auc([0.5, 0.5], [1, 0]) == 0.5
@@ -77,13 +83,20 @@ def test_grasp_choice_scores_count_right():
 
 def test_grasp_choice_runs_on_contrast_piles(tmp_path, capsys):
     import offline_grasp_choice
+
     from policy.asp_model import AspNet, save_checkpoint
-    run_datagen(JobSpec(scenes=2, objects_min=3, objects_max=3, seed=515, contrast_grasps=2), tmp_path / "data",
-                workers=1, progress=lambda line: None)
+
+    run_datagen(
+        JobSpec(scenes=2, objects_min=3, objects_max=3, seed=515, contrast_grasps=2),
+        tmp_path / "data",
+        workers=1,
+        progress=lambda line: None,
+    )
     torch.manual_seed(0)
     model = save_checkpoint(tmp_path / "m.pt", AspNet("compact-local"))  # untrained: its choices mean nothing
-    offline_grasp_choice.main(["--data", str(tmp_path / "data"), "--model", f"m={model}",
-                               "--validation-fraction", "0.99"])
+    offline_grasp_choice.main(
+        ["--data", str(tmp_path / "data"), "--model", f"m={model}", "--validation-fraction", "0.99"]
+    )
     out = capsys.readouterr().out
     piles = int(re.match(r"(\d+) held-out piles", out).group(1))
     assert piles >= 1

@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 from cell.experiment import configure
 from cell.factory import bin_workspace, make_backend
 from cell.safety import SafetyConfig, SafetySupervisor, workspace_fence
+from core.actions import ACTIONS, MOST_COMPLEX
+from core.poses import TcpPose
 from hal import primitives
-from hal.types import TcpPose
-from policy.actions import ACTIONS, MOST_COMPLEX
 from policy.asp_policy import AspPolicy, choose_pair, ranked_pairs
 from policy.baselines import make_baseline
 from policy.collection_policy import CollectionPolicy
@@ -33,12 +33,16 @@ def refusing(*refused_uv):
     def reach(grasp, action):
         asked.append(((grasp.u_px, grasp.v_px), action.name))
         return "out of reach (test)" if (grasp.u_px, grasp.v_px) in refused_uv else None
+
     return reach, asked
 
 
 def test_first_reachable_returns_the_first_pair_that_passes_and_why_the_others_did_not():
     grasps = ["g0", "g1", "g2"]
-    reach = lambda g, a: None if g == "g2" else f"{g} blocked"
+
+    def reach(g, a):
+        return None if g == "g2" else f"{g} blocked"
+
     index, action, problems = first_reachable([(0, ACTIONS[0]), (1, ACTIONS[3]), (2, ACTIONS[6])], grasps, reach)
     assert (index, action.name) == (2, "tfs")
     assert problems == ("grasp #1 dl: g0 blocked", "grasp #2 f: g1 blocked")
@@ -69,9 +73,15 @@ def test_a_collection_policy_keeps_its_action_and_moves_on_to_the_next_grasp(sce
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.integers(1, 6).flatmap(lambda n: st.tuples(
-    st.lists(st.lists(st.floats(0, 1), min_size=7, max_size=7), min_size=n, max_size=n),
-    st.lists(st.sampled_from([0.1, 0.4, 0.4, 0.9]), min_size=n, max_size=n))), st.sampled_from([0.3, 0.5, 0.9]))
+@given(
+    st.integers(1, 6).flatmap(
+        lambda n: st.tuples(
+            st.lists(st.lists(st.floats(0, 1), min_size=7, max_size=7), min_size=n, max_size=n),
+            st.lists(st.sampled_from([0.1, 0.4, 0.4, 0.9]), min_size=n, max_size=n),
+        )
+    ),
+    st.sampled_from([0.3, 0.5, 0.9]),
+)
 def test_ranked_pairs_start_with_module_iii_choice_and_end_with_the_fallbacks(table, p_thld):
     scores, fge = np.array(table[0]), np.array(table[1])
     ranked = ranked_pairs(scores, fge, p_thld)
@@ -79,7 +89,7 @@ def test_ranked_pairs_start_with_module_iii_choice_and_end_with_the_fallbacks(ta
     assert ranked[0] == (choice.grasp_index, choice.action_index)
     assert len(ranked) == len(set(ranked))
     passing = [(g, a) for g, a in ranked if scores[g, a] >= p_thld]
-    assert ranked[:len(passing)] == passing  # every passing pair before any fallback
+    assert ranked[: len(passing)] == passing  # every passing pair before any fallback
     complexities = [ACTIONS[a].complexity for _, a in passing]
     assert complexities == sorted(complexities)
     # every grasp's most complex action is in the list: no grasp is ever left out
@@ -93,7 +103,7 @@ class TableScorer:
         self.scores = scores
 
     def score_pairs(self, frame, workspace, grasps_uv):
-        return self.scores[:len(grasps_uv)]
+        return self.scores[: len(grasps_uv)]
 
 
 def test_the_learned_policy_takes_the_next_pair_in_module_iii_order(scene):
@@ -121,6 +131,7 @@ def test_the_supervisor_fences_the_whole_attempt_before_the_arm_plans_it():
 
     def steps(grasp):
         return primitives.PickSteps(grasp, MOST_COMPLEX, config.helix, config.pick, center)
+
     assert safety.pick_problem(steps(TcpPose(0.5, 0.05, 0.01, 0.3))) is None and len(checked) == 1
     problem = safety.pick_problem(steps(TcpPose(0.5, 0.05, -0.05, 0.3)))  # below the bin floor
     assert "descend path leaves the workspace fence" in problem and len(checked) == 1  # the arm was not asked
@@ -130,6 +141,7 @@ def test_the_supervisor_fences_the_whole_attempt_before_the_arm_plans_it():
 def test_a_cell_whose_arm_reaches_nothing_stops_and_says_why():
     def unreachable_everywhere(backend):
         backend.arm.pick_problem = lambda pick: "arm: out of reach (test)"
+
     result, backend = run_cell(configure(objects=3), seed=0, prepare=unreachable_everywhere)
     assert result.fault is not None and result.fault.kind == "Unreachable"
     assert "none of the" in result.fault.message and "out of reach (test)" in result.fault.message

@@ -8,13 +8,22 @@ import cv2
 import numpy as np
 import pytest
 
-from hal.calibration import (CalibrationFileError, CameraCalibration, DegenerateCalibration, Intrinsics,
-                             camera_model, camera_points, fit_rigid_transform, load_calibration, save_calibration)
+from core.depth_images import load_height_png
+from core.observation import CameraModel
+from hal.calibration import (
+    CalibrationFileError,
+    CameraCalibration,
+    DegenerateCalibration,
+    Intrinsics,
+    camera_model,
+    camera_points,
+    fit_rigid_transform,
+    load_calibration,
+    save_calibration,
+)
 from hal.errors import DeviceFault, DeviceTimeout
 from hal.fake.clock import SimClock
 from hal.replay_camera import ReplayCamera, ReplayExhausted
-from policy.depth_images import load_height_png
-from policy.observation import CameraModel
 
 REAL_DEPTH = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-depth"
 INTRINSICS = Intrinsics(width_px=64, height_px=48, fx_px=60.0, fy_px=62.0, cx_px=31.0, cy_px=24.5)
@@ -23,9 +32,13 @@ INTRINSICS = Intrinsics(width_px=64, height_px=48, fx_px=60.0, fy_px=62.0, cx_px
 def random_pose(rng) -> np.ndarray:
     q = rng.normal(size=4)
     w, x, y, z = q / np.linalg.norm(q)
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, rng.uniform(-1, 1, 3)
     return T
@@ -41,6 +54,7 @@ def rotation_error_rad(R_a, R_b) -> float:
 
 
 # ---- calibration: the fit ---------------------------------------------------------------------
+
 
 def test_exact_recovery_without_noise():
     rng = np.random.default_rng(1)
@@ -64,7 +78,7 @@ def test_recovery_with_noise_and_its_residual():
     assert 0.7 * sigma_m * np.sqrt(3) < calibration.rms_residual_m < 1.1 * sigma_m * np.sqrt(3)
     residuals = calibration.residuals_m(p_camera, p_cell)
     assert calibration.max_residual_m == pytest.approx(residuals.max())
-    assert calibration.rms_residual_m == pytest.approx(np.sqrt(np.mean(residuals ** 2)))
+    assert calibration.rms_residual_m == pytest.approx(np.sqrt(np.mean(residuals**2)))
 
 
 def test_residual_values_of_a_non_rigid_pair():
@@ -91,14 +105,20 @@ def test_planar_and_mirrored_points_give_a_proper_rotation():
     assert np.linalg.det(mirrored.T_cell_camera[:3, :3]) == pytest.approx(1.0)  # never a reflection
 
 
-@pytest.mark.parametrize("p_camera, p_cell, words", [
-    (np.zeros((2, 3)), np.zeros((2, 3)), "at least 3"),
-    (np.zeros((4, 3)), np.zeros((5, 3)), "same N"),
-    (np.zeros((4, 2)), np.zeros((4, 2)), r"\(N, 3\)"),
-    (np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 1e-5]]) * 0.1,
-     np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 1e-5]]) * 0.1, "collinear"),
-    (np.array([[0, 0, 0], [1, 0, 0], [0, 1, np.nan]]), np.eye(3), "finite"),
-])
+@pytest.mark.parametrize(
+    "p_camera, p_cell, words",
+    [
+        (np.zeros((2, 3)), np.zeros((2, 3)), "at least 3"),
+        (np.zeros((4, 3)), np.zeros((5, 3)), "same N"),
+        (np.zeros((4, 2)), np.zeros((4, 2)), r"\(N, 3\)"),
+        (
+            np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 1e-5]]) * 0.1,
+            np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 1e-5]]) * 0.1,
+            "collinear",
+        ),
+        (np.array([[0, 0, 0], [1, 0, 0], [0, 1, np.nan]]), np.eye(3), "finite"),
+    ],
+)
 def test_degenerate_input_is_a_clear_error(p_camera, p_cell, words):
     with pytest.raises(DegenerateCalibration, match=words):
         fit_rigid_transform(p_camera, p_cell)
@@ -129,17 +149,20 @@ def test_markers_seen_in_depth_map_through_the_camera_model():
 
 # ---- calibration: the file --------------------------------------------------------------------
 
+
 def test_save_load_round_trip(tmp_path):
     rng = np.random.default_rng(5)
     T = random_pose(rng)
     p_cell = rng.uniform(0, 0.5, (6, 3))
-    calibration = fit_rigid_transform(to_camera(T, p_cell) + rng.normal(0, 1e-4, (6, 3)), p_cell,
-                                       intrinsics=INTRINSICS)
+    calibration = fit_rigid_transform(to_camera(T, p_cell) + rng.normal(0, 1e-4, (6, 3)), p_cell, intrinsics=INTRINSICS)
     path = save_calibration(calibration, tmp_path / "calibration.toml")
     loaded = load_calibration(path)
     assert np.array_equal(loaded.T_cell_camera, calibration.T_cell_camera)  # exact: floats written by repr
-    assert (loaded.rms_residual_m, loaded.max_residual_m, loaded.n_points) == \
-        (calibration.rms_residual_m, calibration.max_residual_m, 6)
+    assert (loaded.rms_residual_m, loaded.max_residual_m, loaded.n_points) == (
+        calibration.rms_residual_m,
+        calibration.max_residual_m,
+        6,
+    )
     assert loaded.intrinsics == INTRINSICS
     without = save_calibration(CameraCalibration(T, 0.001, 0.002, 3), tmp_path / "bare.toml")
     assert load_calibration(without).intrinsics is None
@@ -151,19 +174,30 @@ def test_missing_calibration_file_names_it(tmp_path):
     assert isinstance(raised.value, DeviceFault)
 
 
-@pytest.mark.parametrize("text, words", [
-    (b"\x89PNG\r\n\x1a\n\x00\x00garbage", "corrupt"),
-    ("T_cell_camera = [[1, 0", "corrupt"),
-    ('format = "something else"\nversion = 1\n', "not a"),
-    ('format = "harness-cell camera calibration"\nversion = 1\nn_points = 3\n'
-     'rms_residual_m = 0.0\nmax_residual_m = 0.0\nT_cell_camera = [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\n',
-     "not a rigid transform"),
-    ('format = "harness-cell camera calibration"\nversion = 1\nn_points = 3\n'
-     'rms_residual_m = 0.0\nmax_residual_m = 0.0\nT_cell_camera = [[1,0,0],[0,1,0],[0,0,1]]\n', "4x4"),
-    ('format = "harness-cell camera calibration"\nversion = 1\nn_points = 3\nrms_residual_m = 0.0\n'
-     'max_residual_m = 0.0\n', "missing key T_cell_camera"),
-    ('format = "harness-cell camera calibration"\nversion = 1\nscale = 2\n', "unknown key"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        (b"\x89PNG\r\n\x1a\n\x00\x00garbage", "corrupt"),
+        ("T_cell_camera = [[1, 0", "corrupt"),
+        ('format = "something else"\nversion = 1\n', "not a"),
+        (
+            'format = "harness-cell camera calibration"\nversion = 1\nn_points = 3\n'
+            "rms_residual_m = 0.0\nmax_residual_m = 0.0\nT_cell_camera = [[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\n",
+            "not a rigid transform",
+        ),
+        (
+            'format = "harness-cell camera calibration"\nversion = 1\nn_points = 3\n'
+            "rms_residual_m = 0.0\nmax_residual_m = 0.0\nT_cell_camera = [[1,0,0],[0,1,0],[0,0,1]]\n",
+            "4x4",
+        ),
+        (
+            'format = "harness-cell camera calibration"\nversion = 1\nn_points = 3\nrms_residual_m = 0.0\n'
+            "max_residual_m = 0.0\n",
+            "missing key T_cell_camera",
+        ),
+        ('format = "harness-cell camera calibration"\nversion = 1\nscale = 2\n', "unknown key"),
+    ],
+)
 def test_corrupt_calibration_file_is_a_clear_error(tmp_path, text, words):
     path = tmp_path / "calibration.toml"
     path.write_bytes(text if isinstance(text, bytes) else text.encode())
@@ -173,6 +207,7 @@ def test_corrupt_calibration_file_is_a_clear_error(tmp_path, text, words):
 
 
 # ---- the replay camera ------------------------------------------------------------------------
+
 
 def write_sidecar(folder: Path, text: str) -> None:
     (folder / "camera.toml").write_text(text)
@@ -223,7 +258,9 @@ def test_16_bit_depth_png_in_millimetres(tmp_path):
     depth_mm[10:20, 10:20] = 900
     depth_mm[0, :] = 0  # no data
     assert cv2.imwrite(str(tmp_path / "scan.png"), depth_mm)
-    write_sidecar(tmp_path, """
+    write_sidecar(
+        tmp_path,
+        """
 [depth]
 kind = "depth"
 scale_m = 0.001
@@ -236,7 +273,8 @@ cy_px = 20.0
 position_m = [0.5, 0.0, 1.0]
 width_px = 64
 height_px = 48
-""")
+""",
+    )
     camera = ReplayCamera(tmp_path, SimClock())
     camera.connect()
     frame = camera.capture(1.0)
@@ -257,7 +295,9 @@ def test_height_png_seen_by_a_tilted_calibrated_camera(tmp_path):
     levels = np.full((48, 64), 52, dtype=np.uint8)  # 50 levels above the floor level 2
     levels[:5] = 1  # below the floor level: height 0
     assert cv2.imwrite(str(tmp_path / "h.png"), levels)
-    write_sidecar(tmp_path, """
+    write_sidecar(
+        tmp_path,
+        """
 [depth]
 kind = "height"
 scale_m = 0.0002
@@ -265,7 +305,8 @@ floor_level = 2
 no_data_level = 255
 [camera]
 calibration = "calibration.toml"
-""")
+""",
+    )
     camera = ReplayCamera(tmp_path, SimClock())
     camera.connect()
     frame = camera.capture(1.0)
@@ -290,17 +331,20 @@ def test_replays_the_real_depth_images_like_the_policy_loader(tmp_path):
     assert images
     for image in images:
         (folder / image.name).symlink_to(image)  # links in tmp: the images stay out of the repository
-    write_sidecar(folder, """
+    write_sidecar(
+        folder,
+        """
 loop = false
 [depth]
 kind = "height"
-scale_m = 0.0002    # 0.2 mm per grey level (policy/depth_images.py)
+scale_m = 0.0002    # 0.2 mm per grey level (core/depth_images.py)
 floor_level = 2
 no_data_level = 0
 [camera]
 mm_per_px = 0.6
 height_m = 1.0
-""")
+""",
+    )
     clock = SimClock(start_s=10.0)
     camera = ReplayCamera(folder, clock)
     camera.connect()
@@ -329,24 +373,35 @@ def test_corrupt_frames_are_device_faults_naming_the_file(tmp_path):
     camera = ReplayCamera(tmp_path, SimClock())
     camera.connect()
     camera.capture(1.0)
-    for name, words in (("b.png", "cannot be decoded"), ("c.npy", "cannot be read"), ("d.npy", "2-D"),
-                        ("e.png", "colour"), ("f.npy", "64x40 px")):
+    for name, words in (
+        ("b.png", "cannot be decoded"),
+        ("c.npy", "cannot be read"),
+        ("d.npy", "2-D"),
+        ("e.png", "colour"),
+        ("f.npy", "64x40 px"),
+    ):
         with pytest.raises(DeviceFault, match=words) as raised:
             camera.capture(1.0)
         assert name in str(raised.value)
 
 
-@pytest.mark.parametrize("sidecar, words", [
-    (None, "no camera.toml"),
-    ("[depth]\nkind = 'depth'\nscale = 2\n[camera]\nfocal_px = 1.0\nposition_m = [0, 0, 1]\n", "unknown key.*scale"),
-    ("[depth]\nkind = 'colour'\n[camera]\nfocal_px = 1.0\nposition_m = [0, 0, 1]\n", "kind"),
-    ("[depth]\nkind = 'height'\n[camera]\nmm_per_px = 0.6\nheight_m = 1.0\nfocal_px = 100.0\n", "exactly one"),
-    ("[depth]\nkind = 'height'\n[camera]\nfocal_px = 100.0\n", "position_m"),
-    ("[depth]\nkind = 'height'\n[camera]\nmm_per_px = 0.6\nheight_m = 1.0\nyaw_rad = 0.1\n", "yaw_rad not used"),
-    ("[depth]\nkind = 'height'\n[camera]\nmm_per_px = 0.6\n", "height_m"),
-    ("[camera\nmm_per_px = 0.6\n", "cannot read"),
-    ("[camera]\nmm_per_px = 0.6\nheight_m = 1.0\n", "kind is required"),
-])
+@pytest.mark.parametrize(
+    "sidecar, words",
+    [
+        (None, "no camera.toml"),
+        (
+            "[depth]\nkind = 'depth'\nscale = 2\n[camera]\nfocal_px = 1.0\nposition_m = [0, 0, 1]\n",
+            "unknown key.*scale",
+        ),
+        ("[depth]\nkind = 'colour'\n[camera]\nfocal_px = 1.0\nposition_m = [0, 0, 1]\n", "kind"),
+        ("[depth]\nkind = 'height'\n[camera]\nmm_per_px = 0.6\nheight_m = 1.0\nfocal_px = 100.0\n", "exactly one"),
+        ("[depth]\nkind = 'height'\n[camera]\nfocal_px = 100.0\n", "position_m"),
+        ("[depth]\nkind = 'height'\n[camera]\nmm_per_px = 0.6\nheight_m = 1.0\nyaw_rad = 0.1\n", "yaw_rad not used"),
+        ("[depth]\nkind = 'height'\n[camera]\nmm_per_px = 0.6\n", "height_m"),
+        ("[camera\nmm_per_px = 0.6\n", "cannot read"),
+        ("[camera]\nmm_per_px = 0.6\nheight_m = 1.0\n", "kind is required"),
+    ],
+)
 def test_bad_sidecar_is_a_clear_error(tmp_path, sidecar, words):
     np.save(tmp_path / "a.npy", np.ones((48, 64), dtype=np.float32))
     if sidecar is not None:

@@ -11,11 +11,19 @@ from tests.conftest import small_config
 
 def run(config, seed, log, previous=(), stop_after=None):
     """A task; with `stop_after`, interrupted (as by SIGTERM) once that many attempts are logged."""
-    runner = CellRunner(config, make_backend(config, seed), make_policy(config, seed), log=log, view=SilentView(),
-                        seed=seed, previous_records=previous)
+    runner = CellRunner(
+        config,
+        make_backend(config, seed),
+        make_policy(config, seed),
+        log=log,
+        view=SilentView(),
+        seed=seed,
+        previous_records=previous,
+    )
     if stop_after:
         runner.attempt_listeners.append(
-            lambda *_: setattr(runner, "_stop_signal", "SIGTERM") if len(runner.records) >= stop_after else None)
+            lambda *_: setattr(runner, "_stop_signal", "SIGTERM") if len(runner.records) >= stop_after else None
+        )
     return runner.run()
 
 
@@ -43,8 +51,26 @@ def test_resume_refuses_what_is_not_a_run_folder(tmp_path):
 def test_cli_resume_appends_to_the_same_run(tmp_path):
     from cell.cli import main
     from cell.run_log import read_log
-    assert main(["run", "--backend", "fake", "--objects", "6", "--policy", "dl", "--max-attempts", "2", "--no-display",
-                 "--runs-dir", str(tmp_path)]) == 0
+
+    assert (
+        main(
+            [
+                "run",
+                "--backend",
+                "fake",
+                "--objects",
+                "6",
+                "--policy",
+                "dl",
+                "--max-attempts",
+                "2",
+                "--no-display",
+                "--runs-dir",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     (run_dir,) = list(tmp_path.iterdir())
     assert len(read_attempts(run_dir)) == 2
     assert main(["run", "--resume", str(run_dir), "--no-display"]) == 0  # its limit of 2 is reached already

@@ -13,8 +13,17 @@ from hypothesis import strategies as st
 
 from hal.errors import DeviceFault, DeviceTimeout, HalError
 from hal.nextage.fake_rft import FakeRftSensor
-from hal.nextage.rft import (CMD_BIAS, CMD_SET_RATE, CMD_START, CMD_STOP, RftConfig, RftDivisors,
-                             RftForceTorqueSensor, RftFrameError, decode_rft_field)
+from hal.nextage.rft import (
+    CMD_BIAS,
+    CMD_SET_RATE,
+    CMD_START,
+    CMD_STOP,
+    RftConfig,
+    RftDivisors,
+    RftForceTorqueSensor,
+    RftFrameError,
+    decode_rft_field,
+)
 
 # Fx 1.5 N, Fy -2.5 N, Fz 100 N, Tx 0.5 N m, Ty -1 N m, Tz 0.0005 N m at /50 and /2000
 KNOWN_FIRST = bytes([0x0B, 0x00, 0x4B, 0xFF, 0x83, 0x13, 0x88, 0x03])
@@ -36,19 +45,23 @@ def test_decode_extremes_overload_and_other_divisors():
     np.testing.assert_allclose(force_n, [-655.36, 655.34, -0.02])
     np.testing.assert_allclose(torque_nm, [-16.384, 0.0, 0.0])
     assert overload == 0x05
-    force_n, torque_nm, _ = decode_rft_field(bytearray(KNOWN_FIRST), memoryview(KNOWN_SECOND),
-                                             RftDivisors(force=1000.0, torque=100000.0))
+    force_n, torque_nm, _ = decode_rft_field(
+        bytearray(KNOWN_FIRST), memoryview(KNOWN_SECOND), RftDivisors(force=1000.0, torque=100000.0)
+    )
     np.testing.assert_allclose(force_n, np.array(FORCE_N) * 50 / 1000)
     np.testing.assert_allclose(torque_nm, np.array(TORQUE_NM) * 2000 / 100000)
 
 
-@pytest.mark.parametrize("first, second, words", [
-    (KNOWN_FIRST[:7], KNOWN_SECOND, "first frame holds 7 bytes"),
-    (KNOWN_FIRST, KNOWN_SECOND + b"\x00", "second frame holds 9 bytes"),
-    (bytes([0x11]) + KNOWN_FIRST[1:], KNOWN_SECOND, "0x11, not a data answer"),
-    ("not bytes", KNOWN_SECOND, "must be bytes"),
-    (8, KNOWN_SECOND, "must be bytes"),  # bytes(8) would silently be eight zeros
-])
+@pytest.mark.parametrize(
+    "first, second, words",
+    [
+        (KNOWN_FIRST[:7], KNOWN_SECOND, "first frame holds 7 bytes"),
+        (KNOWN_FIRST, KNOWN_SECOND + b"\x00", "second frame holds 9 bytes"),
+        (bytes([0x11]) + KNOWN_FIRST[1:], KNOWN_SECOND, "0x11, not a data answer"),
+        ("not bytes", KNOWN_SECOND, "must be bytes"),
+        (8, KNOWN_SECOND, "must be bytes"),  # bytes(8) would silently be eight zeros
+    ],
+)
 def test_decode_rejects_bad_frames(first, second, words):
     with pytest.raises(RftFrameError, match=words) as raised:
         decode_rft_field(first, second)
@@ -63,8 +76,10 @@ def test_bad_divisors_are_value_errors():
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.one_of(st.binary(max_size=12), st.integers(), st.none(), st.text(max_size=4)),
-       st.one_of(st.binary(max_size=12), st.integers(), st.none(), st.lists(st.integers(0, 255), max_size=8)))
+@given(
+    st.one_of(st.binary(max_size=12), st.integers(), st.none(), st.text(max_size=4)),
+    st.one_of(st.binary(max_size=12), st.integers(), st.none(), st.lists(st.integers(0, 255), max_size=8)),
+)
 def test_decoder_fuzz_gives_a_value_or_a_typed_error(first, second):
     try:
         force_n, torque_nm, overload = decode_rft_field(first, second)
@@ -84,6 +99,7 @@ def test_decoder_fuzz_on_eight_byte_frames(first, second):
 
 
 # ---- the driver on the virtual bus -----------------------------------------------------------------
+
 
 def constant(force_n=FORCE_N, torque_nm=TORQUE_NM):
     return lambda t_s: (force_n, torque_nm)
@@ -221,14 +237,17 @@ def test_unknown_interface_is_a_device_fault():
         sensor.connect()
 
 
-@pytest.mark.parametrize("kind, dropped, malformed", [
-    ("lone_first", 1, 0),
-    ("lone_second", 1, 0),
-    ("swapped", 2, 0),
-    ("short", 1, 1),
-    ("bad_echo", 1, 1),
-    ("foreign_id", 0, 1),
-])
+@pytest.mark.parametrize(
+    "kind, dropped, malformed",
+    [
+        ("lone_first", 1, 0),
+        ("lone_second", 1, 0),
+        ("swapped", 2, 0),
+        ("short", 1, 1),
+        ("bad_echo", 1, 1),
+        ("foreign_id", 0, 1),
+    ],
+)
 def test_broken_pairs_are_dropped_and_counted_never_mispaired(rig, kind, dropped, malformed):
     fake, sensor = rig(linked)
     sensor.drain()
@@ -305,4 +324,8 @@ def test_config_errors_name_the_field():
         RftConfig(frame_timeout_s=0)
     assert RftConfig(interface=None, channel=None, bitrate=None).bus_kwargs() == {}
     assert RftConfig(bus_options=(("fd", False),)).bus_kwargs() == {
-        "interface": "socketcan", "channel": "can0", "bitrate": 1_000_000, "fd": False}
+        "interface": "socketcan",
+        "channel": "can0",
+        "bitrate": 1_000_000,
+        "fd": False,
+    }

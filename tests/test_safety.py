@@ -7,11 +7,12 @@ import pytest
 
 from cell.config import CellConfig
 from cell.safety import FenceViolation, SafetyConfig, SafetySupervisor, first_point_outside, workspace_fence
+from core.actions import ACTIONS
+from core.poses import TcpPose
 from hal import primitives
 from hal.errors import SafetyStop
 from hal.interfaces import Arm, ForceTorqueSensor
-from hal.types import Motion, MotionProgress, MotionState, TcpPose, Wrench
-from policy.actions import ACTIONS
+from hal.types import Motion, MotionProgress, MotionState, Wrench
 
 CONFIG = CellConfig()
 FENCE = workspace_fence(CONFIG.bin, CONFIG.pick, SafetyConfig())
@@ -61,7 +62,9 @@ def test_every_action_of_a_pick_over_the_bin_stays_inside_the_fence():
             grasp = TcpPose(x, y, 0.01, 0.3)
             lifted = TcpPose(x, y, helix.start_height_m, 0.3)
             for action in ACTIONS[1:]:
-                path = np.array([p.position for p in (lifted, *primitives.helix_path(lifted, helix, action.helix_angle_rad))])
+                path = np.array(
+                    [p.position for p in (lifted, *primitives.helix_path(lifted, helix, action.helix_angle_rad))]
+                )
                 assert first_point_outside(path, FENCE, 0.01) is None, (x, y, action.name)
             place = primitives.place(lifted, CONFIG.pick)
             path = np.array([p.position for p in (lifted, *place.waypoints)])
@@ -71,11 +74,14 @@ def test_every_action_of_a_pick_over_the_bin_stays_inside_the_fence():
             assert first_point_outside(path, FENCE, 0.01) is None
 
 
-@pytest.mark.parametrize("target, why", [
-    (TcpPose(0.525, 0.065, -0.01, 0.0), "into the bin floor"),
-    (TcpPose(1.2, 0.065, 0.3, 0.0), "far in front of the bin"),
-    (TcpPose(0.30, 0.45, 0.05, 0.0), "down to the table beside the output bin"),
-])
+@pytest.mark.parametrize(
+    "target, why",
+    [
+        (TcpPose(0.525, 0.065, -0.01, 0.0), "into the bin floor"),
+        (TcpPose(1.2, 0.065, 0.3, 0.0), "far in front of the bin"),
+        (TcpPose(0.30, 0.45, 0.05, 0.0), "down to the table beside the output bin"),
+    ],
+)
 def test_paths_leaving_the_fence_are_refused_before_moving(target, why):
     safety, arm, _ = supervisor()
     with pytest.raises(FenceViolation, match="leaves the workspace fence"):

@@ -1,7 +1,6 @@
 """SIGINT / SIGTERM stop the cell cleanly; kill -9 at any moment leaves a readable log."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -17,10 +16,31 @@ REPO = Path(__file__).resolve().parents[1]
 
 def start_long_run(runs_dir: Path) -> subprocess.Popen:
     # randomized picking with a high attempt limit: runs for many seconds unless stopped
-    return subprocess.Popen([sys.executable, "-m", "cell.cli", "run", "--backend", "fake", "--task", "randomized", "--objects", "10",
-                             "--policy", "rand", "--max-attempts", "100000", "--no-display",
-                             "--runs-dir", str(runs_dir)],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cell.cli",
+            "run",
+            "--backend",
+            "fake",
+            "--task",
+            "randomized",
+            "--objects",
+            "10",
+            "--policy",
+            "rand",
+            "--max-attempts",
+            "100000",
+            "--no-display",
+            "--runs-dir",
+            str(runs_dir),
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def wait_for_attempts(runs_dir: Path, n: int, timeout_s: float = 60.0) -> Path:

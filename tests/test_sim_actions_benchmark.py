@@ -20,9 +20,29 @@ SAME = ("action", "success", "outcome", "peak_n", "hold_n", "action_sim_s")  # w
 
 
 def run_benchmark(out: Path, workers: int) -> list[dict]:
-    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sim_actions.py"), "--objects", "6", "--trials", "2",
-                    "--actions", "dl", "h", "--no-rtf", "--quiet", "--workers", str(workers), "--out", str(out)],
-                   check=True, capture_output=True, text=True, timeout=600)
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "sim_actions.py"),
+            "--objects",
+            "6",
+            "--trials",
+            "2",
+            "--actions",
+            "dl",
+            "h",
+            "--no-rtf",
+            "--quiet",
+            "--workers",
+            str(workers),
+            "--out",
+            str(out),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     return [json.loads(line) for line in out.read_text().splitlines()]
 
 
@@ -39,14 +59,35 @@ def test_parallel_piles_keep_the_records_of_one_process(tmp_path):
 
 def test_sim_render_draws_a_contact_sheet_of_one_action(tmp_path):
     import sim_render
-    probe = subprocess.run([sys.executable, "-c", "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string("
-                            "'<mujoco/>'), 8, 8)"], env={**os.environ, "MUJOCO_GL": "egl"}, capture_output=True)
+
+    probe = subprocess.run(
+        [sys.executable, "-c", "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8)"],
+        env={**os.environ, "MUJOCO_GL": "egl"},
+        capture_output=True,
+    )
     if probe.returncode != 0:
         pytest.skip(f"no offscreen GL here (MUJOCO_GL=egl): {probe.stderr.decode()[-200:]}")
     out = tmp_path / "frames.png"
-    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sim_render.py"), "--objects", "3", "--seed", "1",
-                           "--action", "dl", "--every", "0.5", "--out", str(out)],
-                          env={**os.environ, "MUJOCO_GL": "egl"}, capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "sim_render.py"),
+            "--objects",
+            "3",
+            "--seed",
+            "1",
+            "--action",
+            "dl",
+            "--every",
+            "0.5",
+            "--out",
+            str(out),
+        ],
+        env={**os.environ, "MUJOCO_GL": "egl"},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     assert "dl, 3 objects, seed 1 trial 0:" in done.stdout
     frames = int(done.stdout.rsplit(";", 1)[1].split()[0])
@@ -59,12 +100,21 @@ def test_sim_render_draws_a_contact_sheet_of_one_action(tmp_path):
 
 def test_failures_are_counted_by_slip_phase_else_by_outcome():
     import sim_actions
-    results = {6: {"dl": [{"success": False, "outcome": "slipped", "slipped_in": "place"},
-                          {"success": False, "outcome": "multiple", "slipped_in": None},
-                          {"success": True, "outcome": "single", "slipped_in": None}],
-                   "tfs": [{"success": False, "outcome": "diverged"}]}}
-    rows = {line[:18].strip(): line[18:].split() for line in sim_actions.format_failures(results, ["dl", "tfs"])
-            .splitlines()[1:]}
+
+    results = {
+        6: {
+            "dl": [
+                {"success": False, "outcome": "slipped", "slipped_in": "place"},
+                {"success": False, "outcome": "multiple", "slipped_in": None},
+                {"success": True, "outcome": "single", "slipped_in": None},
+            ],
+            "tfs": [{"success": False, "outcome": "diverged"}],
+        }
+    }
+    rows = {
+        line[:18].strip(): line[18:].split()
+        for line in sim_actions.format_failures(results, ["dl", "tfs"]).splitlines()[1:]
+    }
     assert rows["slip place"] == ["1", "0"] and rows["multiple"] == ["1", "0"] and rows["other"] == ["0", "1"]
     assert sum(int(c) for counts in rows.values() for c in counts) == 3  # the success is not a failure
 
@@ -79,10 +129,23 @@ def test_two_runs_are_compared_on_the_piles_they_share(tmp_path):
         return {**base, "records": [{"action": "dl", "success": dl}, {"action": "tfs", "success": tfs}]}
 
     first, second = tmp_path / "first.jsonl", tmp_path / "second.jsonl"
-    first.write_text("\n".join(json.dumps(p) for p in (pile(0, True, True), pile(1, True, False),
-                                                         pile(2, False, False), pile(3, True, True))))
-    second.write_text("\n".join(json.dumps(p) for p in (pile(0, False, True), pile(1, True, True),
-                                                          pile(2, False, True), pile(3, True, True, skipped=True))))
+    first.write_text(
+        "\n".join(
+            json.dumps(p)
+            for p in (pile(0, True, True), pile(1, True, False), pile(2, False, False), pile(3, True, True))
+        )
+    )
+    second.write_text(
+        "\n".join(
+            json.dumps(p)
+            for p in (
+                pile(0, False, True),
+                pile(1, True, True),
+                pile(2, False, True),
+                pile(3, True, True, skipped=True),
+            )
+        )
+    )
     lines = compare(load_outcomes(first), load_outcomes(second)).splitlines()
     assert lines[0] == "3 piles in both runs"  # pile 3 had no grasp in the second run
     assert lines[2].split() == ["dl", "67%", "33%", "1", "0"]
@@ -99,28 +162,33 @@ def test_two_runs_are_compared_on_the_piles_they_share(tmp_path):
 
 def test_label_repeatability_compares_shifted_grasps_with_the_nominal_one():
     import sim_label_repeatability as rep
+
     pile = rep.run_pile(seed=3, objects=3, shift_m=0.002, actions=["dl"])
     assert len(pile["outcomes"]) == 5 and pile["outcomes"][0] in ([0], [1])
     # the same outcomes as a hand count of the pile's shifted grasps against its nominal one
     shifted = [o for o in pile["outcomes"][1:] if isinstance(o, list)]
-    row, = rep.agreement([pile], ["dl"])
+    (row,) = rep.agreement([pile], ["dl"])
     assert row["compared"] == len(shifted) and row["agree"] == sum(o == pile["outcomes"][0] for o in shifted)
     made_up = [{"outcomes": [[1], [1], [0], None, [1]]}, {"outcomes": [None, [0], [0], [0], [0]]}]
-    row, = rep.agreement(made_up, ["dl"])
+    (row,) = rep.agreement(made_up, ["dl"])
     assert (row["agree"], row["compared"]) == (2, 3) and row["success_rate"] == 3 / 8
 
 
 def test_grasp_contrast_counts_within_pile_pairs_by_height():
     import sim_grasp_contrast as gc
+
     pile = gc.run_pile(seed=3, objects=3, n_grasps=2, actions=["dl"])
     assert [r["k"] for r in pile["rows"]] == list(range(len(pile["rows"]))) and 1 <= len(pile["rows"]) <= 2
     assert all(r["outcomes"][0] in (0, 1) and "z_m" in r for r in pile["rows"] if r.get("held") == 1)
 
     def grasp(z, *outcomes):
         return {"held": 1, "z_m": z, "outcomes": list(outcomes)}
-    made_up = [{"rows": [grasp(0.05, 1, 1), grasp(0.02, 0, 1), grasp(0.04, 0, 1), {"held": 2}]},
-               {"rows": [grasp(0.01, 1, 0), grasp(0.03, 0, 1)]},
-               {"rows": [grasp(0.03, 1, 1)]}]  # one grasp: counted in the rate, not in the pairs
+
+    made_up = [
+        {"rows": [grasp(0.05, 1, 1), grasp(0.02, 0, 1), grasp(0.04, 0, 1), {"held": 2}]},
+        {"rows": [grasp(0.01, 1, 0), grasp(0.03, 0, 1)]},
+        {"rows": [grasp(0.03, 1, 1)]},
+    ]  # one grasp: counted in the rate, not in the pairs
     dl, tfs = gc.contrast(made_up, ["dl", "tfs"])
     assert (dl["wins"], dl["tried"], dl["mixed"], dl["piles"]) == (3, 6, 2, 2)
     assert (dl["pairs"], dl["higher_wins"]) == (3, 2)  # 0.05 over 0.02 and 0.04; 0.03 lost to 0.01
@@ -129,6 +197,7 @@ def test_grasp_contrast_counts_within_pile_pairs_by_height():
 
 def test_a_worn_in_pile_is_labelled_after_its_picks():
     import sim_actions
+
     pile = sim_actions.run_pile(SimConfig(), 4, 0, 0, ["dl"], wear_in_picks=2)  # this pile draws 2 picks
     assert "skipped" not in pile, pile.get("skipped")
     assert len(pile["wear_in"]) == 2 and {p["action"] for p in pile["wear_in"]} <= {"dl", "tfs"}
@@ -138,6 +207,7 @@ def test_a_worn_in_pile_is_labelled_after_its_picks():
 
 def test_a_traced_place_keeps_the_wrist_load_on_the_way():
     import sim_actions
+
     pile = sim_actions.run_pile(SimConfig(), 3, 0, 1, ["dl"], judge="place", trace_place=True)
     (record,) = pile["records"]
     trace = record["place_load"]
@@ -165,10 +235,11 @@ def test_nextage_reach_plans_whole_attempts_from_both_starts_and_names_what_stop
     pytest.importorskip("pinocchio")
     pytest.importorskip("toppra")
     import nextage_reach
+
+    from core.poses import TcpPose
     from hal.errors import DeviceFault
     from hal.nextage.model import chest_assisted_config
     from hal.nextage.planner import NextagePlanner
-    from hal.types import TcpPose
 
     assert nextage_reach.failing_motion(ValueError("arm: approach waypoint 2 [0.38, 0.0, 0.1, 0.0]")) == "approach"
     assert nextage_reach.failing_motion(ValueError("arm: home waypoint 1 [0.3, 0.45, 0.3, 0.0]")) == "home"

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from cell.datagen import LOG_NAME, JobSpec, run_datagen
+from cell.sim_protocol import BIN, CAMERA, HAND, close_on, full_label, run_action, run_actions
+from core.actions import ACTION_NAMES, action_by_name
 from hal.sim import SimConfig, build_sim_backend
 from hal.sim.handmade import as_placements, ring
-from hal.sim.protocol import BIN, CAMERA, HAND, close_on, full_label, run_actions, run_action
-from policy.actions import ACTION_NAMES, action_by_name
 from policy.dataset import INDEX_NAME, Dataset
 from policy.plan import GraspCandidate
 
@@ -32,8 +32,10 @@ def quiet(line: str) -> None:
 
 def rows(root) -> list[tuple]:
     """What a data set says, without its random sample ids and timestamps."""
-    return sorted((r.scene_id, r.action, r.success, r.grasp.u_px, r.grasp.v_px, r.objects, r.extra["label"],
-                   r.extra["outcome"]) for r in Dataset(root))
+    return sorted(
+        (r.scene_id, r.action, r.success, r.grasp.u_px, r.grasp.v_px, r.objects, r.extra["label"], r.extra["outcome"])
+        for r in Dataset(root)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -165,9 +167,25 @@ def test_a_killed_run_stops_as_ctrl_c_does_and_a_rerun_goes_on(tmp_path):
     import subprocess
     import sys
     import time
+
     out = tmp_path / "data"
-    command = [sys.executable, "-m", "cell.cli", "datagen", "--out", str(out), "--scenes", "50", "--objects", "3",
-               "3", "--seed", str(SEED), "--workers", "2"]
+    command = [
+        sys.executable,
+        "-m",
+        "cell.cli",
+        "datagen",
+        "--out",
+        str(out),
+        "--scenes",
+        "50",
+        "--objects",
+        "3",
+        "3",
+        "--seed",
+        str(SEED),
+        "--workers",
+        "2",
+    ]
     run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 300
     while not ((out / LOG_NAME).is_file() and (out / LOG_NAME).read_text().count("\n") >= 1):
@@ -184,6 +202,7 @@ def test_a_killed_run_stops_as_ctrl_c_does_and_a_rerun_goes_on(tmp_path):
 
 def test_a_second_writer_on_the_same_folder_is_refused(generated):
     from cell.datagen import _lock
+
     root, _ = generated
     held = _lock(root)
     try:
@@ -196,6 +215,7 @@ def test_a_second_writer_on_the_same_folder_is_refused(generated):
 
 def test_the_data_set_prepares_for_training(generated):
     from policy.training import prepare_samples, usable
+
     root, _ = generated
     data = Dataset(root)
     prepared = prepare_samples(data, usable(data.records))
@@ -210,11 +230,13 @@ def test_training_on_full_labels_records_the_threshold_the_cell_then_uses(genera
     from policy.asp_policy import DEFAULT_P_THLD, AspScorer
     from policy.threshold import THRESHOLD_GRID
     from policy.training import TrainConfig, train_supervised
+
     root, summary = generated
     if summary.scenes_done < 2:
         pytest.skip("needs two scenes: one to train on, one to hold out")
-    row = train_supervised(root, tmp_path, TrainConfig(epochs=1, validation_fraction=0.5, device="cpu", threads=1),
-                           progress=quiet)
+    row = train_supervised(
+        root, tmp_path, TrainConfig(epochs=1, validation_fraction=0.5, device="cpu", threads=1), progress=quiet
+    )
     threshold = row["threshold"]
     assert threshold["scenes"] == 1 and threshold["p_thld"] in THRESHOLD_GRID
     assert [f["name"] for f in threshold["figures"]] == [f"p_thld {p:g}" for p in THRESHOLD_GRID]
@@ -226,8 +248,12 @@ def test_training_on_full_labels_records_the_threshold_the_cell_then_uses(genera
     assert bare.tuned_p_thld is None and bare.p_thld_for("model") == DEFAULT_P_THLD
     # logical samples (and active learning's queries) are judged at the model's own threshold unless one is given
     assert row["p_thld"] == threshold["p_thld"]
-    given = train_supervised(root, tmp_path / "given", TrainConfig(epochs=1, validation_fraction=0.5, device="cpu",
-                                                                   threads=1, p_thld=0.65), progress=quiet)
+    given = train_supervised(
+        root,
+        tmp_path / "given",
+        TrainConfig(epochs=1, validation_fraction=0.5, device="cpu", threads=1, p_thld=0.65),
+        progress=quiet,
+    )
     assert given["p_thld"] == 0.65
 
 
@@ -287,8 +313,9 @@ def test_the_settled_judgement_agrees_with_the_place_on_a_hooked_and_a_free_ring
     starts, ends = backend.world.segment_ends(0)
     k = int(np.argmin(np.linalg.norm((starts + ends)[:, :2] / 2 - (0.37, 0.065), axis=1)))
     p, axis = (starts[k] + ends[k]) / 2, ends[k] - starts[k]
-    candidate = GraspCandidate(0, 0, 0.0, 1.0, float(p[0]), float(p[1]), float(p[2]),
-                               math.atan2(axis[1], axis[0]) + math.pi / 2)
+    candidate = GraspCandidate(
+        0, 0, 0.0, 1.0, float(p[0]), float(p[1]), float(p[2]), math.atan2(axis[1], axis[0]) + math.pi / 2
+    )
     assert close_on(backend, candidate) == 1
     record = run_action(backend, backend.world.tcp, "dl", judge="place", measure=True)
     assert record["success"] is (not linked)
@@ -311,8 +338,10 @@ def test_the_same_job_runs_as_ray_tasks_on_a_local_instance(generated, tmp_path)
 def test_the_held_features_benchmark_reads_one_row_per_scene_and_scores_by_rank(generated, capsys):
     import sys
     from pathlib import Path
+
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     import held_features
+
     root, summary = generated
     rows = held_features.scene_table(Dataset(root))
     assert len(rows) == summary.scenes_done and all(len(r["successes"]) == 7 for r in rows)

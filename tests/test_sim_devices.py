@@ -8,16 +8,17 @@ import math
 import numpy as np
 import pytest
 
+from cell.sim_protocol import grasp_in_order, run_actions
+from core.observation import CameraModel
+from core.poses import TcpPose
 from hal.errors import DeviceFault, DeviceTimeout, SafetyStop, Unreachable
 from hal.fake.harness import ConnectorSpec
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import NextageSource, SimConfig, build_sim_backend
 from hal.sim.handmade import as_placements, polyline_layout, straight
 from hal.sim.harness import HarnessLayout
-from hal.sim.protocol import grasp_in_order, run_actions
 from hal.sim.trajectory import CartesianSource
-from hal.types import Motion, MotionState, TcpPose
-from policy.observation import CameraModel
+from hal.types import Motion, MotionState
 from policy.plan import GraspCandidate
 
 CAMERA = CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0))
@@ -74,8 +75,7 @@ def test_depth_of_an_empty_bin_is_its_floor_and_walls_and_of_a_cable_its_top():
     assert depth[int(round(v)), int(round(u))] == pytest.approx(d, abs=1e-4)  # 1.0 m down to the floor
     heights = CAMERA.points_cell(depth)[..., 2]
     interior = np.abs(CAMERA.points_cell(depth)[..., 0] - BIN.center_x_m) < BIN.size_x_m / 2 - 0.01
-    assert np.all(np.abs(heights[interior & (np.abs(CAMERA.points_cell(depth)[..., 1] - BIN.center_y_m) < 0.2)])
-                  < 1e-4)
+    assert np.all(np.abs(heights[interior & (np.abs(CAMERA.points_cell(depth)[..., 1] - BIN.center_y_m) < 0.2)]) < 1e-4)
     # the view ends inside the rim: at the image's edges it sees the walls' inner faces
     assert np.all((heights > -1e-4) & (heights < BIN.wall_height_m + 1e-3))
     assert heights[:, 0].max() > 0.01 and heights[0, :].max() > 0.01
@@ -85,7 +85,7 @@ def test_depth_of_an_empty_bin_is_its_floor_and_walls_and_of_a_cable_its_top():
     depth, ids = backend.camera.render_clean()
     heights = CAMERA.points_cell(depth)[..., 2]
     u, v, _ = CAMERA.cell_to_pixel(np.array([0.525, 0.065, 2 * R]))
-    top = heights[int(round(v)) - 1:int(round(v)) + 2, int(round(u))]
+    top = heights[int(round(v)) - 1 : int(round(v)) + 2, int(round(u))]
     assert top.max() == pytest.approx(2 * R, abs=0.001)  # the cable's top, 9 mm above the floor
     assert ids[int(round(v)), int(round(u))] == backend.world.harnesses[0].harness_id
     assert heights[ids == -1].max() < BIN.wall_height_m + 1e-3
@@ -188,7 +188,8 @@ def test_a_segment_caught_beside_the_held_one_across_their_joint_is_left_to_the_
     joint_x = float(starts[2, 0])  # where the second segment ends and the third begins
     close_at(backend, TcpPose(joint_x + 0.002, 0.0, R, math.pi / 2))  # the fingers straddle that joint
     assert sorted(k for k, eq in enumerate(world.harness(0).welds) if eq in world.held_welds) == (
-        [1, 2] if weld_joined_segments else [2])  # the one nearer the TCP holds
+        [1, 2] if weld_joined_segments else [2]
+    )  # the one nearer the TCP holds
     lift(backend)
     assert highest_z(backend, 0) > 0.25 and backend.gripper.is_holding()
 
@@ -214,8 +215,9 @@ def test_a_connector_is_clamped_by_its_sides_once_the_fingertips_reach_far_enoug
     assert 0.028 <= backend.gripper.width_m() <= math.hypot(0.030, 0.020)  # its extent along the closing
 
     backend.restore(start)
-    close_at(backend, TcpPose(float(centre[0]), float(centre[1]), top_z - config.block_grip_depth_m + 0.002,
-                              along_cable))
+    close_at(
+        backend, TcpPose(float(centre[0]), float(centre[1]), top_z - config.block_grip_depth_m + 0.002, along_cable)
+    )
     assert not backend.gripper.is_holding()  # only its top 3 mm between the tips: they slide off
 
 
@@ -435,8 +437,9 @@ class _StubPlanner:
 
 def test_a_planner_can_drive_the_gripper_through_the_trajectory_hook():
     planner = _StubPlanner()
-    backend = build_sim_backend(SimConfig(), CAMERA, BIN, HAND, 0, 0,
-                                trajectory_source=NextageSource(planner, planner.q_home))
+    backend = build_sim_backend(
+        SimConfig(), CAMERA, BIN, HAND, 0, 0, trajectory_source=NextageSource(planner, planner.q_home)
+    )
     backend.arm.start_motion(Motion("approach", (TcpPose(0.45, 0.0, 0.25, 0.0),), 0.5))  # planner's own timing
     backend.clock.sleep(1.0)
     assert backend.arm.poll_motion().state is MotionState.RUNNING  # 0.2 m at 0.1 m/s: 2 s
@@ -449,16 +452,17 @@ def test_a_planner_can_drive_the_gripper_through_the_trajectory_hook():
 def test_the_nextage_planner_drives_the_gripper_through_its_own_ik_and_timing():
     pytest.importorskip("pinocchio")
     pytest.importorskip("toppra")
+    from core.actions import action_by_name
     from hal import primitives
-    from policy.actions import action_by_name
 
     backend = build_sim_backend(SimConfig(trajectory_source="nextage"), CAMERA, BIN, HAND, 0, 0)
     backend.load_scene(as_placements(straight((0.45, 0.0, R), (0.70, 0.0, R))))
     planner = backend.arm.source.planner
     assert backend.arm.tcp_pose() == planner.tcp_pose(planner.q_home)  # starts at the robot's home
     grasp = TcpPose(0.58, 0.0, R, math.pi / 2)
-    steps = primitives.PickSteps(grasp, action_by_name("h"), primitives.HelixParams(), primitives.PickGeometry(),
-                                 (0.525, 0.065))
+    steps = primitives.PickSteps(
+        grasp, action_by_name("h"), primitives.HelixParams(), primitives.PickGeometry(), (0.525, 0.065)
+    )
     assert backend.arm.pick_problem(steps) is None  # the whole attempt plans from home
     far = dataclasses.replace(steps, grasp=TcpPose(1.5, 0.0, R, 0.0))
     assert "approach" in backend.arm.pick_problem(far)  # 1.5 m out: the planner's own words

@@ -7,14 +7,20 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-import sim_drag_partners  # noqa: E402
+import sim_drag_partners
 
 PILES = [
-    {"partners": {"1": {"linking": 1.2, "contacts": 3}, "2": {"linking": 0.1, "contacts": 0}},
-     "actions": {"dl": {"outcome": "multiple", "success": False, "came_out": [1]},
-                 "tfs": {"outcome": "single", "success": True, "came_out": []}}},
-    {"partners": {"0": {"linking": 0.2, "contacts": 1}},
-     "actions": {"dl": {"outcome": "unjudged", "error": "diverged"}}},
+    {
+        "partners": {"1": {"linking": 1.2, "contacts": 3}, "2": {"linking": 0.1, "contacts": 0}},
+        "actions": {
+            "dl": {"outcome": "multiple", "success": False, "came_out": [1]},
+            "tfs": {"outcome": "single", "success": True, "came_out": []},
+        },
+    },
+    {
+        "partners": {"0": {"linking": 0.2, "contacts": 1}},
+        "actions": {"dl": {"outcome": "unjudged", "error": "diverged"}},
+    },
     {"objects": 6, "skipped": "no grasp held one harness"},
 ]
 

@@ -15,8 +15,9 @@ def sim_backends(monkeypatch, sim_config: SimConfig) -> list[SimBackend]:
     built = []
 
     def make_sim_backend(config, seed):
-        backend = build_sim_backend(sim_config, camera_model(config), config.bin, config.hand.geometry(),
-                                    config.task.objects, seed)
+        backend = build_sim_backend(
+            sim_config, camera_model(config), config.bin, config.hand.geometry(), config.task.objects, seed
+        )
         built.append(backend)
         return backend
 

@@ -41,15 +41,21 @@ def test_two_cables_lying_across_each_other_wind_under_half_a_turn():
     assert 0.4 < value < 0.5  # two infinite skew lines give exactly one half
     # and reversing one cable flips the sign only
     assert gauss_linking(*open_line(under[::-1]), *open_line(over)) == pytest.approx(
-        -gauss_linking(*open_line(under), *open_line(over)))
+        -gauss_linking(*open_line(under), *open_line(over))
+    )
 
 
 def test_a_tree_is_rebuilt_into_its_main_line_end_to_end_and_its_branch_outward():
     main = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]])
     branch = np.array([[1.0, 0, 0], [1, 1, 0], [1, 2, 0]])
     # rooted at main point 1, as `segment_tree` roots a harness at its junction: 1->2, 2->3, 1->0, then the branch
-    segments = [(main[1], main[2]), (main[2], main[3]), (main[1], main[0]), (branch[0], branch[1]),
-                (branch[1], branch[2])]
+    segments = [
+        (main[1], main[2]),
+        (main[2], main[3]),
+        (main[1], main[0]),
+        (branch[0], branch[1]),
+        (branch[1], branch[2]),
+    ]
     lines = harness_lines(main, [branch], segments)
     assert [list(indices) for indices, _ in lines] == [[2, 0, 1], [3, 4]]
     assert [list(backwards) for _, backwards in lines] == [[True, False, False], [False, False]]

@@ -33,7 +33,10 @@ def test_a_harness_with_another_lying_across_it_is_touched_and_covered():
 def test_a_harness_lying_alone_is_neither_touched_nor_covered():
     features = held_harness_features(grasped(UNDER, ASIDE).world)
     assert {k: features[k] for k in ("contacts", "touching_harnesses", "covered_share")} == {
-        "contacts": 0, "touching_harnesses": 0, "covered_share": 0.0}
+        "contacts": 0,
+        "touching_harnesses": 0,
+        "covered_share": 0.0,
+    }
     assert features["linking_max"] < 0.05  # parallel cables 10 cm apart barely wind about each other
 
 

@@ -7,15 +7,15 @@ import math
 import numpy as np
 import pytest
 
+from core.observation import CameraModel
+from core.poses import TcpPose
 from hal import primitives
 from hal.errors import DeviceFault
 from hal.geometry import BinGeometry, GripperGeometry
-from hal.sim import SimConfig, build_sim_backend
-from hal.sim import delivery
+from hal.sim import SimConfig, build_sim_backend, delivery
 from hal.sim.delivery import share_outside_bin
 from hal.sim.handmade import as_placements, polyline_layout, ring, straight
-from hal.types import Motion, MotionState, TcpPose
-from policy.observation import CameraModel
+from hal.types import Motion, MotionState
 
 CAMERA = CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0))
 BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
@@ -125,8 +125,17 @@ def draped_over_the_wall():
     quarter of it out of the bin, the rest inside."""
     wall_x = BIN.center_x_m + BIN.size_x_m / 2
     rim_z = BIN.floor_z_m + BIN.wall_height_m + 0.01 + R
-    return polyline_layout(np.array([(0.55, -0.06, R), (wall_x - 0.01, -0.06, R), (wall_x - 0.005, -0.06, rim_z),
-                                     (wall_x + 0.03, -0.06, rim_z), (wall_x + 0.035, -0.06, rim_z - 0.08)]))
+    return polyline_layout(
+        np.array(
+            [
+                (0.55, -0.06, R),
+                (wall_x - 0.01, -0.06, R),
+                (wall_x - 0.005, -0.06, rim_z),
+                (wall_x + 0.03, -0.06, rim_z),
+                (wall_x + 0.035, -0.06, rim_z - 0.08),
+            ]
+        )
+    )
 
 
 @pytest.mark.parametrize("dragged_share, placed", [(0.5, 1), (0.1, 2)])
@@ -154,6 +163,7 @@ def test_a_carry_that_blows_up_is_replayed_from_its_start_at_a_finer_timestep(mo
             if timestep_s > coarsest_fine_s:  # as a diverged carry ends: a state that is not finite
                 w.data.qvel[0] = math.nan
                 w.check_finite()
+
         return carry
 
     monkeypatch.setattr(delivery, "_carry", blows_up_at(0.002))

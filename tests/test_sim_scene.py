@@ -8,6 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
+from core.observation import CameraModel
+from core.poses import TcpPose
 from hal.errors import DeviceFault
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import HARNESS_KINDS, SimConfig, build_sim_backend
@@ -15,8 +17,7 @@ from hal.sim.delivery import share_outside_bin
 from hal.sim.harness import make_layout, segment_tree
 from hal.sim.scene import STIRRER_PARKED_M
 from hal.sim.shuffle import stir_path
-from hal.types import Motion, MotionState, TcpPose
-from policy.observation import CameraModel
+from hal.types import Motion, MotionState
 
 CAMERA = CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0))
 BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
@@ -145,6 +146,7 @@ def test_a_settled_bin_is_inside_the_walls_at_rest_and_deterministic_for_a_seed(
 def test_a_filled_bin_rests_until_every_harness_sleeps_before_the_cell_looks_at_it():
     """Settling cut short leaves a pile that still moves; the rest under the motions' options stops it, so a
     grasp planned on the capture still finds its part."""
+
     def midpoints_moved_m(world, seconds):
         before = [np.add(*world.segment_ends(i)) / 2 for i in world.in_bin_indices()]
         world.advance_to(world.data.time + seconds)
@@ -164,6 +166,7 @@ def test_a_filled_bin_rests_until_every_harness_sleeps_before_the_cell_looks_at_
 def test_a_plastic_set_moves_the_cable_springs_towards_the_shape_the_bin_left_them_in():
     """With `rest_shape_set` 1 the springs hold each cable as it lies once the bin is filled (no spring torque);
     at 0 they pull towards the made rings; the filling itself is the same."""
+
     def spring_torque(world):
         world.model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)  # a sleeping tree keeps stale forces
         mujoco.mj_forward(world.model, world.data)
@@ -184,8 +187,9 @@ def test_a_plastic_set_moves_the_cable_springs_towards_the_shape_the_bin_left_th
 def test_a_pile_still_moving_comes_to_rest_before_a_capture_of_a_run(rest_before_capture):
     """A pile a pick disturbed creeps on under soft contacts; the camera lets it rest first, off the cell's
     clock, so that the fingers meet the pile the frame shows."""
-    backend = make(5, seed=6, shuffle_turns=0, settle_time_max_s=0.1, rest_time_max_s=0.0,
-                   rest_before_capture=rest_before_capture)
+    backend = make(
+        5, seed=6, shuffle_turns=0, settle_time_max_s=0.1, rest_time_max_s=0.0, rest_before_capture=rest_before_capture
+    )
     world = backend.world
     world.config = dataclasses.replace(world.config, rest_time_max_s=8.0)  # as a pile in the middle of a run
     assert not world.bin_is_asleep()
@@ -222,7 +226,7 @@ def _contact_frictions(world) -> dict[str, set[float]]:
     m, d = world.model, world.data
     mujoco.mj_forward(m, d)
     found: dict[str, set[float]] = {}
-    for contact in d.contact[:d.ncon]:
+    for contact in d.contact[: d.ncon]:
         cables = sum(world.scene.geom_harness[g] >= 0 for g in (contact.geom1, contact.geom2))
         found.setdefault("cable-cable" if cables == 2 else "cable-bin", set()).add(round(float(contact.friction[0]), 6))
     return found
@@ -255,7 +259,7 @@ def test_contacts_take_the_motion_impedance_while_the_bin_is_filled_at_its_own()
         m, d = backend.world.model, backend.world.data
         mujoco.mj_forward(m, d)
         assert d.ncon > 0
-        np.testing.assert_allclose(d.contact.solimp[:d.ncon, :3], np.tile(expected, (d.ncon, 1)))
+        np.testing.assert_allclose(d.contact.solimp[: d.ncon, :3], np.tile(expected, (d.ncon, 1)))
 
 
 def test_noslip_is_off_while_a_bin_is_filled_so_the_pile_is_filled_as_at_the_default():

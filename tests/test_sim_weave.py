@@ -7,12 +7,12 @@ import itertools
 import numpy as np
 import pytest
 
+from core.observation import CameraModel
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import SimConfig, build_sim_backend
 from hal.sim.delivery import share_outside_bin
 from hal.sim.harness import make_layout
 from hal.sim.weave import weave
-from policy.observation import CameraModel
 
 BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
 CONFIG = SimConfig(drop_packing="weave")
@@ -81,8 +81,9 @@ def test_no_two_harnesses_start_inside_each_other_and_crossings_go_both_ways(mat
 
 
 def test_a_woven_bin_settles_inside_the_walls_at_rest():
-    backend = build_sim_backend(CONFIG, CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0)), BIN,
-                                GripperGeometry(), 6, 0)
+    backend = build_sim_backend(
+        CONFIG, CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0)), BIN, GripperGeometry(), 6, 0
+    )
     world = backend.world
     assert world.max_speed_m_s() < CONFIG.settle_speed_m_s
     for i in range(len(world.harnesses)):

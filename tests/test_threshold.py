@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from policy.actions import ACTION_NAMES
+from core.actions import ACTION_NAMES
 from policy.threshold import figures, full_label_matrix, reference_figures, threshold_figures, tune_p_thld
 
 DL, TFS = 0, len(ACTION_NAMES) - 1

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from core.observation import CameraModel
 from hal.fake.arm import FakeArm
 from hal.fake.bin import BinWorld
 from hal.fake.clock import SimClock
@@ -17,10 +18,21 @@ from hal.fake.faults import FAULT_KINDS, FaultInjector
 from hal.fake.referee import FakeReferee
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.interfaces import Backend
-from policy.observation import CameraModel
 
-__all__ = ["FAULT_KINDS", "BinWorld", "FakeArm", "FakeBackend", "FakeCamera", "FakeConfig", "FakeForceTorque",
-           "FakeGripper", "FakeReferee", "FaultInjector", "SimClock", "build_fake_backend"]
+__all__ = [
+    "FAULT_KINDS",
+    "BinWorld",
+    "FakeArm",
+    "FakeBackend",
+    "FakeCamera",
+    "FakeConfig",
+    "FakeForceTorque",
+    "FakeGripper",
+    "FakeReferee",
+    "FaultInjector",
+    "SimClock",
+    "build_fake_backend",
+]
 
 
 @dataclass
@@ -29,8 +41,14 @@ class FakeBackend(Backend):
     faults: FaultInjector | None = field(default=None, repr=False)
 
 
-def build_fake_backend(config: FakeConfig, camera: CameraModel, bin_geometry: BinGeometry,
-                       gripper: GripperGeometry, n_objects: int, seed: int) -> FakeBackend:
+def build_fake_backend(
+    config: FakeConfig,
+    camera: CameraModel,
+    bin_geometry: BinGeometry,
+    gripper: GripperGeometry,
+    n_objects: int,
+    seed: int,
+) -> FakeBackend:
     clock = SimClock()
     faults = FaultInjector()
     world = BinWorld(config, bin_geometry, gripper, n_objects, seed, now=clock.now)

@@ -7,6 +7,7 @@ at the right simulated moment whether or not anybody polls.
 
 from __future__ import annotations
 
+from core.poses import TcpPose
 from hal.errors import DeviceFault, SafetyStop, Unreachable
 from hal.fake.bin import BinWorld
 from hal.fake.clock import SimClock
@@ -14,7 +15,7 @@ from hal.fake.config import FakeConfig
 from hal.fake.faults import FaultInjector
 from hal.fake.motion_path import MotionPath
 from hal.interfaces import Arm
-from hal.types import Motion, MotionProgress, MotionState, TcpPose
+from hal.types import Motion, MotionProgress, MotionState
 
 _FAULT_FRACTION = 0.5  # injected motion faults strike halfway
 
@@ -47,9 +48,12 @@ class FakeArm(Arm):
             raise DeviceFault(self.name, f"cannot start {motion.kind!r}: motion {self._path.kind!r} is still running")
         lo, hi = self._config.reach_min_m, self._config.reach_max_m
         for i, wp in enumerate(motion.waypoints):
-            if not all(l <= v <= h for l, v, h in zip(lo, (wp.x_m, wp.y_m, wp.z_m), hi)):
-                raise Unreachable(self.name, f"{motion.kind} waypoint {i} {wp.as_list()} is outside the reach box "
-                                             f"{list(lo)}..{list(hi)}", waypoint_index=i)
+            if not all(low <= v <= high for low, v, high in zip(lo, (wp.x_m, wp.y_m, wp.z_m), hi)):
+                raise Unreachable(
+                    self.name,
+                    f"{motion.kind} waypoint {i} {wp.as_list()} is outside the reach box {list(lo)}..{list(hi)}",
+                    waypoint_index=i,
+                )
         duration = motion.nominal_duration_s or self._config.duration_for(motion.kind)
         self._path = MotionPath(motion, self._pose, duration, self._config)
         self._start_s = self._clock.now()
@@ -104,8 +108,9 @@ class FakeArm(Arm):
                 self._faults.latch_estop()
                 self._error = SafetyStop(self.name, f"emergency stop during {path.kind} (injected fault estop)")
             else:
-                self._error = DeviceFault(self.name, f"controller fault during {path.kind} at {fraction:.0%} "
-                                                     f"(injected fault motion_fault)")
+                self._error = DeviceFault(
+                    self.name, f"controller fault during {path.kind} at {fraction:.0%} (injected fault motion_fault)"
+                )
             self._fault_kind = None
         elif fraction >= 1.0:
             self._state = MotionState.DONE

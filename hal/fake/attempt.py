@@ -6,14 +6,14 @@ ended), exposed through the referee for tests and logging.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
+from core.poses import TcpPose
 from hal.fake.config import FakeConfig
 from hal.fake.entanglement import EntanglementFeatures
 from hal.fake.motion_path import MotionPath
 from hal.fake.outcome import Effort
-from hal.types import TcpPose
 
 # outcome: "empty" closed on nothing; "pending" still entangled, not yet judged; "single" the target
 # alone; "multiple" two or more harnesses; "dropped" slipped out of the fingers
@@ -47,16 +47,27 @@ class AttemptRecord:
         return self.freed_at is not None
 
     def as_dict(self) -> dict:
-        return {"index": self.index, "grasp_pose": self.grasp_pose.as_list(), "grasp_s": round(self.grasp_s, 4),
-                "held_ids": list(self.held_ids), "target_id": self.target_id,
-                "features": self.features.as_dict() if self.features else None,
-                "difficulty": round(self.difficulty, 4), "latent": round(self.latent, 4),
-                "p_full_effort": round(self.p_full_effort, 4), "peak_pull_n": round(self.peak_pull_n, 3),
-                "effort": self.effort.as_dict(), "travel_m": round(self.travel_m, 4),
-                "freed_at": self.freed_at.as_dict() if self.freed_at else None,
-                "freed_s": self.freed_s, "slipped_s": self.slipped_s, "outcome": self.outcome,
-                "dragged_ids": list(self.dragged_ids), "disposition": self.disposition,
-                "placed_count": self.placed_count}
+        return {
+            "index": self.index,
+            "grasp_pose": self.grasp_pose.as_list(),
+            "grasp_s": round(self.grasp_s, 4),
+            "held_ids": list(self.held_ids),
+            "target_id": self.target_id,
+            "features": self.features.as_dict() if self.features else None,
+            "difficulty": round(self.difficulty, 4),
+            "latent": round(self.latent, 4),
+            "p_full_effort": round(self.p_full_effort, 4),
+            "peak_pull_n": round(self.peak_pull_n, 3),
+            "effort": self.effort.as_dict(),
+            "travel_m": round(self.travel_m, 4),
+            "freed_at": self.freed_at.as_dict() if self.freed_at else None,
+            "freed_s": self.freed_s,
+            "slipped_s": self.slipped_s,
+            "outcome": self.outcome,
+            "dragged_ids": list(self.dragged_ids),
+            "disposition": self.disposition,
+            "placed_count": self.placed_count,
+        }
 
 
 def effort_at(path: MotionPath, fraction: float, base: Effort, config: FakeConfig) -> Effort:

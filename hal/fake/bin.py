@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from core.poses import TcpPose
 from hal.fake.attempt import AttemptRecord, effort_at, first_fraction
 from hal.fake.config import FakeConfig
 from hal.fake.entanglement import measure
@@ -18,15 +19,21 @@ from hal.fake.motion_path import MotionPath
 from hal.fake.outcome import FULL_EFFORT, Effort, OutcomeModel
 from hal.fake.stacking import SupportMap, settle
 from hal.geometry import BinGeometry, GripperGeometry
-from hal.types import TcpPose
 
 GRAVITY_M_S2 = 9.81
 _GRASP_SAMPLE_M = 0.002  # cable sampling for deciding what lies between the fingers
 
 
 class BinWorld:
-    def __init__(self, config: FakeConfig, bin_geometry: BinGeometry, gripper: GripperGeometry,
-                 n_objects: int, seed: int, now=lambda: 0.0):
+    def __init__(
+        self,
+        config: FakeConfig,
+        bin_geometry: BinGeometry,
+        gripper: GripperGeometry,
+        n_objects: int,
+        seed: int,
+        now=lambda: 0.0,
+    ):
         self.config = config
         self.bin_geometry = bin_geometry
         self.gripper = gripper
@@ -63,9 +70,10 @@ class BinWorld:
             self._next_id += 1
             pose = random_pose_in_bin(self._rng, shape, self.bin_geometry)
             proneness = float(self._rng.normal(0.0, self.config.proneness_std))
-            self.harnesses[harness_id] = Harness(harness_id, shape, pose, proneness=proneness,
-                                                 drop_rank=self._take_rank())
-            self._keys[harness_id] = int(self._rng.integers(2 ** 62))
+            self.harnesses[harness_id] = Harness(
+                harness_id, shape, pose, proneness=proneness, drop_rank=self._take_rank()
+            )
+            self._keys[harness_id] = int(self._rng.integers(2**62))
         self.resettle()
 
     def resettle(self) -> None:
@@ -88,7 +96,7 @@ class BinWorld:
         y = float(np.clip(y, b.center_y_m - b.size_y_m / 2, b.center_y_m + b.size_y_m / 2))
         harness.pose_xy_yaw = (x, y, float(yaw + self._rng.normal(0, 0.5)))
         harness.drop_rank = self._take_rank()
-        self._keys[harness_id] = int(self._rng.integers(2 ** 62))  # a new lay, new hidden relations
+        self._keys[harness_id] = int(self._rng.integers(2**62))  # a new lay, new hidden relations
         self.airborne.discard(harness_id)
 
     def _take_rank(self) -> int:
@@ -108,7 +116,9 @@ class BinWorld:
 
     def dense_points(self, harness: Harness) -> np.ndarray:
         if harness.harness_id not in self._dense:
-            self._dense[harness.harness_id] = np.concatenate([resample(line, _GRASP_SAMPLE_M) for line in harness.lines])
+            self._dense[harness.harness_id] = np.concatenate(
+                [resample(line, _GRASP_SAMPLE_M) for line in harness.lines]
+            )
         return self._dense[harness.harness_id]
 
     # ------------------------------------------------------------------ grasp
@@ -130,16 +140,24 @@ class BinWorld:
             rel = p[:, :2] - centre
             between = (np.abs(rel @ closing) <= g.opening_m / 2) & (np.abs(rel @ across) <= g.finger_width_m / 2)
             r = harness.radius_m
-            held = between & (p[:, 2] + r > tip_z) & (tip_z <= p[:, 2] + c.grasp_centre_tolerance_m) \
+            held = (
+                between
+                & (p[:, 2] + r > tip_z)
+                & (tip_z <= p[:, 2] + c.grasp_centre_tolerance_m)
                 & (p[:, 2] - r < tip_z + g.finger_length_m)
+            )
             width = 2 * r if held.any() else 0.0
             for connector in harness.connectors:
                 corners = np.vstack([connector.footprint_xy(), connector.center_xy])
                 rel = corners - centre
                 inside = (np.abs(rel @ closing) <= g.opening_m / 2) & (np.abs(rel @ across) <= g.finger_width_m / 2)
                 middle = (connector.z_bottom_m + connector.z_top_m) / 2
-                if inside.any() and connector.z_top_m > tip_z and tip_z <= middle + c.grasp_centre_tolerance_m \
-                        and connector.z_bottom_m < tip_z + g.finger_length_m:
+                if (
+                    inside.any()
+                    and connector.z_top_m > tip_z
+                    and tip_z <= middle + c.grasp_centre_tolerance_m
+                    and connector.z_bottom_m < tip_z + g.finger_length_m
+                ):
                     extent = np.ptp(connector.footprint_xy() @ closing)
                     width = max(width, float(extent))
             if width > 0:
@@ -166,8 +184,9 @@ class BinWorld:
         target = self.harnesses[caught[0][0]]
         others = [h for h in self.visible_harnesses() if h.harness_id != target.harness_id]
         threaded_with = {h.harness_id for h in others if self.is_threaded(target.harness_id, h.harness_id)}
-        features = measure(target, np.array([pose.x_m, pose.y_m]), others, threaded_with, self.config,
-                           self.objects_in_bin())
+        features = measure(
+            target, np.array([pose.x_m, pose.y_m]), others, threaded_with, self.config, self.objects_in_bin()
+        )
         record.target_id = target.harness_id
         record.features = features
         record.difficulty = self.model.difficulty(features, target.proneness)
@@ -258,8 +277,10 @@ class BinWorld:
         if not candidates:
             target = self.harnesses[record.target_id].points()[:, :2].mean(axis=0)
             others = [h for h in self.visible_harnesses() if h.harness_id not in self.held_ids]
-            candidates = sorted((h.harness_id for h in others),
-                                key=lambda i: np.linalg.norm(self.harnesses[i].points()[:, :2].mean(0) - target))
+            candidates = sorted(
+                (h.harness_id for h in others),
+                key=lambda i: np.linalg.norm(self.harnesses[i].points()[:, :2].mean(0) - target),
+            )
         n_dragged = 1 + int(self._rng.random() < 0.4)
         record.dragged_ids = tuple(candidates[:n_dragged])
         self.held_ids = self.held_ids + record.dragged_ids
@@ -314,8 +335,9 @@ class BinWorld:
 
     def _anchor(self, record: AttemptRecord) -> np.ndarray:
         """Where an entangled target is held back from: its partners' middle, else the grasp point."""
-        partners = [self.harnesses[i] for i in (record.features.partners if record.features else ())
-                    if i in self.harnesses][:2]
+        partners = [
+            self.harnesses[i] for i in (record.features.partners if record.features else ()) if i in self.harnesses
+        ][:2]
         if partners:
             return np.concatenate([p.points() for p in partners]).mean(axis=0)
         return record.grasp_pose.position

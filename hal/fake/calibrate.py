@@ -16,14 +16,15 @@ import time
 
 import numpy as np
 
+from core.actions import ACTIONS, DIRECT_LIFT, Action, nominal_phase_durations_s
+from core.observation import CameraModel
+from core.poses import TcpPose
 from hal import primitives
 from hal.fake import FakeBackend, FakeConfig, build_fake_backend
 from hal.fake.attempt import AttemptRecord
 from hal.fake.outcome import Effort
 from hal.geometry import BinGeometry, GripperGeometry
-from hal.types import Motion, MotionState, TcpPose
-from policy.actions import ACTIONS, DIRECT_LIFT, Action, nominal_phase_durations_s
-from policy.observation import CameraModel
+from hal.types import Motion, MotionState
 
 PLACE_POSE = TcpPose(0.30, 0.45, 0.30, 0.0)
 HELIX = primitives.HelixParams()  # the paper's
@@ -70,8 +71,14 @@ def action_effort(action: Action) -> Effort:
     return Effort(1.0, action.helix_angle_rad, 1.0 if action.has_spin else 0.0)
 
 
-def measure_table(config: FakeConfig, counts: tuple[int, ...], n_bins: int, seed: int = 0,
-                  simulate: bool = True, actions: tuple[Action, ...] = ACTIONS) -> dict:
+def measure_table(
+    config: FakeConfig,
+    counts: tuple[int, ...],
+    n_bins: int,
+    seed: int = 0,
+    simulate: bool = True,
+    actions: tuple[Action, ...] = ACTIONS,
+) -> dict:
     """{n_objects: {"sim": [successes per action], "p": [summed p per action], "n": attempts}}."""
     camera, bin_geometry, gripper = default_camera(), BinGeometry(), GripperGeometry()
     table = {}
@@ -93,8 +100,7 @@ def measure_table(config: FakeConfig, counts: tuple[int, ...], n_bins: int, seed
             grasp(base, pose)
             record = base.referee.last_attempt()
             if record.features is not None:
-                p += [base.world.model.p_success(record.features, record.difficulty, action_effort(a))
-                      for a in actions]
+                p += [base.world.model.p_success(record.features, record.difficulty, action_effort(a)) for a in actions]
         table[n_objects] = {"sim": sim, "p": p, "n": attempts}
     return table
 

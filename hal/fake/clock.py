@@ -34,7 +34,8 @@ class SimClock(Clock):
         # each pass either reaches the target or an announced event; bounded so a listener that keeps
         # announcing "now" cannot hang the caller
         for _ in range(100_000):
-            events = [t for t in (l.next_event_s() for l in self._listeners) if t is not None and t > self._now_s]
+            upcoming = (listener.next_event_s() for listener in self._listeners)
+            events = [t for t in upcoming if t is not None and t > self._now_s]
             step_to = min([target_s, *events])
             self._now_s = step_to
             for listener in self._listeners:

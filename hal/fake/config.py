@@ -118,14 +118,29 @@ class FakeConfig:
         def bad(name, why):
             raise ValueError(f"backend.fake.{name}: {why} (got {getattr(self, name)!r})")
 
-        for lo, hi in (("cable_radius_min_m", "cable_radius_max_m"), ("branches_min", "branches_max"),
-                       ("branch_length_min_m", "branch_length_max_m"),
-                       ("loop_diameter_min_m", "loop_diameter_max_m"), ("drag_force_min_n", "drag_force_max_n")):
+        for lo, hi in (
+            ("cable_radius_min_m", "cable_radius_max_m"),
+            ("branches_min", "branches_max"),
+            ("branch_length_min_m", "branch_length_max_m"),
+            ("loop_diameter_min_m", "loop_diameter_max_m"),
+            ("drag_force_min_n", "drag_force_max_n"),
+        ):
             if getattr(self, lo) > getattr(self, hi):
                 bad(lo, f"must not exceed {hi}={getattr(self, hi)!r}")
-        for name in ("harness_length_m", "cable_radius_min_m", "segment_length_m", "support_resolution_m",
-                     "capture_time_s", "gripper_close_time_s", "ft_sample_rate_hz", "grip_force_limit_n",
-                     "drag_ramp_distance_m", "weight_lift_height_m", "end_scale_m", "near_radius_m"):
+        for name in (
+            "harness_length_m",
+            "cable_radius_min_m",
+            "segment_length_m",
+            "support_resolution_m",
+            "capture_time_s",
+            "gripper_close_time_s",
+            "ft_sample_rate_hz",
+            "grip_force_limit_n",
+            "drag_ramp_distance_m",
+            "weight_lift_height_m",
+            "end_scale_m",
+            "near_radius_m",
+        ):
             if getattr(self, name) <= 0:
                 bad(name, "must be positive")
         if not 0.0 <= self.dropout_fraction < 1.0:

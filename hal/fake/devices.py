@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.observation import CameraModel, DepthFrame
 from hal.errors import DeviceTimeout
 from hal.fake.bin import BinWorld
 from hal.fake.clock import SimClock
@@ -13,14 +14,21 @@ from hal.fake.render import DepthRenderer
 from hal.fake.wrist import SimulatedWrist
 from hal.geometry import GripperGeometry
 from hal.interfaces import Arm, DepthCamera, Gripper
-from policy.observation import CameraModel, DepthFrame
 
 
 class FakeCamera(DepthCamera):
     name = "camera"
 
-    def __init__(self, clock: SimClock, world: BinWorld, camera: CameraModel, faults: FaultInjector,
-                 config: FakeConfig, seed: int, bin_geometry):
+    def __init__(
+        self,
+        clock: SimClock,
+        world: BinWorld,
+        camera: CameraModel,
+        faults: FaultInjector,
+        config: FakeConfig,
+        seed: int,
+        bin_geometry,
+    ):
         self._clock = clock
         self._world = world
         self._faults = faults
@@ -37,8 +45,9 @@ class FakeCamera(DepthCamera):
             raise DeviceTimeout(self.name, f"no frame within {timeout_s:.3f} s (injected fault camera_timeout)")
         if self._config.capture_time_s > timeout_s:
             self._clock.sleep(timeout_s)
-            raise DeviceTimeout(self.name, f"no frame within {timeout_s:.3f} s: a capture takes "
-                                           f"{self._config.capture_time_s:.3f} s")
+            raise DeviceTimeout(
+                self.name, f"no frame within {timeout_s:.3f} s: a capture takes {self._config.capture_time_s:.3f} s"
+            )
         self._clock.sleep(self._config.capture_time_s)
         self._sequence += 1
         shape = (self.model.height_px, self.model.width_px)
@@ -62,8 +71,15 @@ class FakeCamera(DepthCamera):
 class FakeGripper(Gripper):
     name = "gripper"
 
-    def __init__(self, clock: SimClock, world: BinWorld, arm: Arm, geometry: GripperGeometry,
-                 faults: FaultInjector, config: FakeConfig):
+    def __init__(
+        self,
+        clock: SimClock,
+        world: BinWorld,
+        arm: Arm,
+        geometry: GripperGeometry,
+        faults: FaultInjector,
+        config: FakeConfig,
+    ):
         self._clock = clock
         self._world = world
         self._arm = arm
@@ -114,8 +130,9 @@ class FakeGripper(Gripper):
 class FakeForceTorque(SimulatedWrist):
     """Wrist F/T: the weight of what hangs from the gripper and the pull of what it still drags."""
 
-    def __init__(self, clock: SimClock, world: BinWorld, arm: Arm, faults: FaultInjector, config: FakeConfig,
-                 seed: int):
+    def __init__(
+        self, clock: SimClock, world: BinWorld, arm: Arm, faults: FaultInjector, config: FakeConfig, seed: int
+    ):
         super().__init__(clock, faults, config, seed)
         self._world = world
         self._arm = arm

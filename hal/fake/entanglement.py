@@ -73,8 +73,9 @@ def distance_to_segments(points_xy: np.ndarray, s0: np.ndarray, s1: np.ndarray) 
 
 def _boxes_overlap(a: Harness, b: Harness, margin: float) -> bool:
     pa, pb = a.points(), b.points()
-    return bool(np.all(pa[:, :2].min(0) - margin <= pb[:, :2].max(0)) and
-                np.all(pb[:, :2].min(0) - margin <= pa[:, :2].max(0)))
+    return bool(
+        np.all(pa[:, :2].min(0) - margin <= pb[:, :2].max(0)) and np.all(pb[:, :2].min(0) - margin <= pa[:, :2].max(0))
+    )
 
 
 def grasp_segment(target: Harness, grasp_xy: np.ndarray) -> int:
@@ -83,8 +84,14 @@ def grasp_segment(target: Harness, grasp_xy: np.ndarray) -> int:
     return int(index[0])
 
 
-def measure(target: Harness, grasp_xy: np.ndarray, others: list[Harness], threaded_with: set[int],
-            config: FakeConfig, n_objects: int) -> EntanglementFeatures:
+def measure(
+    target: Harness,
+    grasp_xy: np.ndarray,
+    others: list[Harness],
+    threaded_with: set[int],
+    config: FakeConfig,
+    n_objects: int,
+) -> EntanglementFeatures:
     """Features of grasping `target` at `grasp_xy`; `threaded_with` is the hidden set of threaded partners."""
     grasp_xy = np.asarray(grasp_xy, float)[:2]
     t0, t1 = target.segments()
@@ -116,8 +123,9 @@ def measure(target: Harness, grasp_xy: np.ndarray, others: list[Harness], thread
             score[other.harness_id] = float(entangled) + (5.0 if is_threaded else 0.0)
         threaded += int(is_threaded)
     partners = tuple(sorted(score, key=lambda i: (-score[i], i)))
-    return EntanglementFeatures(end_distance_m=end_distance, n_objects=n_objects, threaded=threaded,
-                                partners=partners, **counts)
+    return EntanglementFeatures(
+        end_distance_m=end_distance, n_objects=n_objects, threaded=threaded, partners=partners, **counts
+    )
 
 
 def crossing_partners(target: Harness, others: list[Harness]) -> list[int]:
@@ -132,23 +140,32 @@ def crossing_partners(target: Harness, others: list[Harness]) -> list[int]:
     return found
 
 
-def _connectors_on_cable(owner: Harness, s0: np.ndarray, s1: np.ndarray, cable_radius: float,
-                         config: FakeConfig) -> int:
+def _connectors_on_cable(
+    owner: Harness, s0: np.ndarray, s1: np.ndarray, cable_radius: float, config: FakeConfig
+) -> int:
     """How many of `owner`'s connectors lie on (or tight against, and not below) the cable s0-s1."""
-    return _count_connectors_by_cable(owner, s0, s1, cable_radius, config,
-                                      lambda connector, cable_z: connector.z_bottom_m >= cable_z - cable_radius)
+    return _count_connectors_by_cable(
+        owner, s0, s1, cable_radius, config, lambda connector, cable_z: connector.z_bottom_m >= cable_z - cable_radius
+    )
 
 
-def _cable_over_connectors(owner: Harness, s0: np.ndarray, s1: np.ndarray, cable_radius: float,
-                           config: FakeConfig) -> int:
+def _cable_over_connectors(
+    owner: Harness, s0: np.ndarray, s1: np.ndarray, cable_radius: float, config: FakeConfig
+) -> int:
     """How many of `owner`'s connectors have the cable s0-s1 running over them."""
     return _count_connectors_by_cable(
-        owner, s0, s1, cable_radius, config,
-        lambda connector, cable_z: cable_z >= (connector.z_bottom_m + connector.z_top_m) / 2)
+        owner,
+        s0,
+        s1,
+        cable_radius,
+        config,
+        lambda connector, cable_z: cable_z >= (connector.z_bottom_m + connector.z_top_m) / 2,
+    )
 
 
-def _count_connectors_by_cable(owner: Harness, s0: np.ndarray, s1: np.ndarray, cable_radius: float,
-                               config: FakeConfig, counts) -> int:
+def _count_connectors_by_cable(
+    owner: Harness, s0: np.ndarray, s1: np.ndarray, cable_radius: float, config: FakeConfig, counts
+) -> int:
     """Connectors of `owner` within hook reach of the cable s0-s1 for which `counts(connector, cable_z)`."""
     if not owner.connectors:
         return 0

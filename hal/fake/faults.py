@@ -1,15 +1,15 @@
 """Fault injection for the fake cell: make a device fail the way real ones do, with the typed HAL error.
 
-    backend.faults.inject("camera_timeout")                 # the next capture times out
-    backend.faults.inject("motion_fault", during="helix")   # the next helix faults halfway
-    backend.faults.inject("ft_silence", times=None)         # the wrist sensor stays silent
-    backend.faults.inject("estop")                          # emergency stop now (latched)
+backend.faults.inject("camera_timeout")                 # the next capture times out
+backend.faults.inject("motion_fault", during="helix")   # the next helix faults halfway
+backend.faults.inject("ft_silence", times=None)         # the wrist sensor stays silent
+backend.faults.inject("estop")                          # emergency stop now (latched)
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from hal.types import MOTION_KINDS
 

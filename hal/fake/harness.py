@@ -53,8 +53,14 @@ class Connector:
         """(4, 2) corners, counter-clockwise."""
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         along, across = np.array([c, s]) * self.size_m[0] / 2, np.array([-s, c]) * self.size_m[1] / 2
-        return np.array([self.center_xy - along - across, self.center_xy + along - across,
-                         self.center_xy + along + across, self.center_xy - along + across])
+        return np.array(
+            [
+                self.center_xy - along - across,
+                self.center_xy + along - across,
+                self.center_xy + along + across,
+                self.center_xy - along + across,
+            ]
+        )
 
 
 @dataclass
@@ -123,8 +129,10 @@ def make_shape(rng: np.random.Generator, config: FakeConfig) -> HarnessShape:
         end_distance.append(np.minimum(l_b - sigma, sigma + to_main_end))
 
     base = np.asarray(config.connector_size_m)
-    connectors = [ConnectorSpec(0, True, tuple(base * rng.uniform(0.9, 1.15, 3))),
-                  ConnectorSpec(0, False, tuple(base * rng.uniform(0.9, 1.15, 3)))]
+    connectors = [
+        ConnectorSpec(0, True, tuple(base * rng.uniform(0.9, 1.15, 3))),
+        ConnectorSpec(0, False, tuple(base * rng.uniform(0.9, 1.15, 3))),
+    ]
     connectors += [ConnectorSpec(i, False, tuple(base * rng.uniform(0.9, 1.15, 3))) for i in range(1, len(lines))]
 
     centre = main.mean(axis=0)
@@ -177,14 +185,17 @@ def resample(points: np.ndarray, step: float) -> np.ndarray:
     return np.stack([np.interp(s_new, s, points[:, k]) for k in range(points.shape[1])], axis=1)
 
 
-def place(shape: HarnessShape, x_m: float, y_m: float, yaw_rad: float, bin_geometry: BinGeometry,
-          config: FakeConfig) -> tuple[list[np.ndarray], list[Connector]]:
+def place(
+    shape: HarnessShape, x_m: float, y_m: float, yaw_rad: float, bin_geometry: BinGeometry, config: FakeConfig
+) -> tuple[list[np.ndarray], list[Connector]]:
     """The shape's cables (x, y) and connectors in the cell frame, pushed inside the bin walls."""
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     rotation = np.array([[c, -s], [s, c]])
     offset = np.array([x_m, y_m])
     margin = shape.radius_m + config.wall_margin_m
-    lo = np.array([bin_geometry.center_x_m - bin_geometry.size_x_m / 2, bin_geometry.center_y_m - bin_geometry.size_y_m / 2])
+    lo = np.array(
+        [bin_geometry.center_x_m - bin_geometry.size_x_m / 2, bin_geometry.center_y_m - bin_geometry.size_y_m / 2]
+    )
     hi = lo + np.array([bin_geometry.size_x_m, bin_geometry.size_y_m])
     lines = [np.clip(line @ rotation.T + offset, lo + margin, hi - margin) for line in shape.lines_xy]
 
@@ -202,8 +213,9 @@ def place(shape: HarnessShape, x_m: float, y_m: float, yaw_rad: float, bin_geome
     return lines, connectors
 
 
-def random_pose_in_bin(rng: np.random.Generator, shape: HarnessShape,
-                       bin_geometry: BinGeometry) -> tuple[float, float, float]:
+def random_pose_in_bin(
+    rng: np.random.Generator, shape: HarnessShape, bin_geometry: BinGeometry
+) -> tuple[float, float, float]:
     """A pose (x, y, yaw) that keeps as much of the shape inside the bin as its size allows."""
     yaw = rng.uniform(-np.pi, np.pi)
     c, s = math.cos(yaw), math.sin(yaw)

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.poses import TcpPose
 from hal.fake.config import FakeConfig
-from hal.types import Motion, TcpPose
+from hal.types import Motion
 
 
 class MotionPath:

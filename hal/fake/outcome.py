@@ -54,10 +54,17 @@ class OutcomeModel:
         c = self.config
         closeness = max(0.0, 1.0 - f.end_distance_m / c.end_scale_m)
         log1p = math.log1p
-        return (c.weight_over_near * log1p(f.over_near) + c.weight_over_far * log1p(f.over_far)
-                + c.weight_under_near * log1p(f.under_near) + c.weight_under_far * log1p(f.under_far)
-                + c.weight_hook * log1p(f.hooks) + c.weight_end * closeness + c.weight_objects * f.n_objects
-                + c.weight_threaded * f.threaded + proneness)
+        return (
+            c.weight_over_near * log1p(f.over_near)
+            + c.weight_over_far * log1p(f.over_far)
+            + c.weight_under_near * log1p(f.under_near)
+            + c.weight_under_far * log1p(f.under_far)
+            + c.weight_hook * log1p(f.hooks)
+            + c.weight_end * closeness
+            + c.weight_objects * f.n_objects
+            + c.weight_threaded * f.threaded
+            + proneness
+        )
 
     def spin_gain(self, f: EntanglementFeatures, helix_rad: float) -> float:
         c = self.config

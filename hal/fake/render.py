@@ -9,13 +9,13 @@ Cable profiles assume an optical axis close to vertical, as for the cell's overh
 
 from __future__ import annotations
 
-import numpy as np
 import cv2
+import numpy as np
 
+from core.observation import CameraModel
 from hal.fake.config import FakeConfig
 from hal.fake.harness import Harness
 from hal.geometry import BinGeometry
-from policy.observation import CameraModel
 
 _SHIFT = 3  # sub-pixel precision of cv2 drawing
 
@@ -30,15 +30,23 @@ class DepthRenderer:
         rays_cell = camera.pixel_rays_camera() @ R.T  # per unit of depth along the optical axis
         self._ray_z = rays_cell[..., 2]
         self.background_m = _background_depth(self._origin, rays_cell, bin_geometry, config).astype(np.float32)
-        self._area_by_radius = [int(np.count_nonzero(cv2.circle(np.zeros((9, 9), np.uint8), (4, 4), r, 1, -1)))
-                                for r in range(config.dropout_blob_radius_max_px + 1)]
+        self._area_by_radius = [
+            int(np.count_nonzero(cv2.circle(np.zeros((9, 9), np.uint8), (4, 4), r, 1, -1)))
+            for r in range(config.dropout_blob_radius_max_px + 1)
+        ]
 
     def project(self, points_cell: np.ndarray) -> np.ndarray:
         """(N, 3) -> (N, 3) of (u, v, depth)."""
         p = (np.asarray(points_cell, float) - self._origin) @ self._R
         depth = p[:, 2]
-        return np.stack([self.camera.fx_px * p[:, 0] / depth + self.camera.cx_px,
-                         self.camera.fy_px * p[:, 1] / depth + self.camera.cy_px, depth], axis=1)
+        return np.stack(
+            [
+                self.camera.fx_px * p[:, 0] / depth + self.camera.cx_px,
+                self.camera.fy_px * p[:, 1] / depth + self.camera.cy_px,
+                depth,
+            ],
+            axis=1,
+        )
 
     def height_to_depth(self, height_m: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         return (height_m - self._origin[2]) / self._ray_z[rows, cols]
@@ -74,8 +82,15 @@ class DepthRenderer:
         for harness in ordered:
             n = sum(len(line) - 1 for line in harness.lines)
             for k in range(first, first + n):
-                cv2.line(index, (int(f0[k, 0]), int(f0[k, 1])), (int(f1[k, 0]), int(f1[k, 1])), k,
-                         int(thickness[k]), cv2.LINE_8, _SHIFT)
+                cv2.line(
+                    index,
+                    (int(f0[k, 0]), int(f0[k, 1])),
+                    (int(f1[k, 0]), int(f1[k, 1])),
+                    k,
+                    int(thickness[k]),
+                    cv2.LINE_8,
+                    _SHIFT,
+                )
             first += n
             for connector in harness.connectors:
                 top = np.column_stack([connector.footprint_xy(), np.full(4, connector.z_top_m)])
@@ -98,7 +113,7 @@ class DepthRenderer:
         centre_depth = q0[kc, 2] + t * (q1[kc, 2] - q0[kc, 2])
         off_m = off_px * centre_depth / cam.fx_px
         centre_z = p0[kc, 2] + t * (p1[kc, 2] - p0[kc, 2])
-        height[is_cable] = centre_z + np.sqrt(np.maximum(radius[kc] ** 2 - off_m ** 2, 0.0))
+        height[is_cable] = centre_z + np.sqrt(np.maximum(radius[kc] ** 2 - off_m**2, 0.0))
         kb = k[~is_cable] - n_segments
         if len(kb):
             tops = np.array([c.z_top_m for c in connectors])
@@ -133,8 +148,9 @@ class DepthRenderer:
         return depth.astype(np.float32)
 
 
-def _background_depth(origin: np.ndarray, rays: np.ndarray, bin_geometry: BinGeometry,
-                      config: FakeConfig) -> np.ndarray:
+def _background_depth(
+    origin: np.ndarray, rays: np.ndarray, bin_geometry: BinGeometry, config: FakeConfig
+) -> np.ndarray:
     """Ray-cast the empty bin: floor, inner and outer wall faces, rim, and the table around it."""
     ox, oy, oz = origin
     dx, dy, dz = rays[..., 0], rays[..., 1], rays[..., 2]
@@ -152,6 +168,7 @@ def _background_depth(origin: np.ndarray, rays: np.ndarray, bin_geometry: BinGeo
         np.minimum(best, np.where(valid, s, np.inf), out=best)
 
     with np.errstate(divide="ignore", invalid="ignore"):
+
         def at(s):
             return ox + s * dx, oy + s * dy, oz + s * dz
 
@@ -168,12 +185,16 @@ def _background_depth(origin: np.ndarray, rays: np.ndarray, bin_geometry: BinGeo
         x, y, _ = at(s)
         offer(s, ~inside(x, y, th))
         # wall faces: inner ones seen from inside the bin, outer ones from outside
-        for plane, axis, lo_hi, z_lo in ((x0, 0, (y0, y1), floor), (x1, 0, (y0, y1), floor),
-                                         (y0, 1, (x0, x1), floor), (y1, 1, (x0, x1), floor),
-                                         (x0 - th, 0, (y0 - th, y1 + th), config.table_z_m),
-                                         (x1 + th, 0, (y0 - th, y1 + th), config.table_z_m),
-                                         (y0 - th, 1, (x0 - th, x1 + th), config.table_z_m),
-                                         (y1 + th, 1, (x0 - th, x1 + th), config.table_z_m)):
+        for plane, axis, lo_hi, z_lo in (
+            (x0, 0, (y0, y1), floor),
+            (x1, 0, (y0, y1), floor),
+            (y0, 1, (x0, x1), floor),
+            (y1, 1, (x0, x1), floor),
+            (x0 - th, 0, (y0 - th, y1 + th), config.table_z_m),
+            (x1 + th, 0, (y0 - th, y1 + th), config.table_z_m),
+            (y0 - th, 1, (x0 - th, x1 + th), config.table_z_m),
+            (y1 + th, 1, (x0 - th, x1 + th), config.table_z_m),
+        ):
             d_axis = dx if axis == 0 else dy
             o_axis = ox if axis == 0 else oy
             s = (plane - o_axis) / d_axis

@@ -25,8 +25,9 @@ class SupportMap:
 
     def __init__(self, bin_geometry: BinGeometry, resolution_m: float):
         self.resolution_m = resolution_m
-        self.origin_xy = np.array([bin_geometry.center_x_m - bin_geometry.size_x_m / 2,
-                                   bin_geometry.center_y_m - bin_geometry.size_y_m / 2])
+        self.origin_xy = np.array(
+            [bin_geometry.center_x_m - bin_geometry.size_x_m / 2, bin_geometry.center_y_m - bin_geometry.size_y_m / 2]
+        )
         nx = int(math.ceil(bin_geometry.size_x_m / resolution_m))
         ny = int(math.ceil(bin_geometry.size_y_m / resolution_m))
         self.floor_z_m = bin_geometry.floor_z_m
@@ -60,7 +61,7 @@ class SupportMap:
             return self.floor_z_m
         mask = np.zeros((hi[1] - lo[1], hi[0] - lo[0]), np.uint8)
         cv2.fillConvexPoly(mask, np.round((cells - lo) * (1 << _SHIFT)).astype(np.int32), 1, cv2.LINE_8, _SHIFT)
-        window = self.height[lo[1]:hi[1], lo[0]:hi[0]]
+        window = self.height[lo[1] : hi[1], lo[0] : hi[0]]
         return float(window[mask > 0].max()) if mask.any() else self.floor_z_m
 
     def add_cable(self, line: np.ndarray, radius_m: float) -> None:
@@ -69,12 +70,14 @@ class SupportMap:
         fixed = self._fixed(line[:, :2])
         tops = np.maximum(line[:-1, 2], line[1:, 2]) + radius_m
         for a, b, top in zip(fixed[:-1], fixed[1:], tops):
-            cv2.line(self.height, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), float(top), thickness,
-                     cv2.LINE_8, _SHIFT)
+            cv2.line(
+                self.height, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), float(top), thickness, cv2.LINE_8, _SHIFT
+            )
 
     def add_connector(self, connector: Connector) -> None:
-        cv2.fillConvexPoly(self.height, self._fixed(connector.footprint_xy()), float(connector.z_top_m),
-                           cv2.LINE_8, _SHIFT)
+        cv2.fillConvexPoly(
+            self.height, self._fixed(connector.footprint_xy()), float(connector.z_top_m), cv2.LINE_8, _SHIFT
+        )
 
 
 def settle(harnesses: list[Harness], bin_geometry: BinGeometry, config: FakeConfig) -> SupportMap:
@@ -91,8 +94,8 @@ def lay(harness: Harness, support: SupportMap, bin_geometry: BinGeometry, config
     main = lines_xy[0]
     middle = len(main) // 2
     # pieces in laying order: (line index, first point, last point + 1)
-    pieces = [(0, 0, middle + 1), (0, middle, len(main))] + [(i, 0, len(l)) for i, l in enumerate(lines_xy) if i]
-    lines_z = [np.zeros(len(l)) for l in lines_xy]
+    pieces = [(0, 0, middle + 1), (0, middle, len(main))] + [(i, 0, len(line)) for i, line in enumerate(lines_xy) if i]
+    lines_z = [np.zeros(len(line)) for line in lines_xy]
     ends = {(spec.line_index, spec.at_start): (spec, conn) for spec, conn in zip(harness.shape.connectors, connectors)}
     laid_connectors: list[Connector] = []
     before = support.height.copy()
@@ -104,7 +107,7 @@ def lay(harness: Harness, support: SupportMap, bin_geometry: BinGeometry, config
             # a piece starting where an earlier piece of this harness runs does not lie on that piece
             z_raw[:n_join] = support.support_along(xy[:n_join], radius, before) + radius
         # connectors ending this piece rest on what is below them; the cable end rises into them
-        for at_start, index in ((True, 0), (False, len(xy) - 1)):
+        for at_start in (True, False):
             is_line_end = (start == 0) if at_start else (stop == len(lines_xy[line_index]))
             key = (line_index, at_start)
             if not is_line_end or key not in ends:

@@ -30,8 +30,12 @@ class SimulatedWrist(ForceTorqueSensor):
         self._config = config
         self._seed = seed
         offset_rng = np.random.default_rng([seed, 3])
-        self._raw_offset = np.concatenate([offset_rng.uniform(-1, 1, 3) * config.ft_raw_offset_max_n,
-                                           offset_rng.uniform(-1, 1, 3) * config.ft_raw_offset_max_n * 0.05])
+        self._raw_offset = np.concatenate(
+            [
+                offset_rng.uniform(-1, 1, 3) * config.ft_raw_offset_max_n,
+                offset_rng.uniform(-1, 1, 3) * config.ft_raw_offset_max_n * 0.05,
+            ]
+        )
         self._bias = np.zeros(6)
 
     @abc.abstractmethod
@@ -55,8 +59,9 @@ class SimulatedWrist(ForceTorqueSensor):
         stamp = min(sample / c.ft_sample_rate_hz, self._clock.now())  # never stamped in the future
         force_cell, yaw = self.hanging_load()
         cy, sy = math.cos(yaw), math.sin(yaw)
-        force = np.array([cy * force_cell[0] + sy * force_cell[1], -sy * force_cell[0] + cy * force_cell[1],
-                          force_cell[2]])
+        force = np.array(
+            [cy * force_cell[0] + sy * force_cell[1], -sy * force_cell[0] + cy * force_cell[1], force_cell[2]]
+        )
         lever = np.array([0.0, 0.0, -c.tcp_offset_m])  # the load hangs at the TCP, below the sensor
         torque = np.cross(lever, force)
         rng = np.random.default_rng([self._seed, 4, sample])

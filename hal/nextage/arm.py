@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.poses import TcpPose
 from hal.errors import DeviceFault
 from hal.interfaces import Arm, Clock
 from hal.nextage.bridge_client import BridgeClient
 from hal.nextage.planner import NextagePlanner
 from hal.nextage.trajectory import JointTrajectory
-from hal.types import Motion, MotionProgress, MotionState, TcpPose
+from hal.types import Motion, MotionProgress, MotionState
 
 ARM_GROUP = "larm"
 CHEST_GROUP = "torso"  # hrpsys's group holding CHEST_JOINT0

@@ -15,20 +15,32 @@ Failures become the HAL's typed errors:
 from __future__ import annotations
 
 import http.client
-import socket
 import time
 import xmlrpc.client
-from xml.parsers.expat import ExpatError
 from dataclasses import dataclass
+from xml.parsers.expat import ExpatError
 
 import numpy as np
 
 from hal.errors import DeviceFault, DeviceTimeout, SafetyStop
-from hal.nextage.bridge_server import (FAULT_BAD_REQUEST, FAULT_BUSY, FAULT_CONTROLLER, FAULT_INTERNAL,
-                                       FAULT_SAFETY_STOP, FAULT_SERVO_OFF, PROTOCOL_VERSION, SERVER_NAME)
+from hal.nextage.bridge_server import (
+    FAULT_BAD_REQUEST,
+    FAULT_BUSY,
+    FAULT_CONTROLLER,
+    FAULT_INTERNAL,
+    FAULT_SAFETY_STOP,
+    FAULT_SERVO_OFF,
+    PROTOCOL_VERSION,
+    SERVER_NAME,
+)
 
-_FAULT_NAMES = {FAULT_BAD_REQUEST: "bad request", FAULT_SERVO_OFF: "servo off", FAULT_BUSY: "busy",
-                FAULT_CONTROLLER: "controller error", FAULT_INTERNAL: "bridge error"}
+_FAULT_NAMES = {
+    FAULT_BAD_REQUEST: "bad request",
+    FAULT_SERVO_OFF: "servo off",
+    FAULT_BUSY: "busy",
+    FAULT_CONTROLLER: "controller error",
+    FAULT_INTERNAL: "bridge error",
+}
 _NOT_IDEMPOTENT = frozenset({"play", "go_initial"})
 
 
@@ -85,8 +97,11 @@ class BridgeClient:
         """Check that a bridge of our protocol version answers; returns its ping()."""
         info = self.ping()
         if info.get("server") != SERVER_NAME or info.get("version") != PROTOCOL_VERSION:
-            raise DeviceFault(self.config.device, f"{self.where} is {info.get('server')!r} version "
-                              f"{info.get('version')!r}, expected {SERVER_NAME!r} version {PROTOCOL_VERSION}")
+            raise DeviceFault(
+                self.config.device,
+                f"{self.where} is {info.get('server')!r} version "
+                f"{info.get('version')!r}, expected {SERVER_NAME!r} version {PROTOCOL_VERSION}",
+            )
         self.server_info = info
         return info
 
@@ -129,8 +144,9 @@ class BridgeClient:
         """The controller's state; with `check` an active stop or fault raises instead."""
         raw = self._call("status")
         try:
-            status = ControllerStatus(bool(raw["moving"]), bool(raw["servo_on"]), str(raw["fault"]),
-                                      str(raw["safety_stop"]))
+            status = ControllerStatus(
+                bool(raw["moving"]), bool(raw["servo_on"]), str(raw["fault"]), str(raw["safety_stop"])
+            )
         except (KeyError, TypeError):
             raise DeviceFault(self.config.device, f"{self.where} sent a malformed status {raw!r}") from None
         if check and status.safety_stop:
@@ -151,13 +167,16 @@ class BridgeClient:
                     return getattr(proxy, method)(*args)
             except xmlrpc.client.Fault as fault:
                 raise self._fault_error(method, fault) from None
-            except (TimeoutError, socket.timeout):
+            except TimeoutError:
                 raise DeviceTimeout(device, f"{self.where} did not answer {method} within {timeout_s:g} s") from None
             except (ConnectionError, http.client.HTTPException, OSError) as error:
                 refused = isinstance(error, ConnectionRefusedError)
                 if attempt + 1 >= attempts or (method in _NOT_IDEMPOTENT and not refused):
-                    raise DeviceFault(device, f"link to the {self.where} is down: {method} failed after "
-                                      f"{attempt + 1} attempt(s) ({type(error).__name__}: {error})") from None
+                    raise DeviceFault(
+                        device,
+                        f"link to the {self.where} is down: {method} failed after "
+                        f"{attempt + 1} attempt(s) ({type(error).__name__}: {error})",
+                    ) from None
                 time.sleep(self.config.reconnect_delay_s)
             except (xmlrpc.client.ProtocolError, xmlrpc.client.ResponseError, ExpatError) as error:
                 raise DeviceFault(device, f"{self.where} answered {method} with a broken reply: {error}") from None

@@ -44,9 +44,9 @@ try:  # Python 3
     from xmlrpc.client import Fault
     from xmlrpc.server import SimpleXMLRPCRequestHandler, SimpleXMLRPCServer
 except ImportError:  # Python 2.7
+    from SimpleXMLRPCServer import SimpleXMLRPCRequestHandler, SimpleXMLRPCServer
     from SocketServer import ThreadingMixIn
     from xmlrpclib import Fault
-    from SimpleXMLRPCServer import SimpleXMLRPCRequestHandler, SimpleXMLRPCServer
 
 PROTOCOL_VERSION = 1
 SERVER_NAME = "harness-bridge"
@@ -182,7 +182,7 @@ class BridgeServer(object):
                     raise Fault(FAULT_BAD_REQUEST, "%s: %s" % (method.__name__[5:], error))
                 _log.exception("controller call %s failed", method.__name__)
                 raise Fault(FAULT_INTERNAL, "TypeError: %s" % error)
-            except Exception as error:  # noqa: BLE001 - the client must get a Fault, not a hang
+            except Exception as error:
                 _log.exception("controller call %s failed", method.__name__)
                 raise Fault(FAULT_INTERNAL, "%s: %s" % (type(error).__name__, error))
         call.__name__ = method.__name__
@@ -258,7 +258,7 @@ class BridgeServer(object):
                     with self._lock:
                         self._watchdog_note = note
                     _log.warning(note)
-            except Exception:  # noqa: BLE001 - the watchdog must keep watching
+            except Exception:
                 _log.exception("watchdog could not check or stop the controller")
 
 

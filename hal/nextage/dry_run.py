@@ -56,8 +56,11 @@ class DryRunArm(Arm):
         while self.nextage_arm.poll_motion().state.value == "running":
             if time.monotonic() > deadline:
                 self.nextage_arm.stop()
-                raise DeviceTimeout(self.name, f"simulated controller still playing {motion.kind} past its "
-                                               f"planned {self.nextage_arm.planned_duration_s():.2f} s")
+                raise DeviceTimeout(
+                    self.name,
+                    f"simulated controller still playing {motion.kind} past its "
+                    f"planned {self.nextage_arm.planned_duration_s():.2f} s",
+                )
             time.sleep(0.005)
         trajectory = self.nextage_arm.last_trajectory
         error = float(np.abs(self.nextage_arm.joint_angles() - trajectory.end).max())
@@ -121,5 +124,6 @@ def with_dry_run_arm(backend, planner: NextagePlanner, time_scale: float):
             disconnect()
         finally:
             loopback.close()
+
     backend.disconnect = disconnect_and_close
     return backend

@@ -15,8 +15,7 @@ from collections import deque
 import can
 import numpy as np
 
-from hal.nextage.rft import (CMD_BIAS, CMD_READ_ONCE, CMD_SET_RATE, CMD_START, CMD_STOP, OUTPUT_RATE_CODES,
-                             RftDivisors)
+from hal.nextage.rft import CMD_BIAS, CMD_READ_ONCE, CMD_SET_RATE, CMD_START, CMD_STOP, OUTPUT_RATE_CODES, RftDivisors
 
 INJECTIONS = ("short", "foreign_id", "bad_echo", "lone_first", "lone_second", "swapped")
 _RATE_OF_CODE = {code: hz for hz, code in OUTPUT_RATE_CODES.items()} | {5: 200}
@@ -29,10 +28,19 @@ def _zero_wrench(t_s):
 class FakeRftSensor:
     """Call `close()` when done (joins its thread, leaves the virtual channel)."""
 
-    def __init__(self, channel: str, wrench_fn=_zero_wrench, rate_hz: float = 1000.0,
-                 divisors: RftDivisors = RftDivisors(), command_id: int = 0x64, first_id: int = 0x01,
-                 second_id: int = 0x02, rated_force_n: float | None = None, rated_torque_nm: float | None = None,
-                 frame_gap_s: float = 0.00013):
+    def __init__(
+        self,
+        channel: str,
+        wrench_fn=_zero_wrench,
+        rate_hz: float = 1000.0,
+        divisors: RftDivisors = RftDivisors(),
+        command_id: int = 0x64,
+        first_id: int = 0x01,
+        second_id: int = 0x02,
+        rated_force_n: float | None = None,
+        rated_torque_nm: float | None = None,
+        frame_gap_s: float = 0.00013,
+    ):
         self.wrench_fn = wrench_fn
         self.rate_hz = float(rate_hz)
         self.divisors = divisors
@@ -47,8 +55,7 @@ class FakeRftSensor:
         self._injections: deque[str] = deque()
         self._lock = threading.Lock()
         self._t0 = time.monotonic()
-        self._bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True,
-                            receive_own_messages=False)
+        self._bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True, receive_own_messages=False)
         self._closing = threading.Event()
         self._thread = threading.Thread(target=self._run, name="fake-rft", daemon=True)
         self._thread.start()

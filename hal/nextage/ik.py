@@ -14,8 +14,8 @@ the task, so that the spare freedom does not drift along a path.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -55,11 +55,20 @@ class DlsIkSolver:
     `lower` / `upper` default to the model's position limits (pass them tighter for a margin).
     """
 
-    def __init__(self, model: pin.Model, frame_id: int, active_joint_names: Sequence[str],
-                 q_reference: np.ndarray | None = None, params: IkParams = IkParams(),
-                 lower: np.ndarray | None = None, upper: np.ndarray | None = None, device: str = "arm",
-                 joint_weights: np.ndarray | None = None, posture_gains: np.ndarray | None = None,
-                 q_posture: np.ndarray | None = None):
+    def __init__(
+        self,
+        model: pin.Model,
+        frame_id: int,
+        active_joint_names: Sequence[str],
+        q_reference: np.ndarray | None = None,
+        params: IkParams = IkParams(),
+        lower: np.ndarray | None = None,
+        upper: np.ndarray | None = None,
+        device: str = "arm",
+        joint_weights: np.ndarray | None = None,
+        posture_gains: np.ndarray | None = None,
+        q_posture: np.ndarray | None = None,
+    ):
         self.model = model
         self.data = model.createData()
         self.frame_id = frame_id
@@ -133,8 +142,9 @@ class DlsIkSolver:
         """
         return self.solve_refined_path(targets, q_start, max_halvings=0)[2]
 
-    def solve_refined_path(self, targets: Sequence[pin.SE3], q_start: np.ndarray, max_halvings: int
-                           ) -> tuple[list[pin.SE3], list[int], np.ndarray]:
+    def solve_refined_path(
+        self, targets: Sequence[pin.SE3], q_start: np.ndarray, max_halvings: int
+    ) -> tuple[list[pin.SE3], list[int], np.ndarray]:
         """`solve_path`, but a jump between neighbours first halves the gap there, up to `max_halvings`
         times: a joint that turns fast but continuously (one arm joint meets its limit and the others
         make up for it) passes in small steps, a change of branch stays a jump at any step.
@@ -146,31 +156,41 @@ class DlsIkSolver:
         T_previous = self.forward(q)
         poses, source, rows = [], [], []
         for i, target in enumerate(targets):
-            for pose, q in self._step_to(T_previous, target, q, i, max_halvings):
+            for pose, q_step in self._step_to(T_previous, target, q, i, max_halvings):
+                q = q_step  # the next target starts from the last joints solved
                 poses.append(pose)
                 source.append(i)
                 rows.append(q)
             T_previous = target
         return poses, source, np.array(rows).reshape(len(rows), self.n)
 
-    def _step_to(self, T_from: pin.SE3, T_to: pin.SE3, q: np.ndarray, index: int, halvings: int
-                 ) -> list[tuple[pin.SE3, np.ndarray]]:
+    def _step_to(
+        self, T_from: pin.SE3, T_to: pin.SE3, q: np.ndarray, index: int, halvings: int
+    ) -> list[tuple[pin.SE3, np.ndarray]]:
         """(pose, joints) from joints q at T_from to T_to, halving the way while a joint jumps."""
         solution = self._iterate(T_to, q)
         if not solution.converged:
-            raise Unreachable(self.device, f"waypoint {index} at {_describe(T_to)} not reached: residual "
-                                           f"{solution.position_error_m * 1000:.1f} mm, "
-                                           f"{math.degrees(solution.orientation_error_rad):.2f} deg "
-                                           f"after {solution.iterations} iterations", waypoint_index=index)
+            raise Unreachable(
+                self.device,
+                f"waypoint {index} at {_describe(T_to)} not reached: residual "
+                f"{solution.position_error_m * 1000:.1f} mm, "
+                f"{math.degrees(solution.orientation_error_rad):.2f} deg "
+                f"after {solution.iterations} iterations",
+                waypoint_index=index,
+            )
         steps = np.abs(solution.q - q)
         worst = int(np.argmax(steps))
         if steps[worst] <= self.params.max_joint_step_rad:
             return [(T_to, solution.q)]
         if halvings == 0:
-            raise Unreachable(self.device, f"waypoint {index} at {_describe(T_to)}: {self.joint_names[worst]} "
-                                           f"jumps {steps[worst]:.2f} rad from the previous waypoint "
-                                           f"(limit {self.params.max_joint_step_rad} rad): the IK changed "
-                                           f"branch", waypoint_index=index)
+            raise Unreachable(
+                self.device,
+                f"waypoint {index} at {_describe(T_to)}: {self.joint_names[worst]} "
+                f"jumps {steps[worst]:.2f} rad from the previous waypoint "
+                f"(limit {self.params.max_joint_step_rad} rad): the IK changed "
+                f"branch",
+                waypoint_index=index,
+            )
         T_middle = _halfway(T_from, T_to)
         first = self._step_to(T_from, T_middle, q, index, halvings - 1)
         return first + self._step_to(T_middle, T_to, first[-1][1], index, halvings - 1)
@@ -239,8 +259,9 @@ class DlsIkSolver:
 
 def _halfway(a: pin.SE3, b: pin.SE3) -> pin.SE3:
     """Halfway along the straight line from a to b, turned half of the way."""
-    return pin.SE3(a.rotation @ pin.exp3(0.5 * pin.log3(a.rotation.T @ b.rotation)),
-                   0.5 * (a.translation + b.translation))
+    return pin.SE3(
+        a.rotation @ pin.exp3(0.5 * pin.log3(a.rotation.T @ b.rotation)), 0.5 * (a.translation + b.translation)
+    )
 
 
 def _residual(solution: IkSolution) -> float:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from hal.types import TcpPose
+from core.poses import TcpPose
 
 URDF_PATH = Path(__file__).with_name("nextage_open.urdf")
 
@@ -37,19 +37,27 @@ HARDWARE_MAX_VELOCITY_RAD_S = (1.91986, 3.00197, 2.32129, 3.99680, 4.60767, 3.90
 # The paper's lab started from this pose (deg): chest 0, head 0 0, rarm -10 -25.7 -127.5 0 0 0,
 # larm 23 -25.7 -127.5 -7 0 0. Joints the planner does not move rest here in the model.
 PAPER_INITIAL_POSE_DEG = {
-    "CHEST_JOINT0": 0.0, "HEAD_JOINT0": 0.0, "HEAD_JOINT1": 0.0,
-    "RARM_JOINT0": -10.0, "RARM_JOINT1": -25.7, "RARM_JOINT2": -127.5,
-    "RARM_JOINT3": 0.0, "RARM_JOINT4": 0.0, "RARM_JOINT5": 0.0,
-    "LARM_JOINT0": 23.0, "LARM_JOINT1": -25.7, "LARM_JOINT2": -127.5,
-    "LARM_JOINT3": -7.0, "LARM_JOINT4": 0.0, "LARM_JOINT5": 0.0,
+    "CHEST_JOINT0": 0.0,
+    "HEAD_JOINT0": 0.0,
+    "HEAD_JOINT1": 0.0,
+    "RARM_JOINT0": -10.0,
+    "RARM_JOINT1": -25.7,
+    "RARM_JOINT2": -127.5,
+    "RARM_JOINT3": 0.0,
+    "RARM_JOINT4": 0.0,
+    "RARM_JOINT5": 0.0,
+    "LARM_JOINT0": 23.0,
+    "LARM_JOINT1": -25.7,
+    "LARM_JOINT2": -127.5,
+    "LARM_JOINT3": -7.0,
+    "LARM_JOINT4": 0.0,
+    "LARM_JOINT5": 0.0,
 }
 
 # Tool frame in LARM_JOINT5_Link: the hand extends along the wrist's -x axis (README: with the wrist
 # x axis pointing up the fingers point down), so z_tool = -x_wrist; the fingers close along z_wrist,
 # which makes the paper's wrist orientation rpy = (-180, -90, yaw) deg a TcpPose of yaw `yaw`.
-R_WRIST_TOOL = np.array([[0.0, 0.0, -1.0],
-                         [0.0, 1.0, 0.0],
-                         [1.0, 0.0, 0.0]])
+R_WRIST_TOOL = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
 # A TcpPose of yaw 0: x_tool along x_cell, z_tool along -z_cell.
 R_DOWN = np.diag([1.0, -1.0, -1.0])
 
@@ -97,8 +105,9 @@ class NextageConfig:
     acceleration_limits_rad_s2: tuple[float, ...] = (3.0, 4.5, 3.5, 6.0, 7.0, 6.0, 8.0)
     joint_limit_margin_rad: float = 0.02  # IK stays this far inside the URDF position limits
     # Lab start pose, LARM_JOINT0..5 (PAPER_INITIAL_POSE_DEG); where a cell starts and what IK falls back to.
-    home_larm_rad: tuple[float, ...] = tuple(round(math.radians(PAPER_INITIAL_POSE_DEG[n]), 6)
-                                             for n in LARM_JOINT_NAMES)
+    home_larm_rad: tuple[float, ...] = tuple(
+        round(math.radians(PAPER_INITIAL_POSE_DEG[n]), 6) for n in LARM_JOINT_NAMES
+    )
 
     # --- controller timing ---
     control_period_s: float = 0.005  # hrpsys runs its servo loop at 200 Hz; limits are checked at this rate
@@ -149,9 +158,16 @@ class NextageConfig:
             bad("home_larm_rad", f"needs {len(LARM_JOINT_NAMES)} values, LARM_JOINT0..5")
         if not 0.0 < self.tcp_offset_m < 0.5:
             bad("tcp_offset_m", "must be in (0, 0.5) m")
-        for name in ("control_period_s", "sample_period_s", "ik_position_tolerance_m",
-                     "ik_orientation_tolerance_rad", "path_step_m", "path_step_rad", "max_joint_step_rad",
-                     "toppra_grid_step_rad"):
+        for name in (
+            "control_period_s",
+            "sample_period_s",
+            "ik_position_tolerance_m",
+            "ik_orientation_tolerance_rad",
+            "path_step_m",
+            "path_step_rad",
+            "max_joint_step_rad",
+            "toppra_grid_step_rad",
+        ):
             if not getattr(self, name) > 0:
                 bad(name, "must be positive")
         if self.sample_period_s < self.control_period_s:
@@ -204,8 +220,9 @@ def load_arm_model(tcp_offset_m: float) -> tuple[pin.Model, int]:
     wrist_id = model.getFrameId(WRIST_FRAME_NAME)
     wrist = model.frames[wrist_id]
     T_wrist_tool = pin.SE3(R_WRIST_TOOL, np.array([-tcp_offset_m, 0.0, 0.0]))
-    tcp_id = model.addFrame(pin.Frame(TCP_FRAME_NAME, wrist.parentJoint, wrist_id,
-                                      wrist.placement * T_wrist_tool, pin.FrameType.OP_FRAME))
+    tcp_id = model.addFrame(
+        pin.Frame(TCP_FRAME_NAME, wrist.parentJoint, wrist_id, wrist.placement * T_wrist_tool, pin.FrameType.OP_FRAME)
+    )
     return model, tcp_id
 
 

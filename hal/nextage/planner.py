@@ -8,7 +8,7 @@ refused), and times the joint path with toppra under the configured limits.
 Yaw flips. A two-finger top-down grasp at yaw and at yaw + pi is the same grasp. For motions that end
 wherever the gripper may be turned freely (FLIP_FREE_KINDS: approach, place, recover, home) the planner
 tries more than one. For `approach` it keeps the one from which more of the seven actions can follow: it looks
-ahead (lift, each helix angle, each spin of policy.actions, with `lookahead_helix`) from both, because
+ahead (lift, each helix angle, each spin of core.actions, with `lookahead_helix`) from both, because
 the wrist roll (LARM_JOINT5, +-163 deg) cannot hold a +-90 deg spin at every grasp yaw, and which of
 the two grasps can depends on where the helix ends. Ties go to the one with more wrist-roll room.
 The endings (place, recover, home) let go at their end, so their final yaw is free: they keep the grasp
@@ -27,14 +27,23 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from core.actions import ACTIONS, Action
+from core.poses import TcpPose
 from hal import primitives
 from hal.errors import DeviceFault, Unreachable
 from hal.nextage.ik import DlsIkSolver, IkParams
-from hal.nextage.model import (CHEST_JOINT_NAME, NextageConfig, R_DOWN, load_arm_model, reference_configuration,
-                               rot_z, tcp_pose_of, tool_target)
+from hal.nextage.model import (
+    CHEST_JOINT_NAME,
+    R_DOWN,
+    NextageConfig,
+    load_arm_model,
+    reference_configuration,
+    rot_z,
+    tcp_pose_of,
+    tool_target,
+)
 from hal.nextage.trajectory import JointLimits, JointTrajectory, TimingParams, time_parametrize
-from hal.types import Motion, TcpPose
-from policy.actions import ACTIONS, Action
+from hal.types import Motion
 
 FLIP_FREE_KINDS = ("approach", "place", "recover", "home")
 ENDING_KINDS = ("place", "recover", "home")  # the gripper lets go at their end: its final yaw is free
@@ -66,8 +75,11 @@ class NextagePlanner:
     """`lookahead_helix`: the helix the cell runs (the paper's by default), used to pick the grasp flip;
     None picks by wrist-roll room alone."""
 
-    def __init__(self, config: NextageConfig = NextageConfig(),
-                 lookahead_helix: primitives.HelixParams | None = primitives.HelixParams()):
+    def __init__(
+        self,
+        config: NextageConfig = NextageConfig(),
+        lookahead_helix: primitives.HelixParams | None = primitives.HelixParams(),
+    ):
         self.config = config
         self.lookahead_helix = lookahead_helix
         self.model, self.tcp_frame_id = load_arm_model(config.tcp_offset_m)
@@ -82,20 +94,33 @@ class NextagePlanner:
         chest = np.array([n == CHEST_JOINT_NAME for n in self.joint_names])
         margin = config.joint_limit_margin_rad
         self.ik = DlsIkSolver(
-            self.model, self.tcp_frame_id, self.joint_names, q_reference,
-            IkParams(position_tolerance_m=config.ik_position_tolerance_m,
-                     orientation_tolerance_rad=config.ik_orientation_tolerance_rad,
-                     max_iterations=config.ik_max_iterations, restarts=config.ik_restarts,
-                     max_joint_step_rad=config.max_joint_step_rad),
-            lower=lower + margin, upper=upper - margin, device=DEVICE,
+            self.model,
+            self.tcp_frame_id,
+            self.joint_names,
+            q_reference,
+            IkParams(
+                position_tolerance_m=config.ik_position_tolerance_m,
+                orientation_tolerance_rad=config.ik_orientation_tolerance_rad,
+                max_iterations=config.ik_max_iterations,
+                restarts=config.ik_restarts,
+                max_joint_step_rad=config.max_joint_step_rad,
+            ),
+            lower=lower + margin,
+            upper=upper - margin,
+            device=DEVICE,
             joint_weights=np.where(chest, _CHEST_WEIGHT, 1.0),
             posture_gains=np.where(chest, _CHEST_POSTURE_GAIN, 0.0),
-            q_posture=np.where(chest, config.chest_rad, 0.0))
-        self.timing = TimingParams(sample_period_s=config.sample_period_s, check_period_s=config.control_period_s,
-                                   tolerance=config.limit_tolerance, grid_step_rad=config.toppra_grid_step_rad,
-                                   knot_splits=config.toppra_knot_splits,
-                                   min_grid_points=config.toppra_min_grid_points,
-                                   max_grid_points=config.toppra_max_grid_points)
+            q_posture=np.where(chest, config.chest_rad, 0.0),
+        )
+        self.timing = TimingParams(
+            sample_period_s=config.sample_period_s,
+            check_period_s=config.control_period_s,
+            tolerance=config.limit_tolerance,
+            grid_step_rad=config.toppra_grid_step_rad,
+            knot_splits=config.toppra_knot_splits,
+            min_grid_points=config.toppra_min_grid_points,
+            max_grid_points=config.toppra_max_grid_points,
+        )
         self._wrist_roll = self.joint_names.index(WRIST_ROLL_JOINT)
         # the way to a grasp does not depend on the action that follows: a reach check over the seven actions
         # of one grasp plans it once (planning is deterministic; failures are remembered too)
@@ -129,8 +154,9 @@ class NextagePlanner:
             if solution.converged:
                 solutions.append(solution.q)
         if not solutions:
-            raise Unreachable(DEVICE, f"pose {pose.as_list()} has no IK solution within the joint limits",
-                              waypoint_index=0)
+            raise Unreachable(
+                DEVICE, f"pose {pose.as_list()} has no IK solution within the joint limits", waypoint_index=0
+            )
         return max(solutions, key=self._grasp_preference)
 
     # --- planning
@@ -139,8 +165,9 @@ class NextagePlanner:
         """The timed joint trajectory of `motion` from joints `q_start`; raises `Unreachable` before moving."""
         return self.time(self.solve_motion(motion, q_start))
 
-    def plan_action(self, grasp: TcpPose, action: Action, helix: primitives.HelixParams, q_grasp: np.ndarray
-                    ) -> list[tuple[Motion, JointTrajectory]]:
+    def plan_action(
+        self, grasp: TcpPose, action: Action, helix: primitives.HelixParams, q_grasp: np.ndarray
+    ) -> list[tuple[Motion, JointTrajectory]]:
         """Lift, helix and spin of `action` from joints `q_grasp` at `grasp`, built as the behaviours build
         them (the lift from the grasp pose, helix and spin from the arm's pose after the motion before)."""
         steps = primitives.PickSteps(grasp, action, helix, primitives.PickGeometry(), (0.0, 0.0)).action_steps()
@@ -157,8 +184,9 @@ class NextagePlanner:
             planned += self.plan_chain(chain, q_end)
         return planned + leave
 
-    def _plan_to_grasp(self, pick: primitives.PickSteps, q_start: np.ndarray
-                       ) -> tuple[list[tuple[Motion, JointTrajectory]], list[tuple[Motion, JointTrajectory]]]:
+    def _plan_to_grasp(
+        self, pick: primitives.PickSteps, q_start: np.ndarray
+    ) -> tuple[list[tuple[Motion, JointTrajectory]], list[tuple[Motion, JointTrajectory]]]:
         """The way to the grasp and, from there, out of the bin after an empty grasp: the same for every action."""
         q_start = np.asarray(q_start, dtype=float)
         key = (pick.grasp, pick.geometry, q_start.tobytes())
@@ -187,8 +215,9 @@ class NextagePlanner:
             return str(problem)
         return None
 
-    def plan_chain(self, steps: list[primitives.MotionStep], q_start: np.ndarray
-                   ) -> list[tuple[Motion, JointTrajectory]]:
+    def plan_chain(
+        self, steps: list[primitives.MotionStep], q_start: np.ndarray
+    ) -> list[tuple[Motion, JointTrajectory]]:
         """Each step's motion built from the pose where the one before ends (forward kinematics), planned."""
         planned, q = [], np.asarray(q_start, dtype=float)
         for make in steps:
@@ -261,11 +290,20 @@ class NextagePlanner:
         except Unreachable as error:
             k = owner[error.waypoint_index]
             waypoint = motion.waypoints[k]
-            raise Unreachable(DEVICE, f"{motion.kind} waypoint {k} {waypoint.as_list()} (yaw planned "
-                                      f"{yaws[k]:.3f} rad): dense pose {error.waypoint_index} of {len(poses)}: "
-                                      f"{error.message}", waypoint_index=k) from None
-        return JointPath(motion, tuple(self.T_cell_base * T for T in solved), tuple(owner[i] for i in source),
-                         np.vstack((q_start, joints)), tuple(yaws))
+            raise Unreachable(
+                DEVICE,
+                f"{motion.kind} waypoint {k} {waypoint.as_list()} (yaw planned "
+                f"{yaws[k]:.3f} rad): dense pose {error.waypoint_index} of {len(poses)}: "
+                f"{error.message}",
+                waypoint_index=k,
+            ) from None
+        return JointPath(
+            motion,
+            tuple(self.T_cell_base * T for T in solved),
+            tuple(owner[i] for i in source),
+            np.vstack((q_start, joints)),
+            tuple(yaws),
+        )
 
     def _grasp_preference(self, q: np.ndarray) -> tuple[int, float]:
         """(actions that can follow from q, wrist-roll room): the larger, the better a grasp configuration."""
@@ -295,8 +333,9 @@ class NextagePlanner:
             possible += 1
         return possible
 
-    def _helix_ends(self, lifted: TcpPose, q_lifted: np.ndarray, helix: primitives.HelixParams,
-                    angles_rad: list[float]) -> dict[float, np.ndarray]:
+    def _helix_ends(
+        self, lifted: TcpPose, q_lifted: np.ndarray, helix: primitives.HelixParams, angles_rad: list[float]
+    ) -> dict[float, np.ndarray]:
         """Joints at the end of the helix for each angle that plans; one IK pass along the longest helix
         serves the shorter ones whose waypoints are its first ones (theta_H picks a stop on one H)."""
         ends = {0.0: q_lifted}
@@ -331,8 +370,9 @@ class NextagePlanner:
         return float(min(q[j] - self.ik.lower[j], self.ik.upper[j] - q[j]))
 
 
-def densify(T_start: pin.SE3, waypoints, yaws: list[float], step_m: float, step_rad: float
-            ) -> tuple[list[pin.SE3], list[int]]:
+def densify(
+    T_start: pin.SE3, waypoints, yaws: list[float], step_m: float, step_rad: float
+) -> tuple[list[pin.SE3], list[int]]:
     """Vertical tool poses every `step_m` / `step_rad` along the waypoints (yaws as given), from T_start.
 
     Position and yaw are interpolated linearly, segment by segment. A start that is not pointing
@@ -388,4 +428,3 @@ def _yaw_candidates(motion: Motion, start_yaw: float, allow_flip: bool) -> list[
 def _same_mod_pi(a: float, b: float) -> bool:
     d = (a - b) % math.pi
     return min(d, math.pi - d) < 1e-6
-

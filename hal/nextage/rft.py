@@ -60,8 +60,9 @@ class RftDivisors:
                 raise ValueError(f"RftDivisors.{name} must be a finite number > 0, got {value!r}")
 
 
-def decode_rft_field(first8: bytes, second8: bytes, divisors: RftDivisors = RftDivisors(),
-                     device: str = "wrist_ft") -> tuple[np.ndarray, np.ndarray, int]:
+def decode_rft_field(
+    first8: bytes, second8: bytes, divisors: RftDivisors = RftDivisors(), device: str = "wrist_ft"
+) -> tuple[np.ndarray, np.ndarray, int]:
     """(force_n (3,), torque_nm (3,), overload status byte) of one sample's two frames.
 
     Raises `RftFrameError` for anything but two 8-byte frames whose byte 0 echoes a data command.
@@ -122,8 +123,14 @@ class RftConfig:
                 raise ValueError(f"RftConfig.{name} must be an 11-bit CAN id, got {value!r}")
         if len({self.command_id, self.first_id, self.second_id}) != 3:
             raise ValueError("RftConfig command_id, first_id and second_id must differ")
-        for name in ("frame_timeout_s", "connect_timeout_s", "send_timeout_s", "pair_window_s", "bias_timeout_s",
-                     "poll_period_s"):
+        for name in (
+            "frame_timeout_s",
+            "connect_timeout_s",
+            "send_timeout_s",
+            "pair_window_s",
+            "bias_timeout_s",
+            "poll_period_s",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"RftConfig.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("malformed_limit", "bias_samples", "history_size"):
@@ -134,14 +141,18 @@ class RftConfig:
         if not (self.software_bias or self.sensor_bias):
             raise ValueError("RftConfig: set_bias needs software_bias or sensor_bias")
         if self.output_rate_hz is not None and self.output_rate_hz not in OUTPUT_RATE_CODES:
-            raise ValueError(f"RftConfig.output_rate_hz must be one of {sorted(OUTPUT_RATE_CODES)}, "
-                             f"got {self.output_rate_hz!r}")
+            raise ValueError(
+                f"RftConfig.output_rate_hz must be one of {sorted(OUTPUT_RATE_CODES)}, got {self.output_rate_hz!r}"
+            )
         if not isinstance(self.divisors, RftDivisors):
             raise ValueError("RftConfig.divisors must be RftDivisors")
 
     def bus_kwargs(self) -> dict:
-        kwargs = {k: v for k, v in (("interface", self.interface), ("channel", self.channel),
-                                    ("bitrate", self.bitrate)) if v is not None}
+        kwargs = {
+            k: v
+            for k, v in (("interface", self.interface), ("channel", self.channel), ("bitrate", self.bitrate))
+            if v is not None
+        }
         kwargs.update(dict(self.bus_options))
         return kwargs
 
@@ -207,13 +218,15 @@ class RftForceTorqueSensor(ForceTorqueSensor):
             except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as error:
                 raise DeviceFault(self.name, f"cannot open CAN bus {cfg.bus_kwargs()}: {error}") from None
         if not cfg.reject_foreign_ids and self._given_bus is None:  # let the interface drop other traffic
-            bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False}
-                             for i in (cfg.first_id, cfg.second_id)])
+            bus.set_filters(
+                [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in (cfg.first_id, cfg.second_id)]
+            )
         self._bus = bus
         self._reset_stream_state()
         self._stop_reading = threading.Event()
-        self._thread = threading.Thread(target=self._read_loop, args=(bus, self._stop_reading),
-                                        name=f"{self.name}-rft-reader", daemon=True)
+        self._thread = threading.Thread(
+            target=self._read_loop, args=(bus, self._stop_reading), name=f"{self.name}-rft-reader", daemon=True
+        )
         self._thread.start()
         try:
             if cfg.output_rate_hz is not None:
@@ -323,8 +336,14 @@ class RftForceTorqueSensor(ForceTorqueSensor):
 
     def stats(self) -> RftStats:
         with self._cond:
-            return RftStats(self._sequence, self._dropped_halves, self._malformed, self._overloaded,
-                            self._history_overflow, self._last_malformed)
+            return RftStats(
+                self._sequence,
+                self._dropped_halves,
+                self._malformed,
+                self._overloaded,
+                self._history_overflow,
+                self._last_malformed,
+            )
 
     # ---- internals ---------------------------------------------------------------------------
 
@@ -349,8 +368,11 @@ class RftForceTorqueSensor(ForceTorqueSensor):
 
     def _send(self, command: int, argument: int = 0) -> None:
         self._check_connected()
-        message = can.Message(arbitration_id=self.config.command_id, is_extended_id=False,
-                              data=bytes([command, argument, 0, 0, 0, 0, 0, 0]))
+        message = can.Message(
+            arbitration_id=self.config.command_id,
+            is_extended_id=False,
+            data=bytes([command, argument, 0, 0, 0, 0, 0, 0]),
+        )
         try:
             self._bus.send(message, timeout=self.config.send_timeout_s)
         except can.CanTimeoutError as error:
@@ -366,13 +388,18 @@ class RftForceTorqueSensor(ForceTorqueSensor):
         if self._failure is not None:
             raise self._failure
         if self._malformed_run >= self.config.malformed_limit:
-            raise DeviceFault(self.name, f"{self._malformed_run} malformed CAN frames in a row and no good sample "
-                              f"(last: {self._last_malformed}): check the ids, bitrate and sensor model")
+            raise DeviceFault(
+                self.name,
+                f"{self._malformed_run} malformed CAN frames in a row and no good sample "
+                f"(last: {self._last_malformed}): check the ids, bitrate and sensor model",
+            )
 
     def _silence(self, now: float) -> str:
         age = "no sample yet" if self._latest is None else f"last sample {now - self._latest.stamp_s:.3f} s ago"
-        return (f"RFT sensor silent: {age} (frame timeout {self.config.frame_timeout_s:g} s); "
-                f"{self._dropped_halves} half frames dropped, {self._malformed} malformed")
+        return (
+            f"RFT sensor silent: {age} (frame timeout {self.config.frame_timeout_s:g} s); "
+            f"{self._dropped_halves} half frames dropped, {self._malformed} malformed"
+        )
 
     def _wait_for_samples(self, count: int, deadline: float, why: str) -> list[_Raw]:
         with self._cond:
@@ -381,8 +408,11 @@ class RftForceTorqueSensor(ForceTorqueSensor):
                 self._raise_if_unhealthy()
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
-                    raise DeviceTimeout(self.name, f"{why}: {self._sequence - start} of {count} samples arrived "
-                                        f"in time; {self._silence(time.monotonic())}")
+                    raise DeviceTimeout(
+                        self.name,
+                        f"{why}: {self._sequence - start} of {count} samples arrived "
+                        f"in time; {self._silence(time.monotonic())}",
+                    )
                 self._cond.wait(remaining)
             return list(self._recent)[-count:] if count else []
 

@@ -15,14 +15,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hal.nextage.bridge_server import (FAULT_BAD_REQUEST, FAULT_BUSY, FAULT_SAFETY_STOP, FAULT_SERVO_OFF,
-                                       ControllerError)
+from hal.nextage.bridge_server import FAULT_BAD_REQUEST, FAULT_BUSY, FAULT_SAFETY_STOP, FAULT_SERVO_OFF, ControllerError
 
 GROUP_SIZES = {"torso": 1, "head": 2, "rarm": 6, "larm": 6}
 
 # The paper's lab initial pose (reference/nextage/README.md), degrees.
-INITIAL_POSE_DEG = {"torso": (0.0,), "head": (0.0, 0.0), "rarm": (-10.0, -25.7, -127.5, 0.0, 0.0, 0.0),
-                    "larm": (23.0, -25.7, -127.5, -7.0, 0.0, 0.0)}
+INITIAL_POSE_DEG = {
+    "torso": (0.0,),
+    "head": (0.0, 0.0),
+    "rarm": (-10.0, -25.7, -127.5, 0.0, 0.0, 0.0),
+    "larm": (23.0, -25.7, -127.5, -7.0, 0.0, 0.0),
+}
 
 
 @dataclass
@@ -51,16 +54,22 @@ class SimController:
     as the real controller's soft limits would; without it nothing is checked.
     """
 
-    def __init__(self, control_period_s: float = 0.005, initial_pose_rad: dict | None = None,
-                 joint_limits_rad: dict | None = None, clock=time.monotonic):
+    def __init__(
+        self,
+        control_period_s: float = 0.005,
+        initial_pose_rad: dict | None = None,
+        joint_limits_rad: dict | None = None,
+        clock=time.monotonic,
+    ):
         if control_period_s <= 0:
             raise ValueError("control_period_s must be > 0")
         self.control_period_s = control_period_s
         self._clock = clock
         pose = initial_pose_rad or {g: np.radians(a) for g, a in INITIAL_POSE_DEG.items()}
         self._initial = {g: np.array(pose[g], dtype=float) for g in GROUP_SIZES}
-        self._limits = {g: (np.asarray(lo, float), np.asarray(hi, float))
-                        for g, (lo, hi) in (joint_limits_rad or {}).items()}
+        self._limits = {
+            g: (np.asarray(lo, float), np.asarray(hi, float)) for g, (lo, hi) in (joint_limits_rad or {}).items()
+        }
         self._angles = {g: a.copy() for g, a in self._initial.items()}
         self._playing: dict[str, _Playback] = {}
         self._servo_on = False
@@ -107,8 +116,11 @@ class SimController:
             outside = np.argwhere((points < lower) | (points > upper))
             if len(outside):
                 i, j = outside[0]
-                raise ControllerError(FAULT_BAD_REQUEST, f"point {i} joint {j} of {group} at {points[i, j]:.4f} rad "
-                                      f"is outside [{lower[j]:.4f}, {upper[j]:.4f}]")
+                raise ControllerError(
+                    FAULT_BAD_REQUEST,
+                    f"point {i} joint {j} of {group} at {points[i, j]:.4f} rad "
+                    f"is outside [{lower[j]:.4f}, {upper[j]:.4f}]",
+                )
         with self._lock:
             self._check_can_move((group,))
             self._start(group, points, np.asarray(durations_s, dtype=float))
@@ -123,8 +135,12 @@ class SimController:
 
     def status(self) -> dict:
         with self._lock:
-            return {"moving": bool(self._playing), "servo_on": self._servo_on, "fault": self._fault,
-                    "safety_stop": self._safety_stop}
+            return {
+                "moving": bool(self._playing),
+                "servo_on": self._servo_on,
+                "fault": self._fault,
+                "safety_stop": self._safety_stop,
+            }
 
     # ---- what only a simulation can do -------------------------------------------------------
 

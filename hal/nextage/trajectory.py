@@ -99,8 +99,13 @@ class TimingParams:
     max_grid_points: int = 600
 
 
-def time_parametrize(path_rad: np.ndarray, joint_names: tuple[str, ...], limits: JointLimits,
-                     params: TimingParams = TimingParams(), device: str = "arm") -> JointTrajectory:
+def time_parametrize(
+    path_rad: np.ndarray,
+    joint_names: tuple[str, ...],
+    limits: JointLimits,
+    params: TimingParams = TimingParams(),
+    device: str = "arm",
+) -> JointTrajectory:
     """The fastest rest-to-rest trajectory along the joint path `path_rad` (M, n), checked against `limits`.
 
     toppra enforces the limits at its gridpoints only; between them a constant-acceleration segment can
@@ -122,8 +127,12 @@ def time_parametrize(path_rad: np.ndarray, joint_names: tuple[str, ...], limits:
         zeros = np.zeros((1, path_rad.shape[1]))
         return JointTrajectory(tuple(joint_names), np.zeros(1), path_rad.copy(), zeros, zeros.copy())
 
-    timed = PiecewiseTrajectory([_time_piece(path_rad[a:b + 1], joint_names, limits, params, device)
-                                 for a, b in _pieces_between_turns(path_rad)])
+    timed = PiecewiseTrajectory(
+        [
+            _time_piece(path_rad[a : b + 1], joint_names, limits, params, device)
+            for a, b in _pieces_between_turns(path_rad)
+        ]
+    )
     times = _sample_times(timed.duration_s, params.sample_period_s)
     trajectory = JointTrajectory(tuple(joint_names), times, *timed.evaluate(times))
     violation = check_trajectory(trajectory, limits, params.tolerance)  # what leaves, checked as it is
@@ -145,8 +154,9 @@ def _pieces_between_turns(path_rad: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(bounds[:-1], bounds[1:]))
 
 
-def _time_piece(path_rad: np.ndarray, joint_names: tuple[str, ...], limits: JointLimits, params: TimingParams,
-                device: str) -> ConstAccelTrajectory:
+def _time_piece(
+    path_rad: np.ndarray, joint_names: tuple[str, ...], limits: JointLimits, params: TimingParams, device: str
+) -> ConstAccelTrajectory:
     """toppra's timing of one stretch, its grid refined until every controller tick keeps the limits."""
     path_rad, ss, spline = _spline_inside_range(path_rad, limits)
     gridpoints = _initial_grid(ss, path_rad, params)
@@ -162,8 +172,11 @@ def _time_piece(path_rad: np.ndarray, joint_names: tuple[str, ...], limits: Join
         gridpoints = _split_intervals(gridpoints, bad_intervals)
     q, qd, qdd = timed.evaluate(check_times)
     violation = _first_violation(tuple(joint_names), check_times, q, qd, qdd, limits, params.tolerance)
-    raise DeviceFault(device, f"timed trajectory breaks the joint limits after refining toppra's grid to "
-                              f"{len(gridpoints)} points: {violation}")
+    raise DeviceFault(
+        device,
+        f"timed trajectory breaks the joint limits after refining toppra's grid to "
+        f"{len(gridpoints)} points: {violation}",
+    )
 
 
 def _spline_inside_range(path_rad: np.ndarray, limits: JointLimits):
@@ -197,7 +210,7 @@ def _spline_inside_range(path_rad: np.ndarray, limits: JointLimits):
 class PiecewiseTrajectory:
     """Timed stretches played one after the other, each from rest to rest."""
 
-    def __init__(self, pieces: list["ConstAccelTrajectory"]):
+    def __init__(self, pieces: list[ConstAccelTrajectory]):
         self.pieces = pieces
         self.starts_s = np.concatenate(([0.0], np.cumsum([piece.duration_s for piece in pieces])))
 
@@ -249,15 +262,22 @@ class ConstAccelTrajectory:
         dt = times - self.t_grid[i]
         u = self.u[i]
         sd = self.sd[i] + dt * u
-        s = np.clip(self.gridpoints[i] + dt * self.sd[i] + 0.5 * dt ** 2 * u, 0.0, self.gridpoints[-1])
+        s = np.clip(self.gridpoints[i] + dt * self.sd[i] + 0.5 * dt**2 * u, 0.0, self.gridpoints[-1])
         dq_ds, d2q_ds2 = self.spline(s, 1), self.spline(s, 2)
-        return self.spline(s), dq_ds * sd[:, None], d2q_ds2 * (sd ** 2)[:, None] + dq_ds * u[:, None]
+        return self.spline(s), dq_ds * sd[:, None], d2q_ds2 * (sd**2)[:, None] + dq_ds * u[:, None]
 
 
 def check_trajectory(trajectory: JointTrajectory, limits: JointLimits, tolerance: float) -> str | None:
     """None if every sample keeps the limits (velocity / acceleration within `tolerance`), else what broke."""
-    return _first_violation(trajectory.joint_names, trajectory.times_s, trajectory.positions_rad,
-                            trajectory.velocities_rad_s, trajectory.accelerations_rad_s2, limits, tolerance)
+    return _first_violation(
+        trajectory.joint_names,
+        trajectory.times_s,
+        trajectory.positions_rad,
+        trajectory.velocities_rad_s,
+        trajectory.accelerations_rad_s2,
+        limits,
+        tolerance,
+    )
 
 
 _CONSTRAINTS: dict[tuple[bytes, bytes], list] = {}
@@ -271,22 +291,29 @@ def _toppra_constraints(limits: JointLimits) -> list:
         acceleration_limit = limits.acceleration_rad_s2 * _TOPPRA_HEADROOM
         _CONSTRAINTS[key] = [
             toppra.constraint.JointVelocityConstraint(limits.velocity_rad_s * _TOPPRA_HEADROOM),
-            toppra.constraint.JointAccelerationConstraint(np.column_stack((-acceleration_limit, acceleration_limit)))]
+            toppra.constraint.JointAccelerationConstraint(np.column_stack((-acceleration_limit, acceleration_limit))),
+        ]
     return _CONSTRAINTS[key]
 
 
 def _toppra_path_velocities(spline, gridpoints: np.ndarray, limits: JointLimits, device: str) -> np.ndarray:
     """toppra's time-optimal path velocities sd at the gridpoints, rest to rest."""
     try:
-        instance = toppra.algorithm.TOPPRA(_toppra_constraints(limits), spline, gridpoints=gridpoints,
-                                           solver_wrapper="seidel", parametrizer="ParametrizeConstAccel")
+        instance = toppra.algorithm.TOPPRA(
+            _toppra_constraints(limits),
+            spline,
+            gridpoints=gridpoints,
+            solver_wrapper="seidel",
+            parametrizer="ParametrizeConstAccel",
+        )
         instance.compute_parameterization(0.0, 0.0)
     except (ValueError, ArithmeticError, toppra.exceptions.ToppraError) as failure:
         raise Unreachable(device, f"time parametrisation failed: {failure}") from None
     data = instance.problem_data
     if data.return_code != toppra.algorithm.ParameterizationReturnCode.Ok or data.sd_vec is None:
-        raise Unreachable(device, f"time parametrisation found no rest-to-rest timing along the path "
-                                  f"(toppra: {data.return_code})")
+        raise Unreachable(
+            device, f"time parametrisation found no rest-to-rest timing along the path (toppra: {data.return_code})"
+        )
     sd = np.maximum(np.asarray(data.sd_vec, dtype=float), 0.0)  # -1e-12 from the solver is a stop
     segment_sd = sd[:-1] + sd[1:]
     if not np.all(np.isfinite(sd)) or np.any(segment_sd <= 0):
@@ -321,13 +348,17 @@ def _sample_times(duration_s: float, period_s: float) -> np.ndarray:
     return np.append(times, duration_s)
 
 
-def _broken_samples(timed: ConstAccelTrajectory, times: np.ndarray, limits: JointLimits, tolerance: float
-                    ) -> np.ndarray:
+def _broken_samples(
+    timed: ConstAccelTrajectory, times: np.ndarray, limits: JointLimits, tolerance: float
+) -> np.ndarray:
     """Per sample: does any joint break a limit there."""
     q, qd, qdd = timed.evaluate(times)
-    return (np.any(q < limits.lower_rad, axis=1) | np.any(q > limits.upper_rad, axis=1)
-            | np.any(np.abs(qd) > limits.velocity_rad_s * (1 + tolerance) + 1e-9, axis=1)
-            | np.any(np.abs(qdd) > limits.acceleration_rad_s2 * (1 + tolerance) + 1e-9, axis=1))
+    return (
+        np.any(q < limits.lower_rad, axis=1)
+        | np.any(q > limits.upper_rad, axis=1)
+        | np.any(np.abs(qd) > limits.velocity_rad_s * (1 + tolerance) + 1e-9, axis=1)
+        | np.any(np.abs(qdd) > limits.acceleration_rad_s2 * (1 + tolerance) + 1e-9, axis=1)
+    )
 
 
 def _first_violation(names, times, q, qd, qdd, limits: JointLimits, tolerance: float) -> str | None:
@@ -335,14 +366,18 @@ def _first_violation(names, times, q, qd, qdd, limits: JointLimits, tolerance: f
         ("position", q < limits.lower_rad, q, limits.lower_rad, "rad"),
         ("position", q > limits.upper_rad, q, limits.upper_rad, "rad"),
         ("velocity", np.abs(qd) > limits.velocity_rad_s * (1 + tolerance) + 1e-9, qd, limits.velocity_rad_s, "rad/s"),
-        ("acceleration", np.abs(qdd) > limits.acceleration_rad_s2 * (1 + tolerance) + 1e-9, qdd,
-         limits.acceleration_rad_s2, "rad/s^2"),
+        (
+            "acceleration",
+            np.abs(qdd) > limits.acceleration_rad_s2 * (1 + tolerance) + 1e-9,
+            qdd,
+            limits.acceleration_rad_s2,
+            "rad/s^2",
+        ),
     )
     for what, broken, values, limit, unit in checks:
         if broken.any():
             i, j = np.argwhere(broken)[0]
-            return (f"{names[j]} {what} {values[i, j]:.4f} {unit} at t={times[i]:.3f} s "
-                    f"(limit {limit[j]:.4f} {unit})")
+            return f"{names[j]} {what} {values[i, j]:.4f} {unit} at t={times[i]:.3f} s (limit {limit[j]:.4f} {unit})"
     return None
 
 
@@ -350,5 +385,9 @@ def _check_positions(path_rad: np.ndarray, limits: JointLimits, device: str, wha
     outside = (path_rad < limits.lower_rad) | (path_rad > limits.upper_rad)
     if outside.any():
         i, j = np.argwhere(outside)[0]
-        raise Unreachable(device, f"{what} {i}: joint {j} at {path_rad[i, j]:.4f} rad is outside "
-                                  f"[{limits.lower_rad[j]:.4f}, {limits.upper_rad[j]:.4f}]", waypoint_index=int(i))
+        raise Unreachable(
+            device,
+            f"{what} {i}: joint {j} at {path_rad[i, j]:.4f} rad is outside "
+            f"[{limits.lower_rad[j]:.4f}, {limits.upper_rad[j]:.4f}]",
+            waypoint_index=int(i),
+        )

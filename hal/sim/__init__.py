@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from core.observation import CameraModel
 from hal.errors import DeviceFault
 from hal.fake.faults import FAULT_KINDS, FaultInjector
 from hal.geometry import BinGeometry, GripperGeometry
@@ -35,11 +36,27 @@ from hal.sim.referee import SimReferee
 from hal.sim.scene import Placement
 from hal.sim.trajectory import CartesianSource, NextageSource, TrajectorySource
 from hal.sim.world import AttemptRecord, SimWorld, Snapshot
-from policy.observation import CameraModel
 
-__all__ = ["FAULT_KINDS", "HARNESS_KINDS", "AttemptRecord", "CartesianSource", "NextageSource", "PhysicsClock",
-           "SimArm", "SimBackend", "SimCamera", "SimConfig", "SimForceTorque", "SimGripper", "SimReferee",
-           "SimWorld", "Snapshot", "Placement", "TrajectorySource", "build_sim_backend"]
+__all__ = [
+    "FAULT_KINDS",
+    "HARNESS_KINDS",
+    "AttemptRecord",
+    "CartesianSource",
+    "NextageSource",
+    "PhysicsClock",
+    "SimArm",
+    "SimBackend",
+    "SimCamera",
+    "SimConfig",
+    "SimForceTorque",
+    "SimGripper",
+    "SimReferee",
+    "SimWorld",
+    "Snapshot",
+    "Placement",
+    "TrajectorySource",
+    "build_sim_backend",
+]
 
 
 @dataclass
@@ -71,9 +88,15 @@ class SimBackend(Backend):
         self.gripper.resync()
 
 
-def build_sim_backend(config: SimConfig, camera: CameraModel, bin_geometry: BinGeometry,
-                      gripper: GripperGeometry, n_objects: int, seed: int,
-                      trajectory_source: TrajectorySource | None = None) -> SimBackend:
+def build_sim_backend(
+    config: SimConfig,
+    camera: CameraModel,
+    bin_geometry: BinGeometry,
+    gripper: GripperGeometry,
+    n_objects: int,
+    seed: int,
+    trajectory_source: TrajectorySource | None = None,
+) -> SimBackend:
     """A settled bin of `n_objects` harnesses and its devices.
 
     `trajectory_source` overrides the config's (`nextage`: the NEXTAGE planner's IK and timing, the gripper
@@ -110,5 +133,6 @@ def build_sim_backend(config: SimConfig, camera: CameraModel, bin_geometry: BinG
 def _source_from_config(config: SimConfig) -> TrajectorySource:
     if config.trajectory_source == "nextage":
         from hal.sim.trajectory import nextage_source
+
         return nextage_source(config)
     return CartesianSource(config)

@@ -6,13 +6,14 @@ whatever the gripper holds is dragged along by its weld. Faults strike halfway, 
 
 from __future__ import annotations
 
+from core.poses import TcpPose
 from hal.errors import DeviceFault, SafetyStop, Unreachable
 from hal.fake.faults import FaultInjector
 from hal.interfaces import Arm
 from hal.sim.config import SimConfig
 from hal.sim.trajectory import TcpTrajectory, TrajectorySource
 from hal.sim.world import SimWorld
-from hal.types import Motion, MotionProgress, MotionState, TcpPose
+from hal.types import Motion, MotionProgress, MotionState
 
 _FAULT_FRACTION = 0.5  # injected motion faults strike halfway
 
@@ -20,8 +21,7 @@ _FAULT_FRACTION = 0.5  # injected motion faults strike halfway
 class SimArm(Arm):
     name = "arm"
 
-    def __init__(self, world: SimWorld, clock, faults: FaultInjector, config: SimConfig,
-                 source: TrajectorySource):
+    def __init__(self, world: SimWorld, clock, faults: FaultInjector, config: SimConfig, source: TrajectorySource):
         self._world = world
         self._clock = clock
         self._faults = faults
@@ -43,13 +43,17 @@ class SimArm(Arm):
         if self._faults.estop_latched:
             raise SafetyStop(self.name, "emergency stop is latched (injected fault estop); reset it first")
         if self._state is MotionState.RUNNING:
-            raise DeviceFault(self.name, f"cannot start {motion.kind!r}: motion {self._trajectory.kind!r} "
-                                         "is still running")
+            raise DeviceFault(
+                self.name, f"cannot start {motion.kind!r}: motion {self._trajectory.kind!r} is still running"
+            )
         lo, hi = self._config.reach_min_m, self._config.reach_max_m
         for i, wp in enumerate(motion.waypoints):
-            if not all(l <= v <= h for l, v, h in zip(lo, (wp.x_m, wp.y_m, wp.z_m), hi)):
-                raise Unreachable(self.name, f"{motion.kind} waypoint {i} {wp.as_list()} is outside the reach box "
-                                             f"{list(lo)}..{list(hi)}", waypoint_index=i)
+            if not all(low <= v <= high for low, v, high in zip(lo, (wp.x_m, wp.y_m, wp.z_m), hi)):
+                raise Unreachable(
+                    self.name,
+                    f"{motion.kind} waypoint {i} {wp.as_list()} is outside the reach box {list(lo)}..{list(hi)}",
+                    waypoint_index=i,
+                )
         self._trajectory = self.source.plan(motion, self._world.tcp)
         self._start_s = self._clock.now()
         self._fraction = 0.0
@@ -115,8 +119,10 @@ class SimArm(Arm):
                 self._faults.latch_estop()
                 self._error = SafetyStop(self.name, f"emergency stop during {trajectory.kind} (injected fault estop)")
             else:
-                self._error = DeviceFault(self.name, f"controller fault during {trajectory.kind} at {fraction:.0%} "
-                                                     f"(injected fault motion_fault)")
+                self._error = DeviceFault(
+                    self.name,
+                    f"controller fault during {trajectory.kind} at {fraction:.0%} (injected fault motion_fault)",
+                )
             self._fault_kind = None
         elif fraction >= 1.0:
             self._finish()

@@ -10,6 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from core.observation import CameraModel, DepthFrame
 from hal.errors import DeviceTimeout
 from hal.fake.config import FakeConfig
 from hal.fake.faults import FaultInjector
@@ -19,7 +20,6 @@ from hal.interfaces import DepthCamera
 from hal.sim.config import SimConfig
 from hal.sim.scene import GRIPPER_GROUP
 from hal.sim.world import SimWorld
-from policy.observation import CameraModel, DepthFrame
 
 _CUTOFF_M = 10.0
 
@@ -27,8 +27,16 @@ _CUTOFF_M = 10.0
 class SimCamera(DepthCamera):
     name = "camera"
 
-    def __init__(self, world: SimWorld, clock, camera: CameraModel, faults: FaultInjector, config: SimConfig,
-                 seed: int, bin_geometry: BinGeometry):
+    def __init__(
+        self,
+        world: SimWorld,
+        clock,
+        camera: CameraModel,
+        faults: FaultInjector,
+        config: SimConfig,
+        seed: int,
+        bin_geometry: BinGeometry,
+    ):
         self._world = world
         self._clock = clock
         self._faults = faults
@@ -40,11 +48,16 @@ class SimCamera(DepthCamera):
         self._rays = np.ascontiguousarray((camera.pixel_rays_camera() @ R.T).reshape(-1), dtype=float)
         self._groups = np.ones(6, np.uint8)
         self._groups[GRIPPER_GROUP] = 0
-        sensor = FakeConfig(depth_noise_std_m=config.depth_noise_std_m, dropout_fraction=config.dropout_fraction,
-                            dropout_blob_radius_max_px=config.dropout_blob_radius_max_px,
-                            edge_dropout=config.edge_dropout, edge_dropout_probability=config.edge_dropout_probability,
-                            edge_jump_m=config.edge_jump_m, bin_wall_thickness_m=config.bin_wall_thickness_m,
-                            table_z_m=config.table_z_m)
+        sensor = FakeConfig(
+            depth_noise_std_m=config.depth_noise_std_m,
+            dropout_fraction=config.dropout_fraction,
+            dropout_blob_radius_max_px=config.dropout_blob_radius_max_px,
+            edge_dropout=config.edge_dropout,
+            edge_dropout_probability=config.edge_dropout_probability,
+            edge_jump_m=config.edge_jump_m,
+            bin_wall_thickness_m=config.bin_wall_thickness_m,
+            table_z_m=config.table_z_m,
+        )
         self._effects = DepthRenderer(camera, bin_geometry, sensor)
         self._sequence = 0
 
@@ -54,8 +67,9 @@ class SimCamera(DepthCamera):
             raise DeviceTimeout(self.name, f"no frame within {timeout_s:.3f} s (injected fault camera_timeout)")
         if self._config.capture_time_s > timeout_s:
             self._clock.sleep(timeout_s)
-            raise DeviceTimeout(self.name, f"no frame within {timeout_s:.3f} s: a capture takes "
-                                           f"{self._config.capture_time_s:.3f} s")
+            raise DeviceTimeout(
+                self.name, f"no frame within {timeout_s:.3f} s: a capture takes {self._config.capture_time_s:.3f} s"
+            )
         if self._config.rest_before_capture:
             self._world.come_to_rest()  # outside the cell's clock: see SimConfig.rest_before_capture
         # the scan is taken at the start of the capture time, the frame arrives at its end
@@ -76,8 +90,9 @@ class SimCamera(DepthCamera):
         n = self.model.width_px * self.model.height_px
         geom = np.empty(n, np.int32)
         dist = np.empty(n, float)
-        mujoco.mj_multiRay(world.model, world.data, self._origin, self._rays, self._groups, 1, -1, geom, dist,
-                           None, n, _CUTOFF_M)
+        mujoco.mj_multiRay(
+            world.model, world.data, self._origin, self._rays, self._groups, 1, -1, geom, dist, None, n, _CUTOFF_M
+        )
         shape = (self.model.height_px, self.model.width_px)
         depth = np.where(geom >= 0, dist, np.nan).astype(np.float32).reshape(shape)
         index = np.where(geom >= 0, world.scene.geom_harness[np.maximum(geom, 0)], -1)

@@ -38,7 +38,7 @@ class PhysicsClock(Clock):
     def add_compute_time(self, duration_s: float) -> None:
         self._compute_s += max(0.0, float(duration_s))
 
-    def device_time(self) -> "DeviceTime":
+    def device_time(self) -> DeviceTime:
         return DeviceTime(self)
 
     def save(self) -> tuple[float, float]:

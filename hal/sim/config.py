@@ -307,12 +307,30 @@ class SimConfig:
         for lo, hi in (("cable_radius_min_m", "cable_radius_max_m"), ("branch_length_min_m", "branch_length_max_m")):
             if getattr(self, lo) > getattr(self, hi):
                 bad(lo, f"must not exceed {hi}={getattr(self, hi)!r}")
-        for name in ("cable_radius_min_m", "segment_length_m", "bending_stiffness_nm2", "cable_mass_per_m_kg",
-                     "connector_mass_kg", "timestep_s", "solver_iterations", "contact_timeconst_s",
-                     "capture_time_s", "gripper_close_time_s", "grip_force_limit_n", "ft_sample_rate_hz",
-                     "settle_time_max_s", "park_spacing_m", "friction_impratio", "block_grip_depth_m",
-                     "solver_tolerance", "settle_solver_tolerance", "settle_friction_impratio", "settle_friction",
-                     "shuffle_rod_radius_m", "shuffle_speed_m_s"):
+        for name in (
+            "cable_radius_min_m",
+            "segment_length_m",
+            "bending_stiffness_nm2",
+            "cable_mass_per_m_kg",
+            "connector_mass_kg",
+            "timestep_s",
+            "solver_iterations",
+            "contact_timeconst_s",
+            "capture_time_s",
+            "gripper_close_time_s",
+            "grip_force_limit_n",
+            "ft_sample_rate_hz",
+            "settle_time_max_s",
+            "park_spacing_m",
+            "friction_impratio",
+            "block_grip_depth_m",
+            "solver_tolerance",
+            "settle_solver_tolerance",
+            "settle_friction_impratio",
+            "settle_friction",
+            "shuffle_rod_radius_m",
+            "shuffle_speed_m_s",
+        ):
             if getattr(self, name) <= 0:
                 bad(name, "must be positive")
         if self.contact_timeconst_s < 2 * self.timestep_s:
@@ -332,17 +350,30 @@ class SimConfig:
             if getattr(self, name) < 0:
                 bad(name, "must be >= 0")
         if not 0.0 < self.shuffle_circle_share < 0.5:
-            bad("shuffle_circle_share", "must be in (0, 0.5): the circle's radius is this share of the bin's smaller "
-                "side, so at 0.5 the rod would run along the wall")
+            bad(
+                "shuffle_circle_share",
+                "must be in (0, 0.5): the circle's radius is this share of the bin's smaller "
+                "side, so at 0.5 the rod would run along the wall",
+            )
         if self.clips_per_harness < 0:
             bad("clips_per_harness", "must be >= 0")
         for name in ("clip_head_size_m", "connector_latch_size_m"):
             sizes = getattr(self, name)
             if any(v < 0 for v in sizes) or (0 < sum(v > 0 for v in sizes) < 3):
                 bad(name, "must be three sizes > 0 or all 0 (none)")
-        for name, n in (("connector_size_m", 3), ("clip_size_m", 3), ("clip_head_size_m", 3),
-                        ("connector_latch_size_m", 3), ("helix_center_xy_m", 2), ("home_pose", 4), ("contact_impedance", 3), ("settle_contact_impedance", 3),
-                        ("reach_min_m", 3), ("reach_max_m", 3), ("park_origin_m", 3)):
+        for name, n in (
+            ("connector_size_m", 3),
+            ("clip_size_m", 3),
+            ("clip_head_size_m", 3),
+            ("connector_latch_size_m", 3),
+            ("helix_center_xy_m", 2),
+            ("home_pose", 4),
+            ("contact_impedance", 3),
+            ("settle_contact_impedance", 3),
+            ("reach_min_m", 3),
+            ("reach_max_m", 3),
+            ("park_origin_m", 3),
+        ):
             if len(getattr(self, name)) != n:
                 bad(name, f"must have {n} values")
         for name in ("contact_impedance", "settle_contact_impedance"):

@@ -13,36 +13,40 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from core.poses import TcpPose
 from hal.errors import DeviceFault
-from hal.types import TcpPose
 
 if TYPE_CHECKING:
     from hal.sim.world import SimWorld
 
 
-def share_outside_bin(world: "SimWorld", index: int, above_rim_counts: bool = True) -> float:
+def share_outside_bin(world: SimWorld, index: int, above_rim_counts: bool = True) -> float:
     """Share of a harness's cable length lying outside the bin volume; with `above_rim_counts=False`, only
     what lies beyond the walls (at any height) counts."""
     b, margin = world.bin_geometry, world.config.inside_margin_m
     starts, ends = world.segment_ends(index)
     mid = (starts + ends) / 2
     lengths = np.linalg.norm(ends - starts, axis=1)
-    inside = ((np.abs(mid[:, 0] - b.center_x_m) <= b.size_x_m / 2 + margin)
-              & (np.abs(mid[:, 1] - b.center_y_m) <= b.size_y_m / 2 + margin))
+    inside = (np.abs(mid[:, 0] - b.center_x_m) <= b.size_x_m / 2 + margin) & (
+        np.abs(mid[:, 1] - b.center_y_m) <= b.size_y_m / 2 + margin
+    )
     if above_rim_counts:
         inside &= mid[:, 2] <= b.floor_z_m + b.wall_height_m + margin
     return float(lengths[~inside].sum() / lengths.sum())
 
 
-def outside_bin(world: "SimWorld") -> list[int]:
+def outside_bin(world: SimWorld) -> list[int]:
     """Indices of harnesses out of the bin: a held one mostly out, any other one partly out (dragged)."""
     held = set(world.held_indices())
     c = world.config
-    return [i for i in world.in_bin_indices()
-            if share_outside_bin(world, i) > (c.out_of_bin_share if i in held else c.dragged_share)]
+    return [
+        i
+        for i in world.in_bin_indices()
+        if share_outside_bin(world, i) > (c.out_of_bin_share if i in held else c.dragged_share)
+    ]
 
 
-def deliver(world: "SimWorld") -> None:
+def deliver(world: SimWorld) -> None:
     """The place motion is over: carry on into the output bin, then whatever is out of the bin went there
     (the held harness, and any it drags along) and is parked.
 
@@ -74,7 +78,7 @@ def deliver(world: "SimWorld") -> None:
 CARRY_RETRY_TIMESTEP_SHARES = (0.5, 0.25)
 
 
-def _carry_out(world: "SimWorld") -> None:
+def _carry_out(world: SimWorld) -> None:
     """The carry, from a snapshot: a diverged one is replayed at a finer timestep. Runs that never diverge are
     stepped exactly as before; it is off the cell's clock, and what it judges is physics, not the step size."""
     before = world.snapshot()
@@ -85,11 +89,14 @@ def _carry_out(world: "SimWorld") -> None:
         except DeviceFault as fault:
             world.restore(before)
             last = fault
-    raise DeviceFault("sim", f"{last.message} in the carry to the output bin, at every timestep down to "
-                             f"{world.config.timestep_s * CARRY_RETRY_TIMESTEP_SHARES[-1] * 1e3:g} ms")
+    raise DeviceFault(
+        "sim",
+        f"{last.message} in the carry to the output bin, at every timestep down to "
+        f"{world.config.timestep_s * CARRY_RETRY_TIMESTEP_SHARES[-1] * 1e3:g} ms",
+    )
 
 
-def _carry(world: "SimWorld", timestep_s: float) -> None:
+def _carry(world: SimWorld, timestep_s: float) -> None:
     c, m, d = world.config, world.model, world.data
     start = world.tcp
     b = world.bin_geometry

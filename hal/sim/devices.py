@@ -21,8 +21,9 @@ class SimGripper(Gripper):
 
     name = "gripper"
 
-    def __init__(self, world: SimWorld, clock, arm: Arm, geometry: GripperGeometry, faults: FaultInjector,
-                 config: SimConfig):
+    def __init__(
+        self, world: SimWorld, clock, arm: Arm, geometry: GripperGeometry, faults: FaultInjector, config: SimConfig
+    ):
         self._world = world
         self._clock = clock
         self._arm = arm
@@ -89,9 +90,13 @@ class SimGripper(Gripper):
 
     def _grasp(self) -> None:
         world, pose = self._world, self._world.tcp
-        caught = [] if self._force_empty else caught_segments(world, pose, self._geometry,
-                                                               self._config.grasp_centre_tolerance_m,
-                                                               self._config.block_grip_depth_m)
+        caught = (
+            []
+            if self._force_empty
+            else caught_segments(
+                world, pose, self._geometry, self._config.grasp_centre_tolerance_m, self._config.block_grip_depth_m
+            )
+        )
         if caught:
             world.weld([(index, k) for index, k, _ in caught])
         widths: dict[int, float] = {}

@@ -20,15 +20,21 @@ from hal.sim.scene import Placement
 _SAMPLE_M = 0.01  # packing resolution along the cables
 
 
-def pack(rng: np.random.Generator, layouts: list[HarnessLayout], config: SimConfig,
-         bin_geometry: BinGeometry, interleave_probability: float = 1.0) -> list[Placement]:
+def pack(
+    rng: np.random.Generator,
+    layouts: list[HarnessLayout],
+    config: SimConfig,
+    bin_geometry: BinGeometry,
+    interleave_probability: float = 1.0,
+) -> list[Placement]:
     placed_points = np.zeros((0, 3))
     placed_radii = np.zeros(0)
     placements = []
     for layout in layouts:
         points, radii = _samples(layout)
-        rotation, p = _fitting_rotation(rng, points, radii + config.wall_margin_m, config.drop_tilt_max_rad,
-                                        bin_geometry)
+        rotation, p = _fitting_rotation(
+            rng, points, radii + config.wall_margin_m, config.drop_tilt_max_rad, bin_geometry
+        )
         xy = _plan_offset(rng, p, radii + config.wall_margin_m, bin_geometry)
         p[:, :2] += xy
         floor_z = bin_geometry.floor_z_m + config.drop_clearance_m - (p[:, 2] - radii).min()
@@ -57,8 +63,14 @@ def _samples(layout: HarnessLayout) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(points), np.concatenate(radii)
 
 
-def _fitting_rotation(rng: np.random.Generator, points: np.ndarray, margin_m: np.ndarray, tilt_max_rad: float,
-                      b: BinGeometry, tries: int = 30) -> tuple[np.ndarray, np.ndarray]:
+def _fitting_rotation(
+    rng: np.random.Generator,
+    points: np.ndarray,
+    margin_m: np.ndarray,
+    tilt_max_rad: float,
+    b: BinGeometry,
+    tries: int = 30,
+) -> tuple[np.ndarray, np.ndarray]:
     """A random rotation under which the harness fits between the walls (the tightest of `tries` if none does)."""
     best = None
     room = np.array([b.size_x_m, b.size_y_m])
@@ -103,8 +115,9 @@ def plan_offset_range(p: np.ndarray, margin_m, b: BinGeometry) -> tuple[np.ndarr
     return np.minimum(lo, mid), np.maximum(hi, mid)
 
 
-def _free_height(p: np.ndarray, r: np.ndarray, q: np.ndarray, rq: np.ndarray, floor_z: float,
-                 clearance_m: float, interleave: bool) -> float:
+def _free_height(
+    p: np.ndarray, r: np.ndarray, q: np.ndarray, rq: np.ndarray, floor_z: float, clearance_m: float, interleave: bool
+) -> float:
     """Height to add to `p` so that it keeps `clearance_m` from every point of `q` and stays above the floor.
 
     Each pair of points closer in plan than their radii plus clearance forbids an open interval of
@@ -114,7 +127,7 @@ def _free_height(p: np.ndarray, r: np.ndarray, q: np.ndarray, rq: np.ndarray, fl
         return floor_z
     reach = r[:, None] + rq[None, :] + clearance_m
     d2 = ((p[:, None, :2] - q[None, :, :2]) ** 2).sum(axis=-1)
-    i, j = np.nonzero(d2 < reach ** 2)
+    i, j = np.nonzero(d2 < reach**2)
     if not len(i):
         return floor_z
     half = np.sqrt(reach[i, j] ** 2 - d2[i, j])

@@ -39,6 +39,7 @@ Line = tuple[np.ndarray, np.ndarray]  # segment indices in order along the line,
 def harness_lines(main_points: np.ndarray, branches: list[np.ndarray], segment_ends: list[tuple]) -> list[Line]:
     """The lines of a harness tree from its layout (the main line's points, each branch's points from its junction)
     and its segments' rest (start, end): the main line end to end, then each branch outward."""
+
     def point_index(points, p):
         hits = np.flatnonzero(np.linalg.norm(points - p, axis=1) < 1e-9)
         return int(hits[0]) if len(hits) else None
@@ -54,8 +55,12 @@ def harness_lines(main_points: np.ndarray, branches: list[np.ndarray], segment_e
             if position is not None:
                 branch_segments[b].append((position, k))
                 break
-    lines = [(np.array([main_steps[i][0] for i in sorted(main_steps)], int),
-              np.array([main_steps[i][1] for i in sorted(main_steps)], bool))]
+    lines = [
+        (
+            np.array([main_steps[i][0] for i in sorted(main_steps)], int),
+            np.array([main_steps[i][1] for i in sorted(main_steps)], bool),
+        )
+    ]
     for found in branch_segments:
         if found:
             order = [k for _, k in sorted(found)]
@@ -69,8 +74,12 @@ def _directed(ends: tuple[np.ndarray, np.ndarray], line: Line) -> tuple[np.ndarr
     return np.where(backwards[:, None], e, s), np.where(backwards[:, None], s, e)
 
 
-def harness_linking(ends_a: tuple[np.ndarray, np.ndarray], lines_a: list[Line],
-                    ends_b: tuple[np.ndarray, np.ndarray], lines_b: list[Line]) -> float:
+def harness_linking(
+    ends_a: tuple[np.ndarray, np.ndarray],
+    lines_a: list[Line],
+    ends_b: tuple[np.ndarray, np.ndarray],
+    lines_b: list[Line],
+) -> float:
     """Sum over line pairs of |Gauss linking| between two harness trees, given as (starts, ends) of their
     segments now and their lines (`harness_lines`)."""
     return sum(abs(gauss_linking(*_directed(ends_a, a), *_directed(ends_b, b))) for a in lines_a for b in lines_b)

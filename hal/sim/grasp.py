@@ -13,17 +13,18 @@ import math
 
 import numpy as np
 
+from core.poses import TcpPose
 from hal.geometry import GripperGeometry
 from hal.sim.world import SimWorld
-from hal.types import TcpPose
 
 _SAMPLE_M = 0.002  # spacing of the points tested along each segment
 _GRID = np.linspace(-1.0, 1.0, 7)
 _BLOCK_GRID = np.stack(np.meshgrid(_GRID, _GRID, _GRID, indexing="ij"), -1).reshape(-1, 3)  # box, unit half-sizes
 
 
-def caught_segments(world: SimWorld, pose: TcpPose, gripper: GripperGeometry, tolerance_m: float,
-                    block_grip_depth_m: float) -> list[tuple[int, int, float]]:
+def caught_segments(
+    world: SimWorld, pose: TcpPose, gripper: GripperGeometry, tolerance_m: float, block_grip_depth_m: float
+) -> list[tuple[int, int, float]]:
     """(harness index, segment, width it holds the fingers apart) of every segment the fingers close on."""
     closing = np.array([math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)])
     across = np.array([-closing[1], closing[0]])
@@ -38,14 +39,14 @@ def caught_segments(world: SimWorld, pose: TcpPose, gripper: GripperGeometry, to
             n = max(2, int(math.ceil(np.linalg.norm(b - a) / _SAMPLE_M)) + 1)
             p = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
             rel = p[:, :2] - centre
-            between = ((np.abs(rel @ closing) <= gripper.opening_m / 2)
-                       & (np.abs(rel @ across) <= gripper.finger_width_m / 2))
+            between = (np.abs(rel @ closing) <= gripper.opening_m / 2) & (
+                np.abs(rel @ across) <= gripper.finger_width_m / 2
+            )
             held = between & (p[:, 2] + r > tip_z) & (tip_z <= p[:, 2] + tolerance_m) & (p[:, 2] - r < reach_z)
             if held.any():
                 caught.append((index, k, 2 * r))
         for geom in np.concatenate([h.connector_geoms, h.clip_geoms]):
-            width = _block_width(world, int(geom), centre, closing, across, tip_z, reach_z, gripper,
-                                 block_grip_depth_m)
+            width = _block_width(world, int(geom), centre, closing, across, tip_z, reach_z, gripper, block_grip_depth_m)
             if width > 0:
                 body = world.model.geom_bodyid[geom]
                 k = int(np.nonzero(h.bodies == body)[0][0])
@@ -54,8 +55,7 @@ def caught_segments(world: SimWorld, pose: TcpPose, gripper: GripperGeometry, to
     return caught
 
 
-def _block_width(world: SimWorld, geom: int, centre, closing, across, tip_z, reach_z, gripper,
-                 grip_depth_m) -> float:
+def _block_width(world: SimWorld, geom: int, centre, closing, across, tip_z, reach_z, gripper, grip_depth_m) -> float:
     """How far a block (connector or clip) holds the fingers apart, 0 where they do not close on it.
 
     The block is sampled on a grid through its volume: an edge crossing the fingers counts as well as a

@@ -83,8 +83,9 @@ def blocks(segment: Segment, layout: HarnessLayout) -> list[Block]:
         out.append(Block("k", np.array([centre, 0.0, 0.0]), size / 2))
         latch = np.asarray(layout.connector_latch_size_m, float)
         if latch.all():  # on the top face, flush with the far end
-            out.append(Block("l", np.array([centre + (size[0] - latch[0]) / 2, 0.0, (size[2] + latch[2]) / 2]),
-                             latch / 2))
+            out.append(
+                Block("l", np.array([centre + (size[0] - latch[0]) / 2, 0.0, (size[2] + latch[2]) / 2]), latch / 2)
+            )
     if segment.clip_side:
         size = np.asarray(layout.clip_size_m, float)
         offset = layout.radius_m + 0.3 * size[1]  # mostly outside the cable, a tab to one side
@@ -99,13 +100,20 @@ def blocks(segment: Segment, layout: HarnessLayout) -> list[Block]:
 def make_layout(rng: np.random.Generator, config: SimConfig) -> HarnessLayout:
     kind = config.kind
     plan_config = FakeConfig(
-        harness_length_m=kind.length_m, cable_radius_min_m=config.cable_radius_min_m,
-        cable_radius_max_m=config.cable_radius_max_m, branches_min=kind.branches_min,
-        branches_max=kind.branches_max, branch_length_min_m=config.branch_length_min_m,
-        branch_length_max_m=config.branch_length_max_m, connector_size_m=config.connector_size_m,
-        loop_diameter_min_m=kind.loop_diameter_min_m, loop_diameter_max_m=kind.loop_diameter_max_m,
-        loop_ellipticity_max=config.loop_ellipticity_max, loop_spiral_max=config.loop_spiral_max,
-        segment_length_m=config.segment_length_m)
+        harness_length_m=kind.length_m,
+        cable_radius_min_m=config.cable_radius_min_m,
+        cable_radius_max_m=config.cable_radius_max_m,
+        branches_min=kind.branches_min,
+        branches_max=kind.branches_max,
+        branch_length_min_m=config.branch_length_min_m,
+        branch_length_max_m=config.branch_length_max_m,
+        connector_size_m=config.connector_size_m,
+        loop_diameter_min_m=kind.loop_diameter_min_m,
+        loop_diameter_max_m=kind.loop_diameter_max_m,
+        loop_ellipticity_max=config.loop_ellipticity_max,
+        loop_spiral_max=config.loop_spiral_max,
+        segment_length_m=config.segment_length_m,
+    )
     shape = make_shape(rng, plan_config)
     main_xy = shape.lines_xy[0]
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(main_xy, axis=0), axis=1))])
@@ -134,9 +142,16 @@ def make_layout(rng: np.random.Generator, config: SimConfig) -> HarnessLayout:
     free = [i for i in range(2, len(main) - 3) if all(abs(i - j) > 1 for j in starts)]
     chosen = rng.choice(free, size=min(config.clips_per_harness, len(free)), replace=False) if free else []
     clips = tuple((int(i), float(rng.choice([-1.0, 1.0]))) for i in sorted(chosen))
-    return HarnessLayout(tuple(line - centre for line in lines), tuple(starts), shape.connectors,
-                         shape.radius_m, clips, config.clip_size_m, config.clip_head_size_m,
-                         config.connector_latch_size_m)
+    return HarnessLayout(
+        tuple(line - centre for line in lines),
+        tuple(starts),
+        shape.connectors,
+        shape.radius_m,
+        clips,
+        config.clip_size_m,
+        config.clip_head_size_m,
+        config.connector_latch_size_m,
+    )
 
 
 def segment_tree(layout: HarnessLayout) -> list[Segment]:
@@ -178,8 +193,7 @@ def segment_tree(layout: HarnessLayout) -> list[Segment]:
         direction = direction / max(np.linalg.norm(direction), 1e-12)
         frame = _root_frame(direction) if parent_frame is None else _transport(parent_frame, direction)
         side = clip_at.get(u, 0.0) if u < len(main) and v < len(main) else 0.0
-        segments.append(Segment(len(segments), parent, nodes[u], nodes[v], at_end, leaf_connector.get(v), frame,
-                                side))
+        segments.append(Segment(len(segments), parent, nodes[u], nodes[v], at_end, leaf_connector.get(v), frame, side))
 
     first = root + 1
     add(root, first, -1, False, None)

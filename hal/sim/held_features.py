@@ -39,10 +39,13 @@ def held_harness_features(world: SimWorld) -> dict | None:
     d = forward_copy(world)
     partners = world.contact_partners(index, d)
     linking = np.array(list(linking_with_others(world, d, index).values()))
-    return {"contacts": len(partners), "touching_harnesses": len(set(partners.tolist())),
-            "covered_share": round(_covered_share(world, d, index), 4),
-            "linking_sum": round(float(np.sum(linking)), 4),
-            "linking_max": round(float(np.max(linking, initial=0.0)), 4)}
+    return {
+        "contacts": len(partners),
+        "touching_harnesses": len(set(partners.tolist())),
+        "covered_share": round(_covered_share(world, d, index), 4),
+        "linking_sum": round(float(np.sum(linking)), 4),
+        "linking_max": round(float(np.max(linking, initial=0.0)), 4),
+    }
 
 
 def forward_copy(world: SimWorld) -> mujoco.MjData:
@@ -60,10 +63,12 @@ def forward_copy(world: SimWorld) -> mujoco.MjData:
     return d
 
 
-def linking_with_others(world: SimWorld, d: mujoco.MjData, index: int,
-                        main_lines_only: bool = False) -> dict[int, float]:
+def linking_with_others(
+    world: SimWorld, d: mujoco.MjData, index: int, main_lines_only: bool = False
+) -> dict[int, float]:
     """|Gauss linking| (`harness_linking`) of harness `index` with each other harness in the bin, in `d`; with
     `main_lines_only`, of the two main lines alone."""
+
     def shape(k):
         h = world.harness(k)
         lines = harness_lines(h.layout.lines[0], list(h.layout.lines[1:]), [(s.start, s.end) for s in h.segments])

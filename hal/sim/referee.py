@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from hal.interfaces import BinReferee
 from hal.sim.world import AttemptRecord, SimWorld

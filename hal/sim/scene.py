@@ -66,8 +66,13 @@ class Scene:
     geom_harness: np.ndarray  # harness list index of every geom, -1 for the cell and the gripper
 
 
-def build_scene(config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGeometry,
-                placements: list[Placement], first_harness_id: int = 0) -> Scene:
+def build_scene(
+    config: SimConfig,
+    bin_geometry: BinGeometry,
+    gripper: GripperGeometry,
+    placements: list[Placement],
+    first_harness_id: int = 0,
+) -> Scene:
     spec = mujoco.MjSpec()
     _options(spec, config)
     _cell(spec, config, bin_geometry)
@@ -81,17 +86,31 @@ def build_scene(config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGe
     for k, (placement, segments) in enumerate(zip(placements, names)):
         bodies = np.array([model.body(f"h{k}s{s.index}").id for s in segments])
         cable = np.array([model.geom(f"h{k}s{s.index}c").id for s in segments])
-        parts = [(b.name, model.geom(f"h{k}s{s.index}{b.name}").id) for s in segments
-                 for b in blocks(s, placement.layout)]
+        parts = [
+            (b.name, model.geom(f"h{k}s{s.index}{b.name}").id) for s in segments for b in blocks(s, placement.layout)
+        ]
         connectors = np.array([g for name, g in parts if name in CONNECTOR_BLOCKS], int)
         clips = np.array([g for name, g in parts if name not in CONNECTOR_BLOCKS], int)
         welds = np.array([model.equality(f"h{k}s{s.index}w").id for s in segments])
         joint = model.body_jntadr[bodies[0]]
         tree_dofs = model.body_dofnum[bodies].sum()
         mass = float(model.body_mass[bodies].sum())
-        harnesses.append(HarnessIndex(first_harness_id + k, placement.layout, segments, bodies, cable, connectors,
-                                      clips, welds, int(model.jnt_qposadr[joint]), int(model.jnt_dofadr[joint]),
-                                      int(tree_dofs), mass))
+        harnesses.append(
+            HarnessIndex(
+                first_harness_id + k,
+                placement.layout,
+                segments,
+                bodies,
+                cable,
+                connectors,
+                clips,
+                welds,
+                int(model.jnt_qposadr[joint]),
+                int(model.jnt_dofadr[joint]),
+                int(tree_dofs),
+                mass,
+            )
+        )
     geom_harness = np.full(model.ngeom, -1, np.int32)
     for k, h in enumerate(harnesses):
         geom_harness[h.cable_geoms] = k
@@ -99,8 +118,15 @@ def build_scene(config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGe
         geom_harness[h.clip_geoms] = k
     gripper_body = model.body("gripper").id
     stirrer_mocap = int(model.body_mocapid[model.body("stirrer").id])
-    return Scene(model, harnesses, gripper_body, int(model.body_mocapid[gripper_body]), stirrer_mocap,
-                 model.geom("shuffle_lid").id, geom_harness)
+    return Scene(
+        model,
+        harnesses,
+        gripper_body,
+        int(model.body_mocapid[gripper_body]),
+        stirrer_mocap,
+        model.geom("shuffle_lid").id,
+        geom_harness,
+    )
 
 
 def _options(spec: mujoco.MjSpec, config: SimConfig) -> None:
@@ -141,25 +167,33 @@ def _bin_contact(geom, config: SimConfig) -> None:
 def _cell(spec: mujoco.MjSpec, config: SimConfig, b: BinGeometry) -> None:
     """The table (a plane, also the parking area) and the bin: a floor slab and four walls."""
     world = spec.worldbody
-    table = world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1],
-                           pos=[0, 0, config.table_z_m])
+    table = world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 1], pos=[0, 0, config.table_z_m])
     _bin_contact(table, config)
     th = config.bin_wall_thickness_m
     floor_thickness = b.floor_z_m - config.table_z_m
     if floor_thickness > 0:
-        slab = world.add_geom(name="bin_floor", type=mujoco.mjtGeom.mjGEOM_BOX,
-                              size=[b.size_x_m / 2 + th, b.size_y_m / 2 + th, floor_thickness / 2],
-                              pos=[b.center_x_m, b.center_y_m, config.table_z_m + floor_thickness / 2])
+        slab = world.add_geom(
+            name="bin_floor",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[b.size_x_m / 2 + th, b.size_y_m / 2 + th, floor_thickness / 2],
+            pos=[b.center_x_m, b.center_y_m, config.table_z_m + floor_thickness / 2],
+        )
         _bin_contact(slab, config)
     z_lo, z_hi = config.table_z_m, b.floor_z_m + b.wall_height_m
     half_z, mid_z = (z_hi - z_lo) / 2, (z_hi + z_lo) / 2
     for sign in (-1, 1):
-        x_wall = world.add_geom(name=f"wall_x{sign:+d}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                                size=[th / 2, b.size_y_m / 2 + th, half_z],
-                                pos=[b.center_x_m + sign * (b.size_x_m / 2 + th / 2), b.center_y_m, mid_z])
-        y_wall = world.add_geom(name=f"wall_y{sign:+d}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                                size=[b.size_x_m / 2, th / 2, half_z],
-                                pos=[b.center_x_m, b.center_y_m + sign * (b.size_y_m / 2 + th / 2), mid_z])
+        x_wall = world.add_geom(
+            name=f"wall_x{sign:+d}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[th / 2, b.size_y_m / 2 + th, half_z],
+            pos=[b.center_x_m + sign * (b.size_x_m / 2 + th / 2), b.center_y_m, mid_z],
+        )
+        y_wall = world.add_geom(
+            name=f"wall_y{sign:+d}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[b.size_x_m / 2, th / 2, half_z],
+            pos=[b.center_x_m, b.center_y_m + sign * (b.size_y_m / 2 + th / 2), mid_z],
+        )
         _bin_contact(x_wall, config)
         _bin_contact(y_wall, config)
 
@@ -167,13 +201,18 @@ def _cell(spec: mujoco.MjSpec, config: SimConfig, b: BinGeometry) -> None:
 def _gripper(spec: mujoco.MjSpec, config: SimConfig, g: GripperGeometry) -> None:
     """A mocap body at the TCP (fingertips' centre), z up, x along the closing direction; fingers for show."""
     x, y, z, yaw = config.home_pose
-    body = spec.worldbody.add_body(name="gripper", mocap=True, pos=[x, y, z],
-                                   quat=[math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)])
+    body = spec.worldbody.add_body(
+        name="gripper", mocap=True, pos=[x, y, z], quat=[math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]
+    )
     for sign in (-1, 1):
-        finger = body.add_geom(name=f"finger{sign:+d}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                               size=[g.finger_thickness_m / 2, g.finger_width_m / 2, g.finger_length_m / 2],
-                               pos=[sign * (g.opening_m + g.finger_thickness_m) / 2, 0, g.finger_length_m / 2],
-                               group=GRIPPER_GROUP, rgba=[0.3, 0.3, 0.35, 1])
+        finger = body.add_geom(
+            name=f"finger{sign:+d}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[g.finger_thickness_m / 2, g.finger_width_m / 2, g.finger_length_m / 2],
+            pos=[sign * (g.opening_m + g.finger_thickness_m) / 2, 0, g.finger_length_m / 2],
+            group=GRIPPER_GROUP,
+            rgba=[0.3, 0.3, 0.35, 1],
+        )
         finger.contype = finger.conaffinity = 0
 
 
@@ -186,14 +225,24 @@ def _stirrer(spec: mujoco.MjSpec, config: SimConfig, b: BinGeometry) -> None:
     wall would climb over it)."""
     r, half = config.shuffle_rod_radius_m, 0.15
     body = spec.worldbody.add_body(name="stirrer", mocap=True, pos=list(STIRRER_PARKED_M))
-    rod = body.add_geom(name="stirrer_rod", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[r, half, 0],
-                        pos=[0, 0, r + half], group=GRIPPER_GROUP, rgba=[0.2, 0.6, 0.9, 1])
+    rod = body.add_geom(
+        name="stirrer_rod",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        size=[r, half, 0],
+        pos=[0, 0, r + half],
+        group=GRIPPER_GROUP,
+        rgba=[0.2, 0.6, 0.9, 1],
+    )
     _contact(rod, config, 1, ALL_BITS)
     th, lid_half = config.bin_wall_thickness_m, 0.025  # thick: a cable the rod flicks up does not tunnel through
-    lid = spec.worldbody.add_geom(name="shuffle_lid", type=mujoco.mjtGeom.mjGEOM_BOX,
-                                  size=[b.size_x_m / 2 + th, b.size_y_m / 2 + th, lid_half],
-                                  pos=[b.center_x_m, b.center_y_m, b.floor_z_m + b.wall_height_m + lid_half],
-                                  group=GRIPPER_GROUP, rgba=[0.2, 0.6, 0.9, 0.2])
+    lid = spec.worldbody.add_geom(
+        name="shuffle_lid",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[b.size_x_m / 2 + th, b.size_y_m / 2 + th, lid_half],
+        pos=[b.center_x_m, b.center_y_m, b.floor_z_m + b.wall_height_m + lid_half],
+        group=GRIPPER_GROUP,
+        rgba=[0.2, 0.6, 0.9, 0.2],
+    )
     _contact(lid, config, 0, 0)
 
 
@@ -216,21 +265,44 @@ def _harness(spec: mujoco.MjSpec, config: SimConfig, k: int, placement: Placemen
             parent = segments[s.parent]
             pos = [parent.length_m, 0.0, 0.0] if s.at_parent_end else [0.0, 0.0, 0.0]
             body = bodies[s.parent].add_body(name=f"h{k}s{s.index}", pos=pos, quat=_quat(parent.frame.T @ s.frame))
-            body.add_joint(name=f"h{k}s{s.index}j", type=mujoco.mjtJoint.mjJNT_BALL, stiffness=stiffness,
-                           damping=config.joint_damping_nms, armature=config.joint_armature_kgm2)
+            body.add_joint(
+                name=f"h{k}s{s.index}j",
+                type=mujoco.mjtJoint.mjJNT_BALL,
+                stiffness=stiffness,
+                damping=config.joint_damping_nms,
+                armature=config.joint_armature_kgm2,
+            )
         bodies.append(body)
         length = s.length_m
-        cable = body.add_geom(name=f"h{k}s{s.index}c", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[radius, length / 2, 0],
-                              pos=[length / 2, 0, 0], quat=_Z_TO_X, mass=config.cable_mass_per_m_kg * length,
-                              rgba=[0.85, 0.55, 0.2, 1])
+        cable = body.add_geom(
+            name=f"h{k}s{s.index}c",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            size=[radius, length / 2, 0],
+            pos=[length / 2, 0, 0],
+            quat=_Z_TO_X,
+            mass=config.cable_mass_per_m_kg * length,
+            rgba=[0.85, 0.55, 0.2, 1],
+        )
         _contact(cable, config, contype, conaffinity)
         for block in blocks(s, layout):
             mass = config.connector_mass_kg if block.name == "k" else config.clip_mass_kg
-            geom = body.add_geom(name=f"h{k}s{s.index}{block.name}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                                 size=block.half_size, pos=block.pos, mass=mass, rgba=[0.9, 0.9, 0.9, 1])
+            geom = body.add_geom(
+                name=f"h{k}s{s.index}{block.name}",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=block.half_size,
+                pos=block.pos,
+                mass=mass,
+                rgba=[0.9, 0.9, 0.9, 1],
+            )
             _contact(geom, config, contype, conaffinity)
-        spec.add_equality(name=f"h{k}s{s.index}w", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
-                          name1="gripper", name2=f"h{k}s{s.index}", active=False)
+        spec.add_equality(
+            name=f"h{k}s{s.index}w",
+            type=mujoco.mjtEq.mjEQ_WELD,
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            name1="gripper",
+            name2=f"h{k}s{s.index}",
+            active=False,
+        )
     return segments
 
 

@@ -15,10 +15,11 @@ from typing import Protocol
 
 import numpy as np
 
+from core.poses import TcpPose
 from hal.errors import Unreachable
 from hal.fake.motion_path import MotionPath
 from hal.sim.config import SimConfig
-from hal.types import Motion, TcpPose
+from hal.types import Motion
 
 
 class TcpTrajectory(Protocol):
@@ -85,7 +86,7 @@ class NextageSource:
             trajectory = self.planner.plan(motion, self.q)
         except Unreachable:
             raise
-        except Exception as error:  # noqa: BLE001 - a planner failure is the arm's typed error
+        except Exception as error:
             raise Unreachable("arm", f"{motion.kind}: the NEXTAGE planner found no path ({error})") from None
         self.q = np.asarray(trajectory.q_end, dtype=float)
         return _JointPath(motion.kind, trajectory, self.planner.tcp_pose)

@@ -47,8 +47,9 @@ class _Parts:
     vertices: np.ndarray  # (P, 2) the two vertices (harness-local indices) each part rides on
 
 
-def weave(rng: np.random.Generator, layouts: list[HarnessLayout], config: SimConfig,
-          bin_geometry: BinGeometry) -> list[Placement]:
+def weave(
+    rng: np.random.Generator, layouts: list[HarnessLayout], config: SimConfig, bin_geometry: BinGeometry
+) -> list[Placement]:
     """Placements of `layouts` as one woven mat on the bin floor (see the module doc)."""
     plans = [_plan(rng, layout, config, bin_geometry) for layout in layouts]
     layers = [_layer_values(rng, xy, edges, config.weave_layer_wave) for xy, edges in plans]
@@ -117,8 +118,13 @@ def _plan(rng: np.random.Generator, layout: HarnessLayout, config: SimConfig, b:
 def _parts(layout: HarnessLayout, xy: np.ndarray, edges: np.ndarray) -> _Parts:
     """Cable segments, connector blocks (at the line ends) and clip tabs of one harness in plan."""
     r = layout.radius_m
-    xy0, xy1, radius, height, riders = [xy[edges[:, 0]]], [xy[edges[:, 1]]], [np.full(len(edges), r)], \
-        [np.full(len(edges), r)], [edges]
+    xy0, xy1, radius, height, riders = (
+        [xy[edges[:, 0]]],
+        [xy[edges[:, 1]]],
+        [np.full(len(edges), r)],
+        [np.full(len(edges), r)],
+        [edges],
+    )
 
     def block(centre, size, rider):
         xy0.append(centre[None])
@@ -139,8 +145,13 @@ def _parts(layout: HarnessLayout, xy: np.ndarray, edges: np.ndarray) -> _Parts:
         normal = np.array([-along[1], along[0]])
         size = layout.clip_size_m
         block((xy[i] + xy[i + 1]) / 2 + normal * side * (r + 0.3 * size[1]), size, (i, i + 1))
-    return _Parts(np.concatenate(xy0), np.concatenate(xy1), np.concatenate(radius).astype(float),
-                  np.concatenate(height).astype(float), np.concatenate(riders).astype(int))
+    return _Parts(
+        np.concatenate(xy0),
+        np.concatenate(xy1),
+        np.concatenate(radius).astype(float),
+        np.concatenate(height).astype(float),
+        np.concatenate(riders).astype(int),
+    )
 
 
 def _line_end_edges(layout: HarnessLayout) -> dict[tuple[int, bool], int]:
@@ -169,6 +180,7 @@ def _hops(n_vertices: int, edges: np.ndarray) -> np.ndarray:
 
 def _segment_distance(a0, a1, b0, b1) -> np.ndarray:
     """Plan distance between segments a0-a1 and b0-b1 (arrays of (N, 2)); a point is a segment of length 0."""
+
     def point_to_segment(p, s0, s1):
         d = s1 - s0
         t = np.clip(((p - s0) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-18), 0.0, 1.0)
@@ -178,8 +190,14 @@ def _segment_distance(a0, a1, b0, b1) -> np.ndarray:
         return (p[:, 0] - o[:, 0]) * (q[:, 1] - o[:, 1]) - (p[:, 1] - o[:, 1]) * (q[:, 0] - o[:, 0])
 
     crossing = (turn(a0, a1, b0) * turn(a0, a1, b1) < 0) & (turn(b0, b1, a0) * turn(b0, b1, a1) < 0)
-    d = np.minimum.reduce([point_to_segment(a0, b0, b1), point_to_segment(a1, b0, b1),
-                           point_to_segment(b0, a0, a1), point_to_segment(b1, a0, a1)])
+    d = np.minimum.reduce(
+        [
+            point_to_segment(a0, b0, b1),
+            point_to_segment(a1, b0, b1),
+            point_to_segment(b0, a0, a1),
+            point_to_segment(b1, a0, a1),
+        ]
+    )
     return np.where(crossing, 0.0, d)
 
 
@@ -205,8 +223,11 @@ class _Crossing:
     def constraints(self):
         """z[over] >= z[under] + gap for both vertices of either part (src, dst, w)."""
         if self._constraints is None:
-            self._constraints = (np.repeat(self.under, 2, axis=1).ravel(), np.tile(self.over, 2).ravel(),
-                                 np.repeat(self.gaps, 4))
+            self._constraints = (
+                np.repeat(self.under, 2, axis=1).ravel(),
+                np.tile(self.over, 2).ravel(),
+                np.repeat(self.gaps, 4),
+            )
         return self._constraints
 
 
@@ -230,8 +251,9 @@ def _solve(plans, layouts, config: SimConfig, b: BinGeometry, layers) -> list[np
     for k in range(len(plans)):
         for j in range(k + 1):
             pairs = _overlaps(parts[k], parts[j], hops[k], same=j == k, clearance=clearance)
-            crossings += _clusters(parts[k], parts[j], pairs, hops[k], hops[j], (layers[k], layers[j]),
-                                   (first[k], first[j]), (k, j))
+            crossings += _clusters(
+                parts[k], parts[j], pairs, hops[k], hops[j], (layers[k], layers[j]), (first[k], first[j]), (k, j)
+            )
         while True:
             solved, cycle = _longest_paths(z, slopes, crossings, b.floor_z_m + _MAX_HEIGHT_M)
             if solved is not None:
@@ -242,10 +264,12 @@ def _solve(plans, layouts, config: SimConfig, b: BinGeometry, layers) -> list[np
             under = [c for c in cycle if c.harnesses[0] == k != c.harnesses[1] and not c.k_over]
             own = [c for c in cycle if c.harnesses == (k, k) and not c.flipped]
             if not under + own:
-                raise RuntimeError(f"the woven bin's crossing orders hold a cycle at harness {k} that flipping "
-                                   "its crossings cannot break")
+                raise RuntimeError(
+                    f"the woven bin's crossing orders hold a cycle at harness {k} that flipping "
+                    "its crossings cannot break"
+                )
             min(under or own, key=lambda c: c.margin).flip()
-    return [z[first[k]:first[k + 1]] for k in range(len(plans))]
+    return [z[first[k] : first[k + 1]] for k in range(len(plans))]
 
 
 def _overlaps(a: _Parts, b: _Parts, hops_a: np.ndarray, same: bool, clearance: float):
@@ -285,13 +309,17 @@ def _clusters(a: _Parts, b: _Parts, pairs, hops_a, hops_b, layers, offsets, harn
         m = np.nonzero(label == value)[0]
         margin = float(layers[0][va[m]].mean() - layers[1][vb[m]].mean())
         over, under = va[m] + offsets[0], vb[m] + offsets[1]
-        out.append(_Crossing(harnesses, over, under, gaps[m], abs(margin), True) if margin > 0 else
-                   _Crossing(harnesses, under, over, gaps[m], abs(margin), False))
+        out.append(
+            _Crossing(harnesses, over, under, gaps[m], abs(margin), True)
+            if margin > 0
+            else _Crossing(harnesses, under, over, gaps[m], abs(margin), False)
+        )
     return out
 
 
-def _longest_paths(start: np.ndarray, slopes, crossings: list[_Crossing], ceiling: float,
-                   max_passes: int = 5000, look_every: int = 8):
+def _longest_paths(
+    start: np.ndarray, slopes, crossings: list[_Crossing], ceiling: float, max_passes: int = 5000, look_every: int = 8
+):
     """The least z >= start meeting every z[dst] >= z[src] + w (Bellman-Ford, one vectorised pass at a time)
     and no crossings; or None and the crossings on a positive cycle: a loop in the chain of the constraints that
     last raised each vertex (looked for every `look_every` passes), or z past `ceiling`, or no end."""
@@ -331,16 +359,16 @@ def _loop(vertex: int, last_raise, src) -> list[int]:
         seen[vertex] = len(path)
         path.append(int(last_raise[vertex]))
         vertex = int(src[last_raise[vertex]])
-    return path[seen[vertex]:] if vertex in seen else []
+    return path[seen[vertex] :] if vertex in seen else []
 
 
 def _placement(layout: HarnessLayout, xy: np.ndarray, z: np.ndarray) -> Placement:
     """The layout re-shaped to its woven pose (its rest shape), placed without a further rotation."""
     points = np.column_stack([xy, z])
-    lines, first = [points[:len(layout.lines[0])]], len(layout.lines[0])
+    lines, first = [points[: len(layout.lines[0])]], len(layout.lines[0])
     for branch, start in zip(layout.lines[1:], layout.branch_starts):
         n = len(branch) - 1
-        lines.append(np.vstack([points[start], points[first:first + n]]))
+        lines.append(np.vstack([points[start], points[first : first + n]]))
         first += n
     centre = points.mean(axis=0)
     return Placement(dataclasses.replace(layout, lines=tuple(line - centre for line in lines)), np.eye(3), centre)

@@ -10,12 +10,13 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import mujoco
 import numpy as np
 
+from core.poses import TcpPose
 from hal.errors import DeviceFault
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim.config import SimConfig
@@ -25,12 +26,14 @@ from hal.sim.harness import make_layout
 from hal.sim.scene import ALL_BITS, STIRRER_PARKED_M, HarnessIndex, Placement, Scene, build_scene
 from hal.sim.shuffle import stir_path
 from hal.sim.weave import weave
-from hal.types import TcpPose
 
 HELD_PARTS = ("connector", "clip", "cable")  # what a grasp can hold (`SimWorld.held_part`), most rigid first
 _SPECULATIVE = int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
-_DIVERGED = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
-             int(mujoco.mjtWarning.mjWARN_BADQVEL))
+_DIVERGED = (
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+)
 
 
 @dataclass
@@ -55,9 +58,16 @@ class AttemptRecord:
         return self.disposition
 
     def as_dict(self) -> dict:
-        return {"index": self.index, "grasp": self.grasp_pose.as_list(), "held": list(self.held_ids),
-                "peak_pull_n": round(self.peak_pull_n, 3), "slipped_s": self.slipped_s,
-                "placed": list(self.placed_ids), "disposition": self.disposition, "outcome": self.outcome}
+        return {
+            "index": self.index,
+            "grasp": self.grasp_pose.as_list(),
+            "held": list(self.held_ids),
+            "peak_pull_n": round(self.peak_pull_n, 3),
+            "slipped_s": self.slipped_s,
+            "placed": list(self.placed_ids),
+            "disposition": self.disposition,
+            "outcome": self.outcome,
+        }
 
 
 @dataclass
@@ -79,13 +89,17 @@ class Snapshot:
 def _joined(h: HarnessIndex, a: int, b: int) -> bool:
     """Segments `a` and `b` of a harness meet at one joint: parent and child, or siblings on the same junction."""
     sa, sb = h.segments[a], h.segments[b]
-    return (sa.parent == b or sb.parent == a
-            or (sa.parent == sb.parent and sa.parent >= 0 and sa.at_parent_end == sb.at_parent_end))
+    return (
+        sa.parent == b
+        or sb.parent == a
+        or (sa.parent == sb.parent and sa.parent >= 0 and sa.at_parent_end == sb.at_parent_end)
+    )
 
 
 class SimWorld:
-    def __init__(self, config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGeometry, n_objects: int,
-                 seed: int):
+    def __init__(
+        self, config: SimConfig, bin_geometry: BinGeometry, gripper: GripperGeometry, n_objects: int, seed: int
+    ):
         self.config = config
         self.bin_geometry = bin_geometry
         self.gripper = gripper
@@ -181,11 +195,11 @@ class SimWorld:
         m, d = self.model, self.data
         for j in np.flatnonzero(m.jnt_type == int(mujoco.mjtJoint.mjJNT_BALL)):
             a = m.jnt_qposadr[j]
-            made, now = m.qpos_spring[a:a + 4].copy(), d.qpos[a:a + 4].copy()
+            made, now = m.qpos_spring[a : a + 4].copy(), d.qpos[a : a + 4].copy()
             if np.dot(made, now) < 0:
                 now = -now  # the same rotation, on made's side of the sphere
             blend = (1 - share) * made + share * now  # normalised lerp: the bends are small rotations
-            m.qpos_spring[a:a + 4] = blend / np.linalg.norm(blend)
+            m.qpos_spring[a : a + 4] = blend / np.linalg.norm(blend)
 
     def bin_is_asleep(self) -> bool:
         """Every harness in the bin asleep (MuJoCo's sleep: a tree at rest drops out of the pipeline)."""
@@ -273,7 +287,7 @@ class SimWorld:
     def contact_harnesses(self, data: mujoco.MjData | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The harness index (-1: none) of each side of every current contact (in `data`, if given)."""
         d, owner = self.data if data is None else data, self.scene.geom_harness
-        return owner[d.contact.geom1[:d.ncon]], owner[d.contact.geom2[:d.ncon]]
+        return owner[d.contact.geom1[: d.ncon]], owner[d.contact.geom2[: d.ncon]]
 
     def contact_partners(self, index: int, data: mujoco.MjData | None = None) -> np.ndarray:
         """The other harness of every contact between harness `index` and another one (in `data`, if given)."""
@@ -287,16 +301,16 @@ class SimWorld:
         self.parked.add(index)
         for j in range(m.njnt):
             if m.jnt_bodyid[j] in h.bodies and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_BALL:
-                d.qpos[m.jnt_qposadr[j]:m.jnt_qposadr[j] + 4] = (1.0, 0.0, 0.0, 0.0)
+                d.qpos[m.jnt_qposadr[j] : m.jnt_qposadr[j] + 4] = (1.0, 0.0, 0.0, 0.0)
         rest = h.layout.points()
         origin = np.asarray(self.config.park_origin_m, float) + np.array([slot * self.config.park_spacing_m, 0, 0])
         root_start = h.segments[0].start
         z = self.config.table_z_m + h.radius_m + 0.04 - (rest[:, 2].min() - root_start[2])
-        d.qpos[h.qpos_adr:h.qpos_adr + 3] = origin[0], origin[1], z
+        d.qpos[h.qpos_adr : h.qpos_adr + 3] = origin[0], origin[1], z
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, np.ascontiguousarray(h.segments[0].frame).reshape(9))
-        d.qpos[h.qpos_adr + 3:h.qpos_adr + 7] = quat
-        d.qvel[h.dof_adr:h.dof_adr + h.n_dof] = 0.0
+        d.qpos[h.qpos_adr + 3 : h.qpos_adr + 7] = quat
+        d.qvel[h.dof_adr : h.dof_adr + h.n_dof] = 0.0
         mujoco.mj_forward(m, d)
 
     # ------------------------------------------------------------------ time
@@ -329,8 +343,9 @@ class SimWorld:
         return math.isfinite(self.data.qpos.sum() + self.data.qvel.sum())
 
     def _diverged(self):
-        raise DeviceFault("sim", f"physics diverged at t = {self.data.time:.3f} s (unstable accelerations "
-                                 "or NaN in the state)")
+        raise DeviceFault(
+            "sim", f"physics diverged at t = {self.data.time:.3f} s (unstable accelerations or NaN in the state)"
+        )
 
     # ------------------------------------------------------------------ gripper and welds
 
@@ -357,8 +372,9 @@ class SimWorld:
         welds = []
         for index in sorted({i for i, _ in segments}):
             h = self.harness(index)
-            caught = sorted({k for i, k in segments if i == index},
-                            key=lambda k: np.linalg.norm(d.geom_xpos[h.cable_geoms[k]] - p1))
+            caught = sorted(
+                {k for i, k in segments if i == index}, key=lambda k: np.linalg.norm(d.geom_xpos[h.cable_geoms[k]] - p1)
+            )
             nearest, held = caught[0], []
             for segment in caught:
                 if not self.config.weld_joined_segments and any(_joined(h, segment, k) for k in held):
@@ -413,12 +429,12 @@ class SimWorld:
         # equality rows come first among the constraint rows (MuJoCo orders them so), d.ne of them. A plain
         # loop: this runs on every step, and np.isin on a few dozen ids costs several times as much
         held = self.held_welds
-        rows = [row for row, eq in enumerate(d.efc_id[:d.ne].tolist()) if eq in held]
+        rows = [row for row, eq in enumerate(d.efc_id[: d.ne].tolist()) if eq in held]
         force = np.zeros(3)
         # a weld's rows come 3 translational (cell axes) then 3 rotational, per active weld in order; the
         # constraint is body1 (gripper) minus body2 (segment), so its force is what pulls on the gripper
         for start in rows[::6]:
-            force += d.efc_force[start:start + 3]
+            force += d.efc_force[start : start + 3]
         return force
 
     def update_load(self) -> None:
@@ -459,9 +475,18 @@ class SimWorld:
     def snapshot(self) -> Snapshot:
         data = mujoco.MjData(self.model)
         mujoco.mj_copyData(data, self.model, self.data)
-        return Snapshot(data, self.model.eq_data.copy(), self.held_welds, tuple(sorted(self.parked)), self.tcp,
-                        self.gripper_closed, self.grip_width_m, self.load_n.copy(), copy.deepcopy(self.attempts),
-                        self.last_placed_count)
+        return Snapshot(
+            data,
+            self.model.eq_data.copy(),
+            self.held_welds,
+            tuple(sorted(self.parked)),
+            self.tcp,
+            self.gripper_closed,
+            self.grip_width_m,
+            self.load_n.copy(),
+            copy.deepcopy(self.attempts),
+            self.last_placed_count,
+        )
 
     def restore(self, snapshot: Snapshot) -> None:
         """Back to a snapshot of this same bin (not across a reload)."""

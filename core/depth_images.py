@@ -34,17 +34,24 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from policy.observation import BadObservation, CameraModel, DepthFrame
+from core.observation import BadObservation, CameraModel, DepthFrame
 
 MM_PER_PX = 0.6
 MM_PER_LEVEL = 0.2
 FLOOR_LEVEL = 2
 
 
-def load_height_png(path: str | Path, mm_per_px: float = MM_PER_PX, mm_per_level: float = MM_PER_LEVEL,
-                    camera_height_m: float = 1.0, floor_level: int = FLOOR_LEVEL, zero_is_no_data: bool = True,
-                    camera_xy_m: tuple[float, float] = (0.0, 0.0), stamp_s: float = 0.0,
-                    sequence: int = 0) -> DepthFrame:
+def load_height_png(
+    path: str | Path,
+    mm_per_px: float = MM_PER_PX,
+    mm_per_level: float = MM_PER_LEVEL,
+    camera_height_m: float = 1.0,
+    floor_level: int = FLOOR_LEVEL,
+    zero_is_no_data: bool = True,
+    camera_xy_m: tuple[float, float] = (0.0, 0.0),
+    stamp_s: float = 0.0,
+    sequence: int = 0,
+) -> DepthFrame:
     """Read an 8-bit height image (1 channel, or 3 identical ones) as a `DepthFrame`.
 
     Raises `BadObservation` naming the file when it is missing, unreadable, not 8-bit, or
@@ -60,19 +67,34 @@ def load_height_png(path: str | Path, mm_per_px: float = MM_PER_PX, mm_per_level
         raise BadObservation(f"depth image {path} is {image.dtype}, expected 8-bit grey levels")
     if image.ndim == 3:
         if image.shape[2] not in (3, 4) or not all(np.array_equal(image[..., 0], image[..., c]) for c in (1, 2)):
-            raise BadObservation(f"depth image {path} has {image.shape[2]} differing channels: "
-                                 f"a colour picture, not an 8-bit height map")
+            raise BadObservation(
+                f"depth image {path} has {image.shape[2]} differing channels: a colour picture, not an 8-bit height map"
+            )
         image = image[..., 0]
-    return height_image_to_frame(image, mm_per_px=mm_per_px, mm_per_level=mm_per_level,
-                                 camera_height_m=camera_height_m, floor_level=floor_level,
-                                 zero_is_no_data=zero_is_no_data, camera_xy_m=camera_xy_m,
-                                 stamp_s=stamp_s, sequence=sequence)
+    return height_image_to_frame(
+        image,
+        mm_per_px=mm_per_px,
+        mm_per_level=mm_per_level,
+        camera_height_m=camera_height_m,
+        floor_level=floor_level,
+        zero_is_no_data=zero_is_no_data,
+        camera_xy_m=camera_xy_m,
+        stamp_s=stamp_s,
+        sequence=sequence,
+    )
 
 
-def height_image_to_frame(levels: np.ndarray, mm_per_px: float = MM_PER_PX, mm_per_level: float = MM_PER_LEVEL,
-                          camera_height_m: float = 1.0, floor_level: int = FLOOR_LEVEL,
-                          zero_is_no_data: bool = True, camera_xy_m: tuple[float, float] = (0.0, 0.0),
-                          stamp_s: float = 0.0, sequence: int = 0) -> DepthFrame:
+def height_image_to_frame(
+    levels: np.ndarray,
+    mm_per_px: float = MM_PER_PX,
+    mm_per_level: float = MM_PER_LEVEL,
+    camera_height_m: float = 1.0,
+    floor_level: int = FLOOR_LEVEL,
+    zero_is_no_data: bool = True,
+    camera_xy_m: tuple[float, float] = (0.0, 0.0),
+    stamp_s: float = 0.0,
+    sequence: int = 0,
+) -> DepthFrame:
     """A (H, W) uint8 height image as a `DepthFrame` (see the module docstring for the scale)."""
     if mm_per_px <= 0 or mm_per_level <= 0 or camera_height_m <= 0:
         raise ValueError("mm_per_px, mm_per_level and camera_height_m must be > 0")
@@ -85,6 +107,10 @@ def height_image_to_frame(levels: np.ndarray, mm_per_px: float = MM_PER_PX, mm_p
     if zero_is_no_data:
         depth_m[levels == 0] = np.nan
     h, w = levels.shape
-    camera = CameraModel.looking_down(w, h, focal_px=camera_height_m / (mm_per_px * 1e-3),
-                                      position_cell_m=(camera_xy_m[0], camera_xy_m[1], camera_height_m))
+    camera = CameraModel.looking_down(
+        w,
+        h,
+        focal_px=camera_height_m / (mm_per_px * 1e-3),
+        position_cell_m=(camera_xy_m[0], camera_xy_m[1], camera_height_m),
+    )
     return DepthFrame(depth_m=depth_m, camera=camera, stamp_s=stamp_s, sequence=sequence)

@@ -33,8 +33,13 @@ class CameraModel:
     T_cell_camera: np.ndarray = field(repr=False)
 
     @staticmethod
-    def looking_down(width_px: int, height_px: int, focal_px: float, position_cell_m: tuple[float, float, float],
-                     yaw_rad: float = 0.0) -> "CameraModel":
+    def looking_down(
+        width_px: int,
+        height_px: int,
+        focal_px: float,
+        position_cell_m: tuple[float, float, float],
+        yaw_rad: float = 0.0,
+    ) -> CameraModel:
         """A camera at `position_cell_m` looking straight down (image x along cell x for yaw 0)."""
         c, s = np.cos(yaw_rad), np.sin(yaw_rad)
         # camera x -> cell (c, s, 0); camera y -> cell (s, -c, 0); camera z (view) -> cell -z
@@ -42,8 +47,9 @@ class CameraModel:
         T = np.eye(4)
         T[:3, :3] = R
         T[:3, 3] = position_cell_m
-        return CameraModel(width_px, height_px, float(focal_px), float(focal_px),
-                           (width_px - 1) / 2.0, (height_px - 1) / 2.0, T)
+        return CameraModel(
+            width_px, height_px, float(focal_px), float(focal_px), (width_px - 1) / 2.0, (height_px - 1) / 2.0, T
+        )
 
     def pixel_rays_camera(self) -> np.ndarray:
         """(H, W, 3) camera-frame ray directions scaled so that z = 1 (multiply by depth)."""
@@ -58,16 +64,20 @@ class CameraModel:
         return p_camera @ self.T_cell_camera[:3, :3].T + self.T_cell_camera[:3, 3]
 
     def pixel_to_cell(self, u_px: float, v_px: float, depth_m: float) -> np.ndarray:
-        p_camera = np.array([(u_px - self.cx_px) / self.fx_px * depth_m,
-                             (v_px - self.cy_px) / self.fy_px * depth_m, depth_m])
+        p_camera = np.array(
+            [(u_px - self.cx_px) / self.fx_px * depth_m, (v_px - self.cy_px) / self.fy_px * depth_m, depth_m]
+        )
         return self.T_cell_camera[:3, :3] @ p_camera + self.T_cell_camera[:3, 3]
 
     def cell_to_pixel(self, p_cell: np.ndarray) -> tuple[float, float, float]:
         """(u, v, depth) of a cell-frame point."""
         R, t = self.T_cell_camera[:3, :3], self.T_cell_camera[:3, 3]
         p_camera = R.T @ (np.asarray(p_cell, dtype=float) - t)
-        return (self.fx_px * p_camera[0] / p_camera[2] + self.cx_px,
-                self.fy_px * p_camera[1] / p_camera[2] + self.cy_px, float(p_camera[2]))
+        return (
+            self.fx_px * p_camera[0] / p_camera[2] + self.cx_px,
+            self.fy_px * p_camera[1] / p_camera[2] + self.cy_px,
+            float(p_camera[2]),
+        )
 
     def metres_per_pixel(self, depth_m: float) -> float:
         return depth_m / self.fx_px
@@ -96,8 +106,10 @@ class DepthFrame:
         if d.size == 0:
             raise BadObservation("depth frame is empty")
         if d.shape != (self.camera.height_px, self.camera.width_px):
-            raise BadObservation(f"depth frame is {d.shape[1]}x{d.shape[0]} px but the camera model is "
-                                 f"{self.camera.width_px}x{self.camera.height_px}: check the camera config")
+            raise BadObservation(
+                f"depth frame is {d.shape[1]}x{d.shape[0]} px but the camera model is "
+                f"{self.camera.width_px}x{self.camera.height_px}: check the camera config"
+            )
         if d.dtype != np.float32:
             raise BadObservation(f"depth frame must be float32 metres, got {d.dtype}")
         valid = np.isfinite(d)

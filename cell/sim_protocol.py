@@ -32,22 +32,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cell.config import CellConfig
+from cell.factory import camera_model
+from core.actions import ACTIONS, DIRECT_LIFT, Action, action_by_name, nominal_phase_durations_s
+from core.observation import DepthFrame
+from core.poses import TcpPose
 from hal import primitives
 from hal.errors import HalError, Unreachable
-from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim import SimConfig, build_sim_backend
 from hal.sim.delivery import share_outside_bin
-from hal.types import Motion, MotionState, TcpPose
-from policy.actions import ACTIONS, DIRECT_LIFT, Action, action_by_name, nominal_phase_durations_s
+from hal.types import Motion, MotionState
 from policy.baselines import detect_grasps_in
 from policy.fge import FgeParams
-from policy.observation import CameraModel, DepthFrame
 from policy.plan import GraspCandidate, NoGraspFound
 
-# The cell's default geometry (hal may not import cell; tests/test_config.py checks they agree)
-CAMERA = CameraModel.looking_down(400, 440, 909.0, (0.525, 0.065, 1.0))
-BIN = BinGeometry(center_x_m=0.525, center_y_m=0.065)
-HAND = GripperGeometry()
+# The cell's default geometry: the protocol measures the cell that `cell run` builds
+_DEFAULTS = CellConfig()
+CAMERA = camera_model(_DEFAULTS)
+BIN = _DEFAULTS.bin
+HAND = _DEFAULTS.hand.geometry()
 
 
 def ready_pile(config: SimConfig, n_objects: int, seed: int):
@@ -57,8 +60,10 @@ def ready_pile(config: SimConfig, n_objects: int, seed: int):
     backend.connect()
     backend.wrist.set_bias()
     return backend
-PICK = primitives.PickGeometry()
-HELIX = primitives.HelixParams()
+
+
+PICK = _DEFAULTS.pick
+HELIX = _DEFAULTS.helix
 HOLD_S = 0.5  # the force check's still window
 MAX_GRASP_TRIES = 4
 JUDGES = ("place", "settled")
@@ -79,6 +84,7 @@ def run_motion(backend, motion: Motion, step_s: float = POLL_S) -> None:
 
 # ---------------------------------------------------------------------------- grasping
 
+
 def capture_grasps(backend, fge: FgeParams | None = None) -> tuple[DepthFrame, list[GraspCandidate]]:
     """One depth capture and its FGE candidates, best first (raises NoGraspFound)."""
     frame = backend.camera.capture(3.0)
@@ -96,8 +102,14 @@ def close_on(backend, candidate: GraspCandidate) -> int:
     return len(backend.world.held_ids())
 
 
-def grasp_in_order(backend, grasps, order, skipped: list | None = None, avoid_parts: tuple[str, ...] = (),
-                   actions: tuple[str, ...] = ()) -> tuple[int, TcpPose] | None:
+def grasp_in_order(
+    backend,
+    grasps,
+    order,
+    skipped: list | None = None,
+    avoid_parts: tuple[str, ...] = (),
+    actions: tuple[str, ...] = (),
+) -> tuple[int, TcpPose] | None:
     """Close on `grasps[i]` for i in `order` (each from the same state) until the fingers hold exactly one
     harness: (i, pose), the gripper closed on it. Grasps that close on nothing or on two harnesses at once
     are tried no further (no action can make those a single pick) and noted in `skipped`, as are grasps the
@@ -123,8 +135,9 @@ def grasp_in_order(backend, grasps, order, skipped: list | None = None, avoid_pa
     return None
 
 
-def grasp_pile(backend, skipped: list | None = None, avoid_parts: tuple[str, ...] = (),
-               actions: tuple[str, ...] = ()) -> TcpPose | None:
+def grasp_pile(
+    backend, skipped: list | None = None, avoid_parts: tuple[str, ...] = (), actions: tuple[str, ...] = ()
+) -> TcpPose | None:
     """Capture, then close on FGE grasps best first (at most MAX_GRASP_TRIES, or every candidate when some
     parts are avoided) until one holds exactly one harness, by none of `avoid_parts`, from which every one
     of `actions` plans."""
@@ -139,11 +152,13 @@ def grasp_pile(backend, skipped: list | None = None, avoid_parts: tuple[str, ...
 
 def pick_steps(candidate: GraspCandidate, action_name: str) -> primitives.PickSteps:
     """The whole attempt of one action from one grasp, as the cell would plan it."""
-    return primitives.PickSteps(primitives.pose_of(candidate), action_by_name(action_name), HELIX, PICK,
-                                (BIN.center_x_m, BIN.center_y_m))
+    return primitives.PickSteps(
+        primitives.pose_of(candidate), action_by_name(action_name), HELIX, PICK, (BIN.center_x_m, BIN.center_y_m)
+    )
 
 
 # ---------------------------------------------------------------------------- judging
+
 
 def touching(world, index: int) -> int:
     """Contacts between harness `index` and any other harness now."""
@@ -167,8 +182,11 @@ class PlaceWatch:
         beyond_walls = max(BEYOND_WALLS_SHARE, dragged_share)
         if any(share_outside_bin(world, i, above_rim_counts=False) > beyond_walls for i in others):
             return False, "dragged"
-        clear = (touching(world, target) == 0 and world.max_speed_m_s(others) < STILL_M_S
-                 and all(share_outside_bin(world, i) <= dragged_share for i in others))
+        clear = (
+            touching(world, target) == 0
+            and world.max_speed_m_s(others) < STILL_M_S
+            and all(share_outside_bin(world, i) <= dragged_share for i in others)
+        )
         self.clear_polls = self.clear_polls + 1 if clear else 0
         if self.clear_polls >= CLEAR_POLLS:
             return True, "single"
@@ -176,6 +194,7 @@ class PlaceWatch:
 
 
 # ---------------------------------------------------------------------------- actions
+
 
 @dataclass
 class _Run:
@@ -197,12 +216,13 @@ def _action_phases(backend, grasp: TcpPose, action: Action):
     """The motions of an action in order: (phase key, maker); the key names what two actions share."""
     durations = dict(zip(primitives.ACTION_PHASES, nominal_phase_durations_s(action)))
     angles = {"lift": 0.0, "helix": action.helix_angle_rad, "spin": action.spin_angle_rad}
-    return [((phase, angles[phase], durations[phase]), lambda make=make: make(backend.arm.tcp_pose()))
-            for phase, make in primitives.action_phases(grasp, action, HELIX)]
+    return [
+        ((phase, angles[phase], durations[phase]), lambda make=make: make(backend.arm.tcp_pose()))
+        for phase, make in primitives.action_phases(grasp, action, HELIX)
+    ]
 
 
-def _place(backend, stop_when_settled: bool, load_trace: list | None = None
-           ) -> tuple[tuple[bool, str] | None, float]:
+def _place(backend, stop_when_settled: bool, load_trace: list | None = None) -> tuple[tuple[bool, str] | None, float]:
     """Run the place motion under a `PlaceWatch`: (its verdict or None, share of the place run by then).
     Stopped at the verdict if asked; else it runs on, and its end delivers (the referee judges). With a
     `load_trace` list, every poll appends [share of the place run, wrist load N, gripper x m, y m] to it."""
@@ -218,8 +238,14 @@ def _place(backend, stop_when_settled: bool, load_trace: list | None = None
             return verdict, fraction
         if load_trace is not None:
             tcp = backend.arm.tcp_pose()
-            load_trace.append([round(progress.fraction, 3), round(backend.wrist.read(0.2).force_magnitude_n, 3),
-                               round(tcp.x_m, 4), round(tcp.y_m, 4)])
+            load_trace.append(
+                [
+                    round(progress.fraction, 3),
+                    round(backend.wrist.read(0.2).force_magnitude_n, 3),
+                    round(tcp.x_m, 4),
+                    round(tcp.y_m, 4),
+                ]
+            )
         if verdict is None and (verdict := watch.update(backend.world)) is not None:
             fraction = progress.fraction
             if stop_when_settled:
@@ -234,8 +260,13 @@ def _finish(backend, run: _Run, judge: str, measure: bool, trace_place: bool = F
     action_end_s = backend.clock.now()
     backend.clock.sleep(HOLD_S)
     hold_n = float(backend.wrist.read(0.2).force_magnitude_n)
-    record = {"action": run.name, "hold_n": hold_n, "action_sim_s": run.sim_s, "action_wall_s": run.wall_s,
-              "judge": judge}
+    record = {
+        "action": run.name,
+        "hold_n": hold_n,
+        "action_sim_s": run.sim_s,
+        "action_wall_s": run.wall_s,
+        "judge": judge,
+    }
     place_start_s = backend.clock.now()
     trace = [] if trace_place else None
     verdict, fraction = _place(backend, stop_when_settled=judge == "settled", load_trace=trace)
@@ -244,14 +275,28 @@ def _finish(backend, run: _Run, judge: str, measure: bool, trace_place: bool = F
     record["slipped_in"] = _slip_phase(backend.world.attempt, action_end_s - run.sim_s, action_end_s, place_start_s)
     if judge == "settled" and verdict is not None:
         success, outcome = verdict
-        record.update({"success": success, "outcome": outcome, "placed": None, "settled_at": round(fraction, 3),
-                       "peak_n": backend.world.attempt.peak_pull_n})
+        record.update(
+            {
+                "success": success,
+                "outcome": outcome,
+                "placed": None,
+                "settled_at": round(fraction, 3),
+                "peak_n": backend.world.attempt.peak_pull_n,
+            }
+        )
     else:
         backend.gripper.open()
         attempt = backend.referee.last_attempt()
         placed = backend.referee.last_placed_count()
-        record.update({"success": placed == 1 and attempt.outcome == "single", "placed": placed,
-                       "outcome": attempt.outcome, "peak_n": attempt.peak_pull_n, "settled_at": None})
+        record.update(
+            {
+                "success": placed == 1 and attempt.outcome == "single",
+                "placed": placed,
+                "outcome": attempt.outcome,
+                "peak_n": attempt.peak_pull_n,
+                "settled_at": None,
+            }
+        )
         if measure:
             record["settled_success"] = record["success"] if verdict is None else verdict[0]
             record["settled_outcome"] = record["outcome"] if verdict is None else verdict[1]
@@ -273,8 +318,9 @@ def _slip_phase(attempt, action_start_s: float, action_end_s: float, place_start
     return "hold" if t <= place_start_s else "place"
 
 
-def run_action(backend, grasp: TcpPose, name: str, judge: str = "place", measure: bool = False,
-               trace_place: bool = False) -> dict:
+def run_action(
+    backend, grasp: TcpPose, name: str, judge: str = "place", measure: bool = False, trace_place: bool = False
+) -> dict:
     """One action from the current state (the gripper closed on one harness), judged as `judge` says.
 
     The record: action, success, outcome, placed (None when settled early), settled_at (share of the place
@@ -303,12 +349,25 @@ UNJUDGED_OUTCOMES = ("diverged", "unreachable")
 
 def unjudged_record(name: str, error: Exception) -> dict:
     outcome = "unreachable" if isinstance(error, Unreachable) else "diverged"
-    return {"action": name, "success": False, "placed": 0, "outcome": outcome, "peak_n": float("nan"),
-            "error": str(error)}
+    return {
+        "action": name,
+        "success": False,
+        "placed": 0,
+        "outcome": outcome,
+        "peak_n": float("nan"),
+        "error": str(error),
+    }
 
 
-def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share_prefixes: bool = True,
-                measure: bool = False, trace_place: bool = False) -> list[dict]:
+def run_actions(
+    backend,
+    grasp: TcpPose,
+    names=None,
+    judge: str = "place",
+    share_prefixes: bool = True,
+    measure: bool = False,
+    trace_place: bool = False,
+) -> list[dict]:
     """Every action in `names` (default: all of Table I) from the current state (the gripper closed on one
     harness), one record each in the order of `names`. A diverged physics state or a motion the arm cannot
     plan fails that action only (outcome "diverged" or "unreachable"). With `share_prefixes` the common phases
@@ -337,7 +396,7 @@ def run_actions(backend, grasp: TcpPose, names=None, judge: str = "place", share
             backend.restore(state)
             for k in range(depth, len(keys)):
                 _timed(backend, run, phases[k][1])
-                reached[keys[:k + 1]] = (backend.snapshot(), run.wall_s, run.sim_s)
+                reached[keys[: k + 1]] = (backend.snapshot(), run.wall_s, run.sim_s)
             records[name] = _finish(backend, run, judge, measure, trace_place)
         except HalError as error:
             records[name] = unjudged_record(name, error)
