@@ -18,13 +18,9 @@ FREE, ENTANGLED, DROPPED = "free", "entangled", "dropped"
 class ForceCheckParams:
     harness_weight_n: float = 0.80  # one harness hanging alone from the gripper
     hold_window_s: float = 0.5  # the arm holds still this long while the load is averaged
-    # hold load above this many harness weights: it drags others. A harness lifted to the helix height
-    # (0.32-0.46 m for the 74 cm one) still has its tail in the pile, which pulls it down: singles in the sim read
-    # a median 1.0-1.7 N. In randomized sim bins of 18-25 (16 seeds, 96 attempts a cell) FM-R at 1.6 weights
-    # (1.28 N) put back 60-67 grasps of 96 where FM carried others out in 19-29, and placed 26-30 singles; at 2.5
-    # weights (2.0 N) it put back 40-55 and placed 33-48, at much the same success rate (80-87 % against 81-90 %;
-    # table_v_sim_nextage_fmr_2n and _randomized in benchmarks/results, force_check_sim.txt). A real cell should
-    # sweep its own loads.
+    # hold load above this many harness weights: it drags others. A harness lifted to the helix height still
+    # has its tail in the pile, which pulls it down, so a lone one reads more than its weight; the ratio trades
+    # put-backs against carried-out tangles (docs/simulation.md). A real cell should sweep its own loads.
     entangled_ratio: float = 2.5
     rise_threshold_n: float = 1.5  # a pull this far above one weight at the end of the action: entangled
     rise_window_s: float = 0.3  # "the end of the action": its last this many seconds

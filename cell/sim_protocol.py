@@ -16,8 +16,7 @@ How the outcome is judged (`judge`):
   failure: the harness slipped out of the fingers, or another one hangs beyond the bin walls by more than
   30 % of its length and more than `dragged_share`. With `measure`, a
   "place" run also says what the settled judgement would have said (`settled_success`), from the same run:
-  the agreement figure. Judging right after the hold without any place was tried and rejected: it agreed
-  with the place on 42 of 77 actions (the held harness's tail still lies in the pile during the hold).
+  the agreement figure. The hold alone cannot be judged: the held harness's tail still lies in the pile.
 
 `run_actions` runs several actions from one saved state; with `share_prefixes` the phases two actions have
 in common run once (every action starts with the same lift; `hs` is `h` and a spin, `fs` is `f` and a
@@ -69,8 +68,8 @@ MAX_GRASP_TRIES = 4
 JUDGES = ("place", "settled")
 POLL_S = 0.05  # motions are polled (and a place watched) this often
 
-# The settled judgement (`PlaceWatch`), chosen on 82 traced places (12 piles of 6-18 harnesses), then checked
-# on 126 others (18 piles, `cell datagen --judge place`): it agreed with the referee on all of them
+# The settled judgement (`PlaceWatch`); `cell datagen --judge place` records its agreement with the
+# referee (docs/simulation.md)
 CLEAR_POLLS = 3  # the held harness touches no other one for this many polls in a row ...
 STILL_M_S = 0.05  # ... while no other one moves faster than this
 BEYOND_WALLS_SHARE = 0.3  # another harness with more than this share of its length beyond the walls: dragged out

@@ -37,9 +37,9 @@ from core.actions import ACTION_NAMES, ACTIONS
 from core.observation import CameraModel, DepthFrame
 
 IMAGE_SIZE_PX = 224
-# Heights above the bin floor are scaled by this range and clipped to [0, 1]. The fake bin's
-# piles stay under 6 cm and the paper's real ones under ~5 cm (core/depth_images.py); the rim
-# and anything above 10 cm saturate, which is harmless: nothing is grasped there.
+# Heights above the bin floor are scaled by this range and clipped to [0, 1]. Piles, simulated and
+# real (core/depth_images.py), stay well under it; the rim and anything above saturate, which is
+# harmless: nothing is grasped there.
 HEIGHT_RANGE_M = 0.10
 N_ACTIONS = len(ACTIONS)
 BACKBONES = ("compact", "compact-local", "resnet50")

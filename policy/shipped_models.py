@@ -7,8 +7,8 @@ from pathlib import Path
 SHIPPED_MODELS_DIR = Path(__file__).resolve().parent / "models"  # trained on the simulated cell, in the repo
 
 
-# the cell's default learned policy: of the shipped models, the one that did best on held-out sim piles (on 126
-# piles none had seen, its top grasp's dl worked in 87 %, sim_plain's in 72 %, the best FGE one's in 75 %)
+# the cell's default learned policy: the shipped model that chose best on held-out simulated piles
+# (docs/benchmarks.md gives the figures)
 DEFAULT_POLICY_MODEL = "sim_fm"
 
 
