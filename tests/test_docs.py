@@ -64,7 +64,7 @@ def test_links_stay_inside_the_repository_and_resolve(path: Path):
 
 
 def test_link_pattern_finds_links():
-    sample = "see [a](docs/a.md), ![pic](images/p.png) and [b](b.md#part \"title\")"
+    sample = 'see [a](docs/a.md), ![pic](images/p.png) and [b](b.md#part "title")'
     assert re.findall(LINK, sample) == ["docs/a.md", "images/p.png", "b.md#part"]
 
 
