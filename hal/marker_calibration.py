@@ -452,11 +452,11 @@ def _read_csv_pairs(path: Path, text: str) -> tuple[list[str], np.ndarray, np.nd
         fields = next(csv.reader([content])) if "," in content else content.split()
         fields = [f.strip() for f in fields]
         values = _finite_floats(fields)
-        if values is None and header_allowed and _finite_floats(fields[:1]) is None:
-            if not any(_finite_floats([f]) is not None for f in fields):  # a header: names only
-                header_allowed = False
-                continue
+        # a header (names, no number at all) may open the file; a half-numeric row is a bad row, not a header
+        is_header = header_allowed and not any(_finite_floats([f]) is not None for f in fields)
         header_allowed = False
+        if is_header:
+            continue
         if values is None or len(values) != 6:
             raise PointPairsFileError(
                 path,
