@@ -9,11 +9,7 @@ Prints the matrix (ok / FAIL / n/a = phase never reached) and, as its last line,
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cell.fault_matrix import format_matrix, run_matrix, totals
 

@@ -14,15 +14,11 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from core.depth_images import load_height_png  # noqa: E402
-from policy.fge import FgeParams, detect_grasps  # noqa: E402
+from core.depth_images import load_height_png
+from policy.fge import FgeParams, detect_grasps
 
 # public data kept outside the repository, next to it
-DEFAULT_IMAGES = ROOT.parent / "shared" / "data" / "real-depth"
+DEFAULT_IMAGES = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-depth"
 
 
 def time_image(path: Path, params: FgeParams, repeats: int) -> tuple[float, list[float], int]:

@@ -1,6 +1,6 @@
 """How well does the wrist-force check (FM-R's recovery trigger) tell, in the sim, a harness that comes out alone?
 
-    .venv/bin/python benchmarks/force_check_sim.py benchmarks/results/sim_actions_seed10_weld.jsonl [...]
+    .venv/bin/python benchmarks/force_check_sim.py RUN.jsonl [...]
 
 Reads `benchmarks/sim_actions.py` output: every record carries the wrist load after the action's 0.5 s hold
 (`hold_n`, what the cell's force check averages), the peak pull during it (`peak_n`) and the referee's outcome
@@ -26,15 +26,23 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 from behaviors.force_check import DROPPED, ForceCheckParams, judge_force
-from benchmarks.held_features import failure_auc
 from cell.sim_protocol import UNJUDGED_OUTCOMES
 from core.actions import ACTION_NAMES
 
-SWEEP_N = (1.0, 1.28, 1.6, 2.0, 2.4, 3.0)  # 1.28 N: the default before, 2.0 N: now
+SWEEP_N = (1.0, 1.28, 1.6, 2.0, 2.4, 3.0)  # 2.0 N: the default (ForceCheckParams)
 PLACE_SHARES = (0.05, 0.15, 0.3, 0.5, 0.7)
+
+
+def failure_auc(values, failed) -> float | None:
+    """P(a failure's value > a success's value), ties count half (Mann-Whitney); None without both classes."""
+    values, failed = np.asarray(values, float), np.asarray(failed, bool)
+    bad, good = values[failed], values[~failed]
+    if len(bad) == 0 or len(good) == 0:
+        return None
+    greater = (bad[:, None] > good[None, :]).sum()
+    ties = (bad[:, None] == good[None, :]).sum()
+    return float((greater + 0.5 * ties) / (len(bad) * len(good)))
 
 
 def load_at_share(trace: list, share: float) -> float | None:

@@ -16,17 +16,12 @@ import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from core.actions import ACTIONS  # noqa: E402
-from core.poses import TcpPose  # noqa: E402
-from hal import primitives  # noqa: E402
-from hal.nextage.model import NextageConfig, chest_assisted_config  # noqa: E402
-from hal.nextage.planner import NextagePlanner  # noqa: E402
+from core.actions import ACTIONS
+from core.poses import TcpPose
+from hal import primitives
+from hal.nextage.model import NextageConfig, chest_assisted_config
+from hal.nextage.planner import NextagePlanner
 
 # at the bin centre (4.5 cm to the robot's right of it), fingers 29 deg off the cell x axis: all seven plan
 REPRESENTATIVE_GRASP = TcpPose(0.525, 0.02, 0.03, 0.5)

@@ -18,14 +18,10 @@ import argparse
 import itertools
 import math
 import re
-import sys
 import time
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core.actions import ACTION_NAMES, action_by_name
 from core.poses import TcpPose

@@ -14,23 +14,14 @@ A checkpoint's tuned threshold (`cell train`, policy/threshold.py) was chosen on
 on those its row is the best case, and fresh bins (`cell bench`) are the test. For each model the threshold the same
 rule picks on the scenes scored here is printed too; `--save-retuned PATH` (one model) writes a copy of the checkpoint
 that records that pick as its threshold, for scenes the model never saw that outnumber the ones it was tuned on.
-
-Measured on the 126 contrast piles of session 20 (seeds 600000-600127; the shipped models were trained on seeds
-500000-500171, so every pile is new to them; `--validation-fraction 0.99`): always dl 78.6 %, always tfs 88.1 %,
-the oracle 94.4 % at A 0.66; sim_fm at its recorded 0.85 (tuned on 28 scenes) 84.1 % at A 3.13, which the rule
-picks here too (0.95: 86.5 % at A 5.79; 0.9: 84.1 % at A 4.90); `benchmarks/results/offline_policy_contrast.txt`.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from policy.asp_model import save_with_threshold
 from policy.asp_policy import AspScorer

@@ -15,16 +15,11 @@ import argparse
 import sys
 import time
 import uuid
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from hal.nextage.fake_rft import FakeRftSensor  # noqa: E402
-from hal.nextage.rft import RftConfig, RftForceTorqueSensor  # noqa: E402
+from hal.nextage.fake_rft import FakeRftSensor
+from hal.nextage.rft import RftConfig, RftForceTorqueSensor
 
 
 def ramp_wrench(t_s: float):

@@ -28,12 +28,9 @@ import contextlib
 import dataclasses
 import json
 import multiprocessing
-import sys
 import time
 import typing
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cell.datagen import DEFAULT_WEAR_IN_ACTIONS
 from cell.sim_protocol import (

@@ -9,11 +9,7 @@ no record lost, and resident memory at the end against after the first 100 picks
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cell.soak import run_soak
 

@@ -1,6 +1,6 @@
 """Is a sim action's outcome a property of the pile and the grasp, or chaos? The check a learnable label needs.
 
-    .venv/bin/python benchmarks/sim_label_repeatability.py [--piles 24] [--objects 10] [--seed 700000]
+    .venv/bin/python -m research.sim_label_repeatability [--piles 24] [--objects 10] [--seed 700000]
         [--shift-mm 2] [--actions dl tfs] [--out piles.jsonl]
 
 For every pile: settle, one capture, the best FGE grasp. From the same pre-grasp state, the gripper closes
@@ -8,9 +8,6 @@ at that grasp and at four grasps shifted by `--shift-mm` along +x, -x, +y and -y
 2 px in the camera, below what an image model can resolve. Each of `--actions` then runs from each grasp
 that held exactly one harness. The script prints, per action, how often a shifted grasp gave the nominal
 grasp's outcome, beside the agreement that chance would give at the same success rate.
-
-Measured on mujoco 4.2.0 with the defaults (24 piles of 10, 2 mm; one pile gave no grasp that held one
-harness): dl agreed 88 of 92 times (chance at its 78 % success rate: 66 %), tfs 83 of 92 (chance at 90 %: 83 %).
 """
 
 from __future__ import annotations
@@ -20,8 +17,6 @@ import dataclasses
 import json
 import sys
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cell.sim_protocol import capture_grasps, close_on, ready_pile, run_actions
 from core.actions import ACTION_NAMES
@@ -36,8 +31,7 @@ def shifts_m(shift_m: float) -> list[tuple[float, float]]:
 
 
 def settled_pile(seed: int, objects: int):
-    """A fresh settled pile (connected, the wrist biased) and its FGE grasps, best first; raises NoGraspFound.
-    Also used by sim_grasp_contrast.py."""
+    """A fresh settled pile (connected, the wrist biased) and its FGE grasps, best first; raises NoGraspFound."""
     backend = ready_pile(SimConfig(), objects, seed)
     _, grasps = capture_grasps(backend)
     return backend, grasps

@@ -1,6 +1,6 @@
 """Frames of one Table I action on one simulated pile, as a PNG contact sheet: a colour per harness.
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/sim_render.py --objects 10 --trial 0 [--seed 10] [--action tfs]
+    MUJOCO_GL=egl .venv/bin/python -m research.sim_render --objects 10 --trial 0 [--seed 10] [--action tfs]
         [--every 0.5] [--set key=value ...] [--out frames.png]
 
 The pile and the grasp are those `sim_actions.py` tries with the same --seed, --objects and --trial (and
@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import sys
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -24,8 +23,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import cv2
 import mujoco
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.sim_actions import add_avoid_grasps_argument, parse_overrides, pile_seed
 from cell.sim_protocol import BIN, grasp_pile, ready_pile, run_action

@@ -1,6 +1,6 @@
 """Two `cell bench --out` folders compared run by run (same method, setting and seed).
 
-    python benchmarks/bench_compare.py benchmarks/results/table_v_sim_grip30 benchmarks/results/table_v_sim_weld
+    .venv/bin/python -m research.bench_compare FIRST_DIR SECOND_DIR
 
 After a change that should leave most runs alone (a physics fix that only acts in rare grasps, another torch
 release under a learned policy), this tells which runs came out the same (the same attempts, outcomes and
@@ -10,13 +10,8 @@ changes every later attempt of that run.
 
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 from cell.bench_records import read_records
+from research.common import two_runs
 
 
 def result(record: dict) -> tuple:
@@ -57,12 +52,8 @@ def compare(first: dict, second: dict) -> str:
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("first", type=Path)
-    parser.add_argument("second", type=Path)
-    args = parser.parse_args(argv)
     records = []
-    for folder in (args.first, args.second):
+    for folder in two_runs(__doc__, argv, "a `cell bench --out` folder"):
         found = read_records(folder)
         if not found:
             raise SystemExit(f"{folder} holds no bench runs (no runs.jsonl): give a `cell bench --out` folder")

@@ -1,7 +1,7 @@
 """How well does what the physics knows of a grasped harness, or what the depth image shows of it, tell an
 action's outcome? (sim data sets)
 
-    .venv/bin/python benchmarks/held_features.py --data data-sim/ [--data more/ ...]
+    .venv/bin/python -m research.held_features --data data-sim/ [--data more/ ...]
 
 Reads `cell datagen` data sets. For every action and feature it prints the ROC AUC with which a larger value
 marks a failure: 0.5 is no signal, 1.0 (or 0.0) separates them fully. One value per scene (every action of a
@@ -29,8 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
+from benchmarks.force_check_sim import failure_auc
 from core.actions import ACTION_NAMES
 from policy.baselines import workspace_mask
 from policy.dataset import Dataset, SampleRecord
@@ -41,17 +40,6 @@ FILLED_ABOVE_M = 0.005  # a pixel of the workspace higher than this above the fl
 COVER_RADIUS_M = 0.025  # about two cable widths each side of the grasp
 COVER_ABOVE_M = 0.004  # half a cable above the grasp point: another cable lies over it
 DL_WHERE_TFS_WORKS = "dl|tfs ok"  # the table's row of dl on the piles where tfs works
-
-
-def failure_auc(values, failed) -> float | None:
-    """P(a failure's value > a success's value), ties count half (Mann-Whitney); None without both classes."""
-    values, failed = np.asarray(values, float), np.asarray(failed, bool)
-    bad, good = values[failed], values[~failed]
-    if len(bad) == 0 or len(good) == 0:
-        return None
-    greater = (bad[:, None] > good[None, :]).sum()
-    ties = (bad[:, None] == good[None, :]).sum()
-    return float((greater + 0.5 * ties) / (len(bad) * len(good)))
 
 
 def seen_features(data: Dataset, record: SampleRecord) -> dict[str, float]:

@@ -1,6 +1,6 @@
 """How deep harnesses sink into each other during Table I actions on the simulated cell.
 
-    .venv/bin/python benchmarks/sim_penetration.py [--seed 12] [--piles 6:2 10:1 12:5] [--actions dl tfs]
+    .venv/bin/python -m research.sim_penetration [--seed 12] [--piles 6:2 10:1 12:5] [--actions dl tfs]
         [--set key=value ...]
 
 For each pile (objects:trial, the piles of `sim_actions.py --seed S`) it grasps as that protocol does, runs
@@ -13,14 +13,8 @@ contacts are soft, and a hard pull presses them together (`--set contact_impedan
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from sim_actions import parse_overrides, pile_seed
-
+from benchmarks.sim_actions import parse_overrides, pile_seed
 from cell.sim_protocol import grasp_pile, ready_pile, run_action
 from core.actions import ACTION_NAMES
 from hal.sim import SimConfig

@@ -1,6 +1,6 @@
 """Which harnesses does a pick drag out with it, and were they wound around the held one before it? (sim only)
 
-    .venv/bin/python benchmarks/sim_drag_partners.py --seed 10 --trials 12 --actions dl tfs --workers 2 --out F.jsonl
+    .venv/bin/python -m research.sim_drag_partners --seed 10 --trials 12 --actions dl tfs --workers 2 --out F.jsonl
 
 On the piles of `benchmarks/sim_actions.py` (the same seeds give the same piles and grasps), it measures every
 other harness's relation to the held one once the fingers have closed (|Gauss linking| of the two, and of
@@ -21,12 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from held_features import failure_auc
-from sim_actions import pile_seed
-
+from benchmarks.force_check_sim import failure_auc
+from benchmarks.sim_actions import pile_seed
 from cell.sim_protocol import grasp_pile, ready_pile, run_action
 from hal.errors import HalError
 from hal.sim import SimConfig

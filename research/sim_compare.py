@@ -1,8 +1,8 @@
 """Two `sim_actions.py --out` files compared on the piles they share (same pile seed, objects, trial).
 
-    .venv/bin/python benchmarks/sim_compare.py default.jsonl probe.jsonl
+    .venv/bin/python -m research.sim_compare FIRST.jsonl SECOND.jsonl
 
-Piles of one seed are the same physical piles in both runs when the probe changes nothing the bin is filled
+Piles of one seed are the same physical piles in both runs when the second run changes nothing the bin is filled
 under (a `--set` of a motion-time field, `--avoid-grasps-on`). Per action it prints both success rates over
 the shared piles and how many piles only the first, or only the second, run won: outcomes of one pile move
 together across actions, so these discordant counts tell two settings apart where 24 unpaired piles cannot.
@@ -10,15 +10,12 @@ together across actions, so these discordant counts tell two settings apart wher
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cell.sim_protocol import UNJUDGED_OUTCOMES
 from core.actions import ACTION_NAMES
+from research.common import two_runs
 
 
 def load_outcomes(path: Path) -> dict[tuple[int, int, int], dict[str, bool]]:
@@ -59,11 +56,8 @@ def compare(first: dict, second: dict) -> str:
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("first", type=Path)
-    parser.add_argument("second", type=Path)
-    args = parser.parse_args(argv)
-    print(compare(load_outcomes(args.first), load_outcomes(args.second)))
+    first, second = two_runs(__doc__, argv, "a `benchmarks/sim_actions.py --out` file")
+    print(compare(load_outcomes(first), load_outcomes(second)))
 
 
 if __name__ == "__main__":

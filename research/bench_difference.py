@@ -1,7 +1,7 @@
 """The gap in success rate between two methods of `cell bench` runs, with a bootstrap interval over the seeds.
 
-    .venv/bin/python benchmarks/bench_difference.py FM DL --setting consecutive-15 \
-        --runs benchmarks/results/table_v_sim_nextage_fm_090_consecutive
+    .venv/bin/python -m research.bench_difference FM DL --setting consecutive-15 \
+        --runs DIR [DIR ...]
 
 A cell's success rate pools its runs' picks (successes / placing attempts), and the picks of one run are not
 independent: a tangled bin fails several in a row, and one seed gives both methods the same bins. So the
@@ -16,8 +16,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cell.bench_records import RECORDS_FILE, read_records
 

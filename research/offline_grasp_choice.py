@@ -1,6 +1,6 @@
 """Offline: among the labelled grasps of one held-out pile, does a model pick one whose action works?
 
-    .venv/bin/python benchmarks/offline_grasp_choice.py --data DATA [--model NAME=PATH ...] [--action dl]
+    .venv/bin/python -m research.offline_grasp_choice --data DATA [--model NAME=PATH ...] [--action dl]
         [--validation-fraction 0.2]
 
 `cell datagen --contrast-grasps K` tries an action (default dl) from several grasps of the same settled pile,
@@ -16,24 +16,13 @@ takes one grasp and scores the action's outcome there:
 
 Printed also, per model, the ROC AUC of its score for the action over all held-out grasps (0.5: no skill)
 and within piles (the share of a pile's (success, failure) grasp pairs it orders right).
-
-Measured on 127 piles of 4-18 (`benchmarks/results/offline_grasp_choice_contrast.txt`): any of a pile's 4
-labelled grasps would have done for dl in 98 % of piles, the best FGE one in 75 %, the highest in 79 %
-(within-pile 0.45 and 0.57 of 244 pairs). Models trained on 107 of those piles (compact and compact-local)
-ordered the grasps of the 20 held-out piles no better than chance (0.33, 0.30 of 33 pairs). The shipped
-`sim_fm.pt`, which saw none of the 126 piles, ordered them well: its top grasp's dl worked in 87 % of piles
-(0.69 of 244 pairs); the shipped `sim_plain.pt` the other way round (72 %, 0.39).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core.actions import ACTION_NAMES
 from policy.dataset import Dataset, split_by_scene
