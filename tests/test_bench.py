@@ -5,8 +5,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -581,8 +579,7 @@ def test_a_bench_of_some_rows_keeps_the_other_rows_the_folder_holds_in_its_table
 
 
 def test_bench_compare_tells_the_runs_that_came_out_the_same_from_the_others(tmp_path, monkeypatch):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_compare import compare
+    from research.bench_compare import compare
 
     monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
     first, column = tmp_path / "first", TINY_SETTINGS[0].key

@@ -1,13 +1,11 @@
-"""benchmarks/bench_difference.py: the gap between two methods' pooled success rates, on hand-made bench records."""
+"""research/bench_difference.py: the gap between two methods' pooled success rates, on hand-made bench records."""
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import bench_difference
+from research import bench_difference
 
 
 def write_runs(folder: Path, runs) -> Path:

@@ -1,11 +1,9 @@
 """benchmarks/force_check_sim.py: the sim force check scored against the referee, on hand-made records."""
 
 import json
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import force_check_sim
+from benchmarks import force_check_sim
 
 
 def record(action, hold_n, outcome, peak_n=3.0):

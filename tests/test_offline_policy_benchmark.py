@@ -3,16 +3,11 @@
 from __future__ import annotations
 
 import re
-import sys
-from pathlib import Path
 
 import pytest
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-
-import offline_policy
-
+from benchmarks import offline_policy
 from cell.datagen import JobSpec, run_datagen
 
 
@@ -69,7 +64,7 @@ def test_a_data_set_without_full_labels_is_refused(tmp_path):
 
 
 def test_grasp_choice_scores_count_right():
-    import offline_grasp_choice as g
+    from research import offline_grasp_choice as g
 
     assert g.roc_auc([0.9, 0.8, 0.1], [1, 0, 0]) == 1.0
     assert g.roc_auc([0.1, 0.8, 0.9], [1, 0, 0]) == 0.0
@@ -82,9 +77,8 @@ def test_grasp_choice_scores_count_right():
 
 
 def test_grasp_choice_runs_on_contrast_piles(tmp_path, capsys):
-    import offline_grasp_choice
-
     from policy.asp_model import AspNet, save_checkpoint
+    from research import offline_grasp_choice
 
     run_datagen(
         JobSpec(scenes=2, objects_min=3, objects_max=3, seed=515, contrast_grasps=2),

@@ -336,11 +336,7 @@ def test_the_same_job_runs_as_ray_tasks_on_a_local_instance(generated, tmp_path)
 
 
 def test_the_held_features_benchmark_reads_one_row_per_scene_and_scores_by_rank(generated, capsys):
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    import held_features
+    from research import held_features
 
     root, summary = generated
     rows = held_features.scene_table(Dataset(root))

@@ -1,13 +1,8 @@
-"""benchmarks/sim_drag_partners.py's pairing of harnesses with whether they came out along, on made-up piles."""
+"""research/sim_drag_partners.py's pairing of harnesses with whether they came out along, on made-up piles."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-
-import sim_drag_partners
+from research import sim_drag_partners
 
 PILES = [
     {
