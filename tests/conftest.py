@@ -1,13 +1,41 @@
+"""Fixtures shared by the tests: the fake cell's config and whole runs on it, and one torch thread."""
+
+import pytest
+
 from cell.experiment import configure, run_task
 
 
-def small_config(objects=5, policy="tfs", kind="consecutive", recovery=False, **task):
+def _small_config(objects=5, policy="tfs", kind="consecutive", recovery=False, **task):
     return configure(policy=policy, objects=objects, kind=kind, recovery=recovery, **task)
 
 
-def run_cell(config, seed=0, tmp_path=None, prepare=None):
-    """Run a whole task on the fake backend; `prepare(backend)` may inject faults first."""
+def _run_cell(config, seed=0, tmp_path=None, prepare=None):
     from cell.run_log import RunLog
 
     log = RunLog(tmp_path / "run") if tmp_path is not None else None
     return run_task(config, seed, log=log, prepare=prepare)
+
+
+@pytest.fixture
+def small_config():
+    """`small_config(objects=5, policy="tfs", kind="consecutive", recovery=False, **task)`: a fake-cell config."""
+    return _small_config
+
+
+@pytest.fixture
+def run_cell():
+    """`run_cell(config, seed=0, tmp_path=None, prepare=None)`: a whole task on the fake backend, its run log under
+    `tmp_path / "run"` when given; `prepare(backend)` may inject faults first. Returns (result, backend)."""
+    return _run_cell
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Small networks: one thread is as fast, and immune to a busy machine (two spinning threads are not).
+    A module takes it for every test with `pytestmark = pytest.mark.usefixtures("one_torch_thread")`."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -25,14 +25,7 @@ from policy.asp_model import (
 from policy.asp_policy import AspPolicy, AspScorer
 from policy.training import TrainConfig
 
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Small networks: one thread is as fast, and immune to a busy machine (two spinning threads are not)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,6 @@ from behaviors.perception import Capture, PlanPick
 from cell.factory import make_backend, make_policy
 from core.actions import action_by_name
 from hal.types import MotionState
-from tests.conftest import small_config
 
 
 @pytest.fixture(autouse=True)
@@ -26,8 +25,7 @@ def fresh_blackboard():
     py_trees.blackboard.Blackboard.clear()
 
 
-def make_cell(objects=5, seed=11):
-    config = small_config(objects=objects, policy="dl")
+def make_cell(config, seed=11):
     backend = make_backend(config, seed=seed)
     backend.connect()
     backend.wrist.set_bias()
@@ -39,8 +37,8 @@ def make_cell(objects=5, seed=11):
 
 
 @pytest.fixture
-def cell():
-    return make_cell()
+def cell(small_config):
+    return make_cell(small_config(objects=5, policy="dl"))
 
 
 def tick_until_done(behaviour, backend, max_ticks=2000):
@@ -148,8 +146,8 @@ def test_helix_and_spin_run_only_when_the_action_has_them(cell, action, expect_h
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_force_check_verdict_matches_the_hidden_truth(seed):
-    config, backend, board = make_cell(objects=10, seed=seed)
+def test_force_check_verdict_matches_the_hidden_truth(seed, small_config):
+    config, backend, board = make_cell(small_config(objects=10, policy="dl"), seed=seed)
     capture_and_plan(config, backend, board, action="tfs")
     grasp(config, backend, board)
     for behaviour in (

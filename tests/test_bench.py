@@ -20,12 +20,7 @@ from cell.metrics import wilson_interval
 TINY_SETTINGS = (Setting("consecutive", 2, 2, max_attempts=2), Setting("randomized", 3, 5, max_attempts=3))
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 @pytest.fixture(scope="module")

@@ -309,10 +309,8 @@ def test_server_process_killed_gives_a_typed_error():
     assert isinstance(raised.value, HalError) and raised.value.device == "arm"
 
 
-def test_a_dropped_bridge_stops_the_cell(sim):
+def test_a_dropped_bridge_stops_the_cell(sim, run_cell, small_config):
     """Wired into a fake cell as a controller heartbeat: the lost link ends the run with a fault."""
-    from tests.conftest import run_cell, small_config
-
     server = BridgeServer(sim, "127.0.0.1", 0).start()
     client = BridgeClient(BridgeConfig(port=server.address[1], reconnect_attempts=1, reconnect_delay_s=0.01))
     polls = []

@@ -4,7 +4,6 @@ import pytest
 
 from cell.cli import main
 from cell.run_log import read_attempts
-from tests.conftest import run_cell, small_config
 
 SUMMARY_KEYS = {
     "attempts",
@@ -19,7 +18,7 @@ SUMMARY_KEYS = {
 
 
 @pytest.mark.parametrize("objects", [5, 10])
-def test_tree_empties_a_fake_bin(objects, tmp_path):
+def test_tree_empties_a_fake_bin(objects, tmp_path, run_cell, small_config):
     result, backend = run_cell(small_config(objects=objects, policy="tfs"), seed=1, tmp_path=tmp_path)
     s = result.summary
     assert result.fault is None, s["stop_reason"]
@@ -32,7 +31,7 @@ def test_tree_empties_a_fake_bin(objects, tmp_path):
     assert json.loads((tmp_path / "run" / "summary.json").read_text()) == s
 
 
-def test_randomized_task_reloads_the_bin_after_every_pick(tmp_path):
+def test_randomized_task_reloads_the_bin_after_every_pick(tmp_path, run_cell, small_config):
     config = small_config(objects=8, policy="dl", kind="randomized", max_attempts=4)
     result, backend = run_cell(config, seed=2, tmp_path=tmp_path)
     assert result.fault is None
@@ -41,7 +40,7 @@ def test_randomized_task_reloads_the_bin_after_every_pick(tmp_path):
     assert backend.referee.objects_in_bin() == 8
 
 
-def test_recovery_puts_entangled_harnesses_back(tmp_path):
+def test_recovery_puts_entangled_harnesses_back(tmp_path, run_cell, small_config):
     # DL leaves many harnesses entangled; with recovery they go back instead of out as a bundle.
     result, backend = run_cell(
         small_config(objects=12, policy="dl", recovery=True, max_attempts=15), seed=3, tmp_path=tmp_path
@@ -58,7 +57,7 @@ def test_recovery_puts_entangled_harnesses_back(tmp_path):
     assert after_recover and set(after_recover) == {"home"}
 
 
-def test_same_seed_same_run():
+def test_same_seed_same_run(run_cell, small_config):
     a, _ = run_cell(small_config(objects=5, policy="rand"), seed=7)
     b, _ = run_cell(small_config(objects=5, policy="rand"), seed=7)
 
@@ -99,7 +98,7 @@ def test_cli_run_writes_summary_json(tmp_path, capsys):
     assert "attempt 1:" in printed  # plain line output when not a terminal
 
 
-def test_attempt_listeners_see_every_finished_attempt_with_its_frame_and_plan():
+def test_attempt_listeners_see_every_finished_attempt_with_its_frame_and_plan(small_config):
     seen = []
     from cell.experiment import run_task
 

@@ -7,7 +7,6 @@ import pytest
 from core.poses import TcpPose
 from hal.errors import SafetyStop
 from hal.primitives import descend
-from tests.conftest import run_cell, small_config
 
 MOTION_KINDS_OF_A_PICK = ("approach", "descend", "lift", "helix", "spin", "place")
 
@@ -20,15 +19,22 @@ def spy_stops(backend):
     return calls
 
 
-def run_with(fault, during=None, times=1, policy="tfs", config=None):
-    stops = []
+@pytest.fixture
+def run_with(run_cell, small_config):
+    """`run_with(fault, during=None, times=1, policy="tfs", config=None)`: a run with `fault` armed, its result,
+    backend and the arm's stop calls."""
 
-    def prepare(backend):
-        stops.append(spy_stops(backend))
-        backend.faults.inject(fault, during=during, times=times)
+    def run(fault, during=None, times=1, policy="tfs", config=None):
+        stops = []
 
-    result, backend = run_cell(config or small_config(objects=5, policy=policy), seed=5, prepare=prepare)
-    return result, backend, stops[0]
+        def prepare(backend):
+            stops.append(spy_stops(backend))
+            backend.faults.inject(fault, during=during, times=times)
+
+        result, backend = run_cell(config or small_config(objects=5, policy=policy), seed=5, prepare=prepare)
+        return result, backend, stops[0]
+
+    return run
 
 
 def motion_kinds(backend):
@@ -50,14 +56,14 @@ def assert_stopped(result, kind, *words):
         ("nan_frame", "BadObservation", "NaN"),
     ],
 )
-def test_camera_faults_stop_before_any_motion(fault, kind, word):
+def test_camera_faults_stop_before_any_motion(fault, kind, word, run_with):
     result, backend, stops = run_with(fault)
     assert_stopped(result, kind, word, "capture")
     assert motion_kinds(backend) == []
     assert result.summary["attempts"] == 0
 
 
-def test_force_torque_silence_stops_before_the_first_motion():
+def test_force_torque_silence_stops_before_the_first_motion(run_with):
     # the safety supervisor reads the wrist before it lets a motion start: no force limit, no motion
     result, backend, stops = run_with("ft_silence", times=None)
     assert_stopped(result, "DeviceTimeout", "wrist", "approach")
@@ -65,7 +71,7 @@ def test_force_torque_silence_stops_before_the_first_motion():
     assert stops, "the arm was not stopped"
 
 
-def test_repeated_empty_grasps_stop_the_cell():
+def test_repeated_empty_grasps_stop_the_cell(run_with):
     result, backend, _ = run_with("empty_grasp", times=None)
     assert_stopped(result, "EmptyGrasp", "closed on nothing 3 times")
     assert result.summary["outcomes"]["empty_grasp"] == 3
@@ -75,14 +81,14 @@ def test_repeated_empty_grasps_stop_the_cell():
     assert [kinds[i + 1] for i, kind in enumerate(kinds) if kind == "descend"] == ["home"] * 3
 
 
-def test_a_single_empty_grasp_is_retried():
+def test_a_single_empty_grasp_is_retried(run_with):
     result, backend, _ = run_with("empty_grasp", times=1)
     assert result.fault is None
     assert result.records[0]["outcome"] == "empty_grasp"
     assert result.summary["stop_reason"].startswith("bin empty")
 
 
-def test_a_motion_fault_on_the_way_out_after_an_empty_grasp_stops_the_cell_there():
+def test_a_motion_fault_on_the_way_out_after_an_empty_grasp_stops_the_cell_there(run_cell, small_config):
     def prepare(backend):
         backend.faults.inject("empty_grasp", times=1)
         backend.faults.inject("motion_fault", during="home", times=1)
@@ -93,7 +99,7 @@ def test_a_motion_fault_on_the_way_out_after_an_empty_grasp_stops_the_cell_there
 
 
 @pytest.mark.parametrize("during", MOTION_KINDS_OF_A_PICK)
-def test_motion_fault_in_every_phase_stops_there(during):
+def test_motion_fault_in_every_phase_stops_there(during, run_with):
     result, backend, stops = run_with("motion_fault", during=during)
     assert_stopped(result, "DeviceFault", "injected fault motion_fault", during)
     assert motion_kinds(backend)[-1] == during
@@ -101,7 +107,7 @@ def test_motion_fault_in_every_phase_stops_there(during):
 
 
 @pytest.mark.parametrize("during", ("approach", "helix", "spin", "place"))
-def test_estop_stops_and_latches(during):
+def test_estop_stops_and_latches(during, run_with):
     result, backend, _ = run_with("estop", during=during)
     assert_stopped(result, "SafetyStop", "emergency stop", during)
     assert motion_kinds(backend)[-1] == during
@@ -109,7 +115,7 @@ def test_estop_stops_and_latches(during):
         backend.arm.start_motion(descend(TcpPose(0.5, 0.05, 0.1, 0.0)))
 
 
-def test_the_run_log_says_why_the_cell_stopped(tmp_path):
+def test_the_run_log_says_why_the_cell_stopped(tmp_path, run_cell, small_config):
     from cell.run_log import read_log
 
     result, _ = run_cell(
@@ -123,7 +129,7 @@ def test_the_run_log_says_why_the_cell_stopped(tmp_path):
     assert "injected fault motion_fault" in last["stop_reason"]
 
 
-def test_unreachable_place_stops_before_moving_there():
+def test_unreachable_place_stops_before_moving_there(run_cell, small_config):
     config = small_config(objects=5, policy="dl")
     fake = dataclasses.replace(config.backend.fake, reach_max_m=(0.9, 0.35, 0.6))  # output bin at y=0.45 is out
     config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, fake=fake))
@@ -132,7 +138,7 @@ def test_unreachable_place_stops_before_moving_there():
     assert "place" not in motion_kinds(backend)
 
 
-def test_a_device_error_while_the_clock_advances_names_the_running_step():
+def test_a_device_error_while_the_clock_advances_names_the_running_step(run_cell, small_config):
     # on the sim the physics steps inside clock.sleep (a diverged state raises there): the fault belongs to
     # the behaviour that was running, and the arm is stopped, as for any other fault
     from hal.errors import DeviceFault

@@ -11,14 +11,7 @@ from core.actions import ACTION_NAMES
 from policy.asp_model import load_model
 from policy.dataset import Dataset
 
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Tiny models: one thread is as fast, and immune to a busy machine (two spinning threads are not)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,6 @@ from policy.asp_policy import AspPolicy, choose_pair, ranked_pairs
 from policy.baselines import make_baseline
 from policy.collection_policy import CollectionPolicy
 from policy.plan import NoReachablePick, first_reachable
-from tests.conftest import run_cell
 from tests.test_safety import ScriptedArm, ScriptedWrist
 
 
@@ -138,7 +137,7 @@ def test_the_supervisor_fences_the_whole_attempt_before_the_arm_plans_it():
     assert arm.started == []  # nothing moved
 
 
-def test_a_cell_whose_arm_reaches_nothing_stops_and_says_why():
+def test_a_cell_whose_arm_reaches_nothing_stops_and_says_why(run_cell):
     def unreachable_everywhere(backend):
         backend.arm.pick_problem = lambda pick: "arm: out of reach (test)"
 

@@ -6,7 +6,6 @@ from cell.factory import make_backend, make_policy
 from cell.resume import resume_point
 from cell.run_log import RunLog, read_attempts
 from cell.runner import CellRunner
-from tests.conftest import small_config
 
 
 def run(config, seed, log, previous=(), stop_after=None):
@@ -27,7 +26,7 @@ def run(config, seed, log, previous=(), stop_after=None):
     return runner.run()
 
 
-def test_resume_continues_numbering_metrics_and_the_bin(tmp_path):
+def test_resume_continues_numbering_metrics_and_the_bin(tmp_path, small_config):
     config = small_config(objects=8, policy="dl")
     first = run(config, 0, RunLog(tmp_path / "run"), stop_after=3)
     assert first.summary["attempts"] == 3 and first.summary["objects_left"] > 0
