@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hal.errors import HalError
 from hal.nextage.bridge_client import BridgeClient, BridgeConfig
 from hal.nextage.bridge_server import BridgeServer
-from hal.nextage.sim_controller import SimController
+from hal.nextage.sim_controller import GROUP_SIZES, SimController
 
 METHODS = [
     "ping",
@@ -80,6 +80,10 @@ def test_the_client_turns_every_bad_request_into_a_typed_error(server, group, an
     )
     try:
         client.play(group, angles, durations)
-    except (HalError, ValueError, TypeError):
-        pass  # typed: a HAL error from the controller, or the client's own argument check
-    client.stop()
+    except HalError as error:  # from the controller: it names the device and says why
+        assert error.device == client.config.device and str(error)
+    except (ValueError, TypeError) as error:  # the client's own argument check, before anything is sent
+        assert str(error)
+    else:  # accepted: only a request for one of the controller's joint groups can be
+        assert group in GROUP_SIZES, f"play({group!r}, {angles!r}, {durations!r}) was accepted"
+    client.stop()  # any other exception fails the test, and the server still answers after each request
