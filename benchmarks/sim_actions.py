@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/sim_actions.py [--objects 6 10 12 18] [--trials 2] [--seed 0]
         [--actions dl h hs f fs tf tfs] [--kind training] [--set key=value ...] [--judge settled|place] [--no-rtf]
         [--workers 2] [--out piles.jsonl] [--avoid-grasps-on connector] [--wear-in-picks K] [--trace-place]
+    .venv/bin/python benchmarks/sim_actions.py --read piles.jsonl [...]
 
 For every object count and trial: a fresh settled pile, one depth capture, the best FGE grasp (the next
 one where the fingers close on nothing), approach, descend and close once, then a saved physics state;
@@ -19,6 +20,7 @@ protocol, and the default here, takes the best FGE grasp whatever it holds). `--
 picks (drawn per pile) on each fresh pile, as `cell datagen --wear-in-picks` does (`cell.sim_protocol.wear_in`); the
 table still groups piles by the count filled, and `--out` records each pile's picks and the harnesses left.
 `--trace-place` keeps the wrist load through every place in `--out` (`benchmarks/force_check_sim.py`).
+`--read F.jsonl [...]` runs nothing: it prints the success and failure tables of earlier `--out` files, pooled.
 """
 
 from __future__ import annotations
@@ -159,6 +161,19 @@ def collect(
     return results
 
 
+def read_results(paths) -> tuple[dict, list[str]]:
+    """The results (objects -> action -> judged records) and the actions of earlier `--out` files, pooled."""
+    piles = [json.loads(line) for path in paths for line in Path(path).read_text().splitlines() if line.strip()]
+    found = {r["action"] for pile in piles for r in pile.get("records", [])}
+    actions = [a.name for a in ACTIONS if a.name in found]
+    results = {n: {a: [] for a in actions} for n in sorted({pile["objects"] for pile in piles})}
+    for pile in piles:
+        for record in pile.get("records", []):
+            if record["outcome"] not in UNJUDGED_OUTCOMES:
+                results[pile["objects"]][record["action"]].append(record)
+    return results, actions
+
+
 def format_table(results: dict, actions) -> str:
     header = f"{'objects':>8} " + " ".join(f"{a:>6}" for a in actions) + "  trials"
     lines = [header]
@@ -290,7 +305,13 @@ def main(argv=None) -> None:
         help="keep the wrist load through every place in --out (benchmarks/force_check_sim.py "
         "scores a force check made on the way)",
     )
+    parser.add_argument("--read", type=Path, nargs="+", help="print the tables of earlier --out files, pooled")
     args = parser.parse_args(argv)
+    if args.read:
+        results, actions = read_results(args.read)
+        print(format_table(results, actions))
+        print(format_failures(results, actions))
+        return
     if args.wear_in_picks < 0:
         parser.error(f"--wear-in-picks must be >= 0, got {args.wear_in_picks}")
     config = dataclasses.replace(SimConfig(harness_kind=args.kind), **parse_overrides(args.set))

@@ -120,3 +120,32 @@ def test_nextage_reach_plans_whole_attempts_from_both_starts_and_names_what_stop
     assert set(results) == {("home", "dl"), ("after a place", "dl")}
     for counts in results.values():  # the centre plans from either start (start_joints planned it from home)
         assert counts == {"planned": 1, "approach": 1}
+
+
+def test_read_pools_the_tables_of_earlier_out_files(tmp_path, capsys):
+    from benchmarks import sim_actions
+
+    def pile(objects, *records):
+        return {"objects": objects, "records": [{"action": a, "success": s, "outcome": o} for a, s, o in records]}
+
+    first, second = tmp_path / "a.jsonl", tmp_path / "b.jsonl"
+    first.write_text(
+        json.dumps(pile(6, ("dl", True, "single"), ("tfs", True, "single")))
+        + "\n"
+        + json.dumps({"objects": 6, "skipped": "no grasp held one harness"})
+        + "\n"
+    )
+    second.write_text(
+        json.dumps(pile(6, ("dl", False, "multiple"), ("tfs", False, "diverged")))
+        + "\n"
+        + json.dumps(pile(10, ("dl", False, "dragged"), ("tfs", True, "single")))
+        + "\n"
+    )
+    sim_actions.main(["--read", str(first), str(second)])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["objects", "dl", "tfs", "trials"]  # the actions the files hold, in Table I's order
+    assert lines[1].split() == ["6", "1/2", "1/1", "2"]  # the diverged tfs is not judged
+    assert lines[2].split() == ["10", "0/1", "1/1", "1"]
+    assert lines[3].split() == ["all", "33%", "100%"]
+    failed = {line[:18].strip(): line[18:].split() for line in lines[6:]}
+    assert failed["multiple"] == ["1", "0"] and failed["dragged"] == ["1", "0"]
