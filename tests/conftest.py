@@ -1,4 +1,5 @@
-"""Fixtures shared by the tests: the fake cell's config and whole runs on it, and one torch thread."""
+"""Fixtures shared by the tests: the fake cell's config and whole runs on it, one torch thread, and the check
+that a loader rejects missing and garbage files."""
 
 import pytest
 
@@ -39,3 +40,19 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture
+def rejects_missing_and_garbage(tmp_path):
+    """`rejects_missing_and_garbage(load, error, suffix, garbage, says)`: `load` of a file that does not exist
+    raises `error` saying so, and of a file of the bytes `garbage` raises `error` matching `says`."""
+
+    def check(load, error, suffix, garbage, says):
+        with pytest.raises(error, match="does not exist"):
+            load(tmp_path / f"none{suffix}")
+        path = tmp_path / f"garbage{suffix}"
+        path.write_bytes(garbage)
+        with pytest.raises(error, match=says):
+            load(path)
+
+    return check

@@ -176,13 +176,8 @@ def test_checkpoint_round_trip_and_policy(tmp_path, fake):
         AspScorer.from_checkpoint(path, "cpu", expect_backbone="resnet50")
 
 
-def test_missing_corrupt_and_incompatible_checkpoints_are_clear_errors(tmp_path):
-    with pytest.raises(CheckpointError, match="does not exist"):
-        load_model(tmp_path / "none.pt")
-    garbage = tmp_path / "garbage.pt"
-    garbage.write_bytes(b"not a checkpoint at all")
-    with pytest.raises(CheckpointError, match="cannot be read"):
-        load_model(garbage)
+def test_missing_corrupt_and_incompatible_checkpoints_are_clear_errors(tmp_path, rejects_missing_and_garbage):
+    rejects_missing_and_garbage(load_model, CheckpointError, ".pt", b"not a checkpoint at all", "cannot be read")
     good = save_checkpoint(tmp_path / "good.pt", AspNet("compact"))
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(good.read_bytes()[:5000])

@@ -332,13 +332,9 @@ def test_loader_builds_the_assumed_scale(tmp_path):
     assert not np.isnan(load_height_png(path, zero_is_no_data=False).depth_m[35, 45])
 
 
-def test_loader_rejects_missing_corrupt_and_colour_files(tmp_path):
-    with pytest.raises(BadObservation, match="does not exist"):
-        load_height_png(tmp_path / "none.png")
-    corrupt = tmp_path / "corrupt.png"
-    corrupt.write_bytes(b"\x89PNG\r\n\x1a\nnot really a png")
-    with pytest.raises(BadObservation, match="corrupt"):
-        load_height_png(corrupt)
+def test_loader_rejects_missing_corrupt_and_colour_files(tmp_path, rejects_missing_and_garbage):
+    png_of_nothing = b"\x89PNG\r\n\x1a\nnot really a png"
+    rejects_missing_and_garbage(load_height_png, BadObservation, ".png", png_of_nothing, "corrupt")
     colour = np.zeros((20, 20, 3), np.uint8)
     colour[..., 2] = 200
     cv2.imwrite(str(tmp_path / "colour.png"), colour)

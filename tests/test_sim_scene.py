@@ -70,16 +70,23 @@ def named(model, geoms, block_name):
     return [g for g in geoms if model.geom(g).name.endswith(block_name)]
 
 
+def stacked_blocks(model, geoms, base_name, top_name, top_size, count):
+    """The (base, top) geom pairs of parts built of two blocks: `count` > 0 of them, each top of `top_size` and
+    on its base's segment."""
+    bases, tops = named(model, geoms, base_name), named(model, geoms, top_name)
+    assert len(bases) == len(tops) == count > 0
+    for base, top in zip(bases, tops):
+        np.testing.assert_allclose(2 * model.geom_size[top], top_size)
+        assert model.geom_bodyid[base] == model.geom_bodyid[top]  # on the same segment
+    return list(zip(bases, tops))
+
+
 def test_clip_heads_sit_across_the_outer_end_of_their_tabs_and_count_as_clips():
     head = (0.016, 0.004, 0.008)
     backend = make(2, clip_head_size_m=head)
     model = backend.world.model
     for h in backend.world.harnesses:
-        tabs, heads = named(model, h.clip_geoms, "p"), named(model, h.clip_geoms, "q")
-        assert len(tabs) == len(heads) == len(h.layout.clips) > 0
-        for tab, top in zip(tabs, heads):
-            np.testing.assert_allclose(2 * model.geom_size[top], head)
-            assert model.geom_bodyid[tab] == model.geom_bodyid[top]  # on the same segment
+        for tab, top in stacked_blocks(model, h.clip_geoms, "p", "q", head, len(h.layout.clips)):
             # in the segment's frame (x along it), the head's inner face is the tab's outer face: one T
             tab_out, head_out = abs(model.geom_pos[tab][1]), abs(model.geom_pos[top][1])
             assert head_out - head[1] / 2 == pytest.approx(tab_out + model.geom_size[tab][1], abs=1e-9)
@@ -93,12 +100,8 @@ def test_connector_latches_sit_on_top_of_the_far_end_of_their_housings_and_count
     backend = make(2, connector_latch_size_m=latch)
     model = backend.world.model
     for h in backend.world.harnesses:
-        housings, latches = named(model, h.connector_geoms, "k"), named(model, h.connector_geoms, "l")
-        assert len(housings) == len(latches) == len(h.layout.connectors) > 0
         assert not named(model, h.clip_geoms, "l")
-        for housing, top in zip(housings, latches):
-            np.testing.assert_allclose(2 * model.geom_size[top], latch)
-            assert model.geom_bodyid[housing] == model.geom_bodyid[top]
+        for housing, top in stacked_blocks(model, h.connector_geoms, "k", "l", latch, len(h.layout.connectors)):
             (hx, _, hz), (lx, ly, lz) = model.geom_pos[housing], model.geom_pos[top]
             assert lz - latch[2] / 2 == pytest.approx(hz + model.geom_size[housing][2], abs=1e-9)  # on its top
             assert lx + latch[0] / 2 == pytest.approx(hx + model.geom_size[housing][0], abs=1e-9)  # flush, far end
