@@ -1,4 +1,5 @@
-"""benchmarks/offline_policy.py: Module III's choices on held-out fully labelled scenes, scored by their labels."""
+"""benchmarks/offline_policy.py: Module III's choices on held-out fully labelled scenes, scored by their labels;
+research/offline_grasp_choice.py: the grasp each chooser takes among a pile's labelled grasps."""
 
 from __future__ import annotations
 
