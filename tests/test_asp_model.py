@@ -25,14 +25,7 @@ from policy.asp_model import (
 from policy.asp_policy import AspPolicy, AspScorer
 from policy.training import TrainConfig
 
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Small networks: one thread is as fast, and immune to a busy machine (two spinning threads are not)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 @pytest.fixture(scope="module")
@@ -183,13 +176,8 @@ def test_checkpoint_round_trip_and_policy(tmp_path, fake):
         AspScorer.from_checkpoint(path, "cpu", expect_backbone="resnet50")
 
 
-def test_missing_corrupt_and_incompatible_checkpoints_are_clear_errors(tmp_path):
-    with pytest.raises(CheckpointError, match="does not exist"):
-        load_model(tmp_path / "none.pt")
-    garbage = tmp_path / "garbage.pt"
-    garbage.write_bytes(b"not a checkpoint at all")
-    with pytest.raises(CheckpointError, match="cannot be read"):
-        load_model(garbage)
+def test_missing_corrupt_and_incompatible_checkpoints_are_clear_errors(tmp_path, rejects_missing_and_garbage):
+    rejects_missing_and_garbage(load_model, CheckpointError, ".pt", b"not a checkpoint at all", "cannot be read")
     good = save_checkpoint(tmp_path / "good.pt", AspNet("compact"))
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(good.read_bytes()[:5000])
