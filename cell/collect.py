@@ -12,12 +12,14 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from cell.config import CellConfig
 from cell.experiment import configure, run_task
 from cell.factory import bin_workspace
+from cell.progress import counter
 from policy.collection_policy import CollectionPolicy
 from policy.dataset import DatasetWriter, GraspLabel, Sample
 
@@ -112,8 +114,11 @@ def collect(
     actions: str = "cycle",
     grasps: str = "random",
     seed: int = DEFAULT_SEED,
-    stream=sys.stderr,
+    stream=None,
+    progress: Callable[[str], None] | None = None,
 ) -> CollectionSummary:
+    """Run tasks until `attempts` samples are recorded; `progress` gets a line per task (default: printed to
+    `stream`, stderr), and moves its bar per attempt where it has one (`cell.progress`)."""
     if attempts < 1:
         raise ValueError(f"attempts must be >= 1, got {attempts}")
     if not objects or any(n < 1 for n in objects):
@@ -121,8 +126,15 @@ def collect(
     workspace = bin_workspace(config)
     policy = CollectionPolicy(config.fge_params(), workspace, actions=actions, grasps=grasps, seed=seed)
     source = _source(config.backend.name)
+    if progress is None:
+
+        def progress(line: str) -> None:
+            print(line, file=stream or sys.stderr, flush=True)
+
+    count = counter(progress)
     started = time.monotonic()
     done = successes = tasks = faults = barren = 0
+    count(0, attempts)
     with DatasetWriter(out_dir) as writer:
         while done < attempts:
             n_objects = objects[tasks % len(objects)]
@@ -132,29 +144,30 @@ def collect(
             task_config = configure(base, objects=n_objects, max_attempts=limit)
             scene = f"{config.backend.name}-{n_objects}obj-s{task_seed}"
             recorder = _SampleRecorder(writer, workspace, n_objects, scene, source, tasks)
+
+            def counted(record, frame, plan) -> None:  # after the recorder: its count includes this attempt
+                count(done + recorder.attempts, attempts)
+
             result, _ = run_task(
-                task_config, task_seed, prepare=recorder.prepare, attempt_listeners=[recorder], policy=policy
+                task_config, task_seed, prepare=recorder.prepare, attempt_listeners=[recorder, counted], policy=policy
             )
             tasks += 1
             done += recorder.attempts
             successes += recorder.successes
             if result.fault is not None:
                 faults += 1
-                print(
+                progress(
                     f"  task {tasks} ({scene}) stopped by a fault after {recorder.attempts} attempts: "
-                    f"{result.fault.describe()}",
-                    file=stream,
+                    f"{result.fault.describe()}"
                 )
             barren = barren + 1 if recorder.attempts == 0 else 0
             if barren >= MAX_BARREN_TASKS:
-                print(f"stopping: {barren} tasks in a row gave no attempt", file=stream)
+                progress(f"stopping: {barren} tasks in a row gave no attempt")
                 break
             rate = done / max(time.monotonic() - started, 1e-9)
-            print(
+            progress(
                 f"task {tasks}: {n_objects} objects, seed {task_seed}: {recorder.attempts} attempts, "
                 f"{recorder.successes} single picks | total {done}/{attempts} ({successes / max(done, 1):.0%} "
-                f"success), {rate:.1f} attempts/s, ETA {(attempts - done) / max(rate, 1e-9):.0f} s",
-                file=stream,
-                flush=True,
+                f"success), {rate:.1f} attempts/s, ETA {(attempts - done) / max(rate, 1e-9):.0f} s"
             )
     return CollectionSummary(done, successes, tasks, faults, time.monotonic() - started, Path(out_dir))

@@ -4,7 +4,7 @@
     Fitter           epochs with early stopping on validation loss, resumable after every epoch
     train_supervised the plain recipe: all training-split samples, one fit; writes model.pt
     evaluate / score_all_actions / logical_ratios / action_score_table   the figures of Tables II and III
-    write_report     report.md (tables), rounds.json, learning_curve.png (cv2)
+    write_report     report.md (tables), rounds.json, learning_curve.png (matplotlib)
 
 Validation is always the scene-held-out split (`dataset.split_by_scene`). Attempts whose
 gripper closed on nothing (outcome `empty_grasp`) are left out by default: they say nothing
@@ -22,7 +22,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 from torch import nn
@@ -89,6 +88,8 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
 
+# Where training reports: a line callable. One that also has `count(done, total)` hears every batch of a fit as
+# well (the command line draws its progress bar from it); policy knows nothing of how it is drawn.
 Progress = Callable[[str], None]
 
 
@@ -301,6 +302,7 @@ class Fitter:
         self.device = device
         self.history = history  # one dict per epoch, appended (the learning curve)
         self.progress = progress
+        self.count = getattr(progress, "count", None) or (lambda done, total: None)
         self.persist = persist or (lambda state: None)
 
     def fit(self, train: PreparedSet, validation: PreparedSet, state: FitState, round_index: int) -> FitState:
@@ -309,12 +311,13 @@ class Fitter:
         if state.optimizer is not None:
             optimizer.load_state_dict(state.optimizer)
         bce = nn.BCEWithLogitsLoss()
+        per_epoch = math.ceil(len(train) / c.batch_size)
         while not state.finished and state.epoch_done < state.epochs:
             epoch = state.epoch_done + 1
             generator = torch.Generator().manual_seed(c.seed * 1_000_003 + round_index * 1009 + epoch)
             self.model.train()
             started, loss_sum, seen = time.monotonic(), 0.0, 0
-            for rows in _batches(len(train), c.batch_size, generator):
+            for batch, rows in enumerate(_batches(len(train), c.batch_size, generator), 1):
                 if len(rows) < 2:
                     continue  # batch norm needs two rows
                 images, grasps = train.images[rows].to(torch.float32), train.grasps[rows]
@@ -327,6 +330,7 @@ class Fitter:
                 optimizer.step()
                 loss_sum += loss.detach().item() * len(rows)
                 seen += len(rows)
+                self.count(state.epoch_done * per_epoch + batch, state.epochs * per_epoch)
             val = evaluate(self.model, validation, self.device)
             train_loss = loss_sum / max(seen, 1)
             self.history.append(
@@ -607,59 +611,33 @@ def write_report(out_dir: Path, rows: list[dict], history: list[dict], config: T
 
 def draw_learning_curve(path: Path, history: list[dict], size=(900, 420)) -> None:
     """Validation accuracy (top) and loss (bottom) per epoch; the initial model gray, later rounds green."""
-    w, h = size
-    image = np.full((h, w, 3), 255, np.uint8)
+    from matplotlib.figure import Figure  # no pyplot: no global figure state, no GUI backend
+
+    dpi = 100
+    fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
     if not history:
-        cv2.imwrite(str(path), image)
+        fig.savefig(path, dpi=dpi)  # a blank chart: nothing trained yet
         return
-    left, right, pad = 60, 20, 30
-    panel_h = (h - 3 * pad) // 2
+    accuracy, loss = fig.subplots(2, 1, sharex=True)
     n = len(history)
-    xs = [left + (w - left - right) * (i / max(n - 1, 1)) for i in range(n)]
-    for panel, (key, name) in enumerate(
-        (("val_accuracy", "validation accuracy"), ("val_loss", "BCE loss: validation (dark), training (light)"))
+    for ax, series, title in (
+        (accuracy, (("val_accuracy", False),), "validation accuracy"),
+        (loss, (("val_loss", False), ("train_loss", True)), "BCE loss: validation (dark), training (light)"),
     ):
-        top = pad + panel * (panel_h + pad)
-        values = np.array([e[key] for e in history], float)
-        if key == "val_loss":
-            values = np.concatenate([values, [e["train_loss"] for e in history]])
-        finite = values[np.isfinite(values)]
-        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-        if hi - lo < 1e-6:
-            lo, hi = lo - 0.5, hi + 0.5
-        y = lambda v: int(top + panel_h - (v - lo) / (hi - lo) * panel_h)  # noqa: E731
-        cv2.rectangle(image, (left, top), (w - right, top + panel_h), (200, 200, 200), 1)
-        cv2.putText(
-            image,
-            f"{name}  [{lo:.3f}, {hi:.3f}]",
-            (left + 5, top + 15),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.45,
-            (0, 0, 0),
-            1,
-            cv2.LINE_AA,
-        )
-        series = [("val_accuracy", None)] if key == "val_accuracy" else [("val_loss", None), ("train_loss", 1)]
-        for series_key, dashed in series:
-            for i in range(1, n):
-                a, b = history[i - 1][series_key], history[i][series_key]
+        for key, light in series:
+            for i in range(1, n):  # one segment per epoch, coloured by the round it belongs to
+                a, b = history[i - 1][key], history[i][key]
                 if not (np.isfinite(a) and np.isfinite(b)):
                     continue
-                colour = (150, 150, 150) if history[i]["round"] == 0 else (60, 170, 60)
-                if dashed:
-                    colour = tuple(int(0.5 * c + 127) for c in colour)
-                cv2.line(image, (int(xs[i - 1]), y(a)), (int(xs[i]), y(b)), colour, 2, cv2.LINE_AA)
+                initial = history[i]["round"] == 0
+                colour = ("#cacaca" if light else "#969696") if initial else ("#9dd49d" if light else "#3caa3c")
+                ax.plot([i - 1, i], [a, b], color=colour, linewidth=2)
         for i in range(1, n):  # round boundaries
             if history[i]["round"] != history[i - 1]["round"]:
-                cv2.line(image, (int(xs[i]), top), (int(xs[i]), top + panel_h), (220, 180, 180), 1)
-    cv2.putText(
-        image,
-        "epochs; gray: initial model (IM), green: fine-tuning rounds; thin lines: round starts",
-        (left, h - 8),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        0.45,
-        (0, 0, 0),
-        1,
-        cv2.LINE_AA,
-    )
-    cv2.imwrite(str(path), image)
+                ax.axvline(i, color="#b4b4dc", linewidth=1)
+        ax.set_title(title, fontsize=9, loc="left")
+        ax.tick_params(labelsize=8)
+        ax.grid(alpha=0.3)
+    loss.set_xlabel("epochs; gray: initial model (IM), green: fine-tuning rounds; thin lines: round starts", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from cell import bench, bench_records
 from cell.bench import Method, Protocol, Setting
+from cell.bench import protocol as bench
+from cell.bench import records as bench_records
 from cell.cli import main
 from cell.config import CellConfig, ConfigError
 from cell.experiment import fake_cell_config

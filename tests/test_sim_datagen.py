@@ -201,7 +201,7 @@ def test_a_killed_run_stops_as_ctrl_c_does_and_a_rerun_goes_on(tmp_path):
 
 
 def test_a_second_writer_on_the_same_folder_is_refused(generated):
-    from cell.datagen import _lock
+    from cell.datagen.records import lock_folder as _lock
 
     root, _ = generated
     held = _lock(root)

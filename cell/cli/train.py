@@ -1,49 +1,15 @@
-"""`cell collect` and `cell train`: the learned policy's data collection and training subcommands."""
+"""`cell train`: train the ASP model on data set folders, one fit or the paper's active learning."""
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 
+from cell.cli.exit_codes import EXIT_OK, EXIT_USAGE
+from cell.progress import command_progress
 from policy.asp_model import BACKBONES
-from policy.collection_policy import ACTION_MODES, GRASP_MODES
-
-COMMANDS = ("collect", "train")
 
 
-def add_learning_commands(commands) -> None:
-    collect = commands.add_parser("collect", help="run the cell and record every attempt as an ASP training sample")
-    collect.add_argument("--config", help="TOML config file (defaults for every key not in it)")
-    collect.add_argument(
-        "--backend",
-        choices=("fake", "sim"),
-        help="the cell to collect on (default: the config's, the simulated cell); "
-        "for fully labelled sim data see `cell datagen`",
-    )
-    collect.add_argument(
-        "--objects",
-        type=int,
-        nargs="+",
-        default=[6, 10, 12, 18],
-        help="bin sizes, one consecutive task each in turn (default: the paper's 6 10 12 18)",
-    )
-    collect.add_argument(
-        "--actions",
-        choices=ACTION_MODES,
-        default="cycle",
-        help="cycle through the seven actions, or draw one at random per attempt",
-    )
-    collect.add_argument(
-        "--grasps",
-        choices=GRASP_MODES,
-        default="random",
-        help="random one of the FGE candidates (default: the learned policy chooses among "
-        "them, so the data must show them) or always the best",
-    )
-    collect.add_argument("--attempts", type=int, required=True, help="stop after this many recorded attempts")
-    collect.add_argument("--out", required=True, help="data set folder (created, or appended to)")
-    collect.add_argument("--seed", type=int, help="seed of the first bin (default 100000: not the benchmark bins)")
-
+def add_parser(commands) -> None:
     train = commands.add_parser("train", help="train the ASP model on a data set folder")
     train.add_argument(
         "--data",
@@ -82,44 +48,18 @@ def add_learning_commands(commands) -> None:
     train.add_argument("--imagenet-weights", help="resnet50: local torchvision ImageNet state dict (never downloaded)")
     train.add_argument("--seed", type=int)
     train.add_argument("--resume", action="store_true", help="continue from OUT/state.pt after the last epoch done")
+    train.set_defaults(handler=handle)
 
 
-def run_learning_command(args) -> int:
-    from cell.cli import EXIT_OK, EXIT_USAGE
-
-    if args.command == "collect":
-        return _collect(args, EXIT_OK)
+def handle(args) -> int:
     try:
-        return _train(args, EXIT_OK)
+        return _train(args)
     except (ValueError, FileNotFoundError, RuntimeError) as bad:
         print(f"train: {bad}", file=sys.stderr)
         return EXIT_USAGE
 
 
-def _collect(args, ok: int) -> int:
-    from cell.collect import DEFAULT_SEED, collect
-    from cell.config import load_config
-
-    config = load_config(args.config)
-    if args.backend:
-        config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, name=args.backend)).validate()
-    summary = collect(
-        config,
-        args.out,
-        args.objects,
-        args.attempts,
-        actions=args.actions,
-        grasps=args.grasps,
-        seed=DEFAULT_SEED if args.seed is None else args.seed,
-    )
-    print(
-        f"collected {summary.attempts} samples ({summary.successes} single picks) in {summary.tasks} tasks, "
-        f"{summary.faults} stopped by faults, {summary.wall_s:.0f} s; data set {summary.out_dir}"
-    )
-    return ok
-
-
-def _train(args, ok: int) -> int:
+def _train(args) -> int:
     from policy.training import TrainConfig, train_supervised
 
     changes = {
@@ -141,14 +81,16 @@ def _train(args, ok: int) -> int:
     if args.active_learning:
         from policy.active_learning import train_active_learning
 
-        rows = train_active_learning(args.data, args.out, config, resume=args.resume)
+        with command_progress("batch") as progress:
+            rows = train_active_learning(args.data, args.out, config, progress=progress, resume=args.resume)
         print(
             f"active learning: {len(rows)} models; IM {args.out}/im.pt, FM {args.out}/fm.pt; "
             f"report {args.out}/report.md"
         )
     else:
-        row = train_supervised(args.data, args.out, config, resume=args.resume)
+        with command_progress("batch") as progress:
+            row = train_supervised(args.data, args.out, config, progress=progress, resume=args.resume)
         print(
             f"trained {args.out}/model.pt: validation accuracy {row['val_accuracy']:.1%}; report {args.out}/report.md"
         )
-    return ok
+    return EXIT_OK

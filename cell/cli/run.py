@@ -1,26 +1,17 @@
-"""`cell` command line: run the cell, write a starting config."""
+"""`cell run`: run a picking task on the configured cell, or resume one from its run folder."""
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import sys
 from pathlib import Path
 
-from cell.bench import add_bench_command, run_bench_command
-from cell.config import BACKENDS, POLICIES, TASK_KINDS, CellConfig, ConfigError, load_config, to_toml
-from cell.datagen import add_datagen_command, run_datagen_command
-from cell.learning_cli import COMMANDS as LEARNING_COMMANDS
-from cell.learning_cli import add_learning_commands, run_learning_command
-
-EXIT_OK, EXIT_FAULT, EXIT_USAGE = 0, 1, 2
+from cell.cli.exit_codes import EXIT_FAULT, EXIT_OK
+from cell.config import BACKENDS, POLICIES, TASK_KINDS, CellConfig, load_config
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="cell", description="Wire-harness bin-picking cell controller")
-    commands = parser.add_subparsers(dest="command", required=True)
-
+def add_parser(commands) -> None:
     run = commands.add_parser(
         "run", help="run a picking task (default: simulated cell, shipped policy, 10 objects, consecutive)"
     )
@@ -56,13 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-display", action="store_true", help="plain lines instead of the live tree view")
     run.add_argument("--summary-json", help="also write the summary here")
     run.add_argument("--runs-dir", help="where run folders go (default: runs/)")
-
-    init = commands.add_parser("init-config", help="write every setting with its default to a TOML file")
-    init.add_argument("path")
-    add_learning_commands(commands)
-    add_bench_command(commands)
-    add_datagen_command(commands)
-    return parser
+    run.set_defaults(handler=handle)
 
 
 def config_from_args(args) -> CellConfig:
@@ -95,7 +80,7 @@ def config_from_args(args) -> CellConfig:
     return dataclasses.replace(config, task=task, policy=policy, backend=backend, run=run).validate()
 
 
-def run_command(args) -> int:
+def handle(args) -> int:
     from cell.display import make_view
     from cell.factory import make_backend, make_policy
     from cell.resume import resume_point
@@ -141,28 +126,3 @@ def run_command(args) -> int:
         return EXIT_FAULT
     print(f"done: {result.summary['stop_reason']}; run folder {result.run_dir}", file=sys.stderr)
     return EXIT_OK
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        if args.command == "init-config":
-            Path(args.path).write_text(
-                "# Harness cell configuration: every key with its default.\n" + to_toml(CellConfig())
-            )
-            print(f"wrote {args.path}")
-            return EXIT_OK
-        if args.command == "datagen":
-            return run_datagen_command(args)
-        if args.command == "bench":
-            return run_bench_command(args)
-        if args.command in LEARNING_COMMANDS:
-            return run_learning_command(args)
-        return run_command(args)
-    except ConfigError as bad:
-        print(f"config error: {bad}", file=sys.stderr)
-        return EXIT_USAGE
-
-
-if __name__ == "__main__":
-    sys.exit(main())
