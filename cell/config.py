@@ -63,8 +63,8 @@ class PolicyConfig:
     # labelled validation scenes (policy/threshold.py), the paper's 0.5 where it records none
     p_thld: float | str = P_THLD_FROM_MODEL
     # which grasp Module III takes among those that qualify for its action: "asp", the one where the model
-    # predicts that action's success highest, or "fge", the paper's, the highest FGE score. The shipped FM
-    # orders a pile's grasps far better than FGE does (benchmarks/results/offline_grasp_choice_contrast.txt)
+    # predicts that action's success highest, or "fge", the paper's, the highest FGE score. "asp" by default:
+    # it ranks the grasps by the outcome the model predicts for the action, FGE only by the grasp's geometry
     tie_break: str = "asp"
     device: str = "auto"
     backbone: str = "auto"
@@ -121,8 +121,8 @@ class BackendConfig:
     dry_run_time_scale: float = 20.0  # the simulated controller plays trajectories this much faster
     fake: FakeConfig = field(default_factory=FakeConfig)
     sim: SimConfig = field(default_factory=SimConfig)
-    # With the chest as a seventh joint the arm plans ~99 % of (grasp, action) pairs over the bin,
-    # against ~51 % for the arm alone (hal/nextage/model.py explains the placement search).
+    # the chest as a seventh joint: the arm alone cannot plan many of the (grasp, action) pairs over the bin
+    # (hal/nextage/model.py explains the placement search)
     nextage: NextageConfig = field(default_factory=chest_assisted_config)
 
 

@@ -353,6 +353,7 @@ class Fitter:
             else:
                 state.bad_epochs += 1
             state.epoch_done = epoch
+            self.count(epoch * per_epoch, state.epochs * per_epoch)  # a last batch too small to train on counts too
             state.optimizer = optimizer.state_dict()
             self.progress(
                 f"[{state.label}] epoch {epoch}/{state.epochs}: train loss {train_loss:.4f}, val loss "

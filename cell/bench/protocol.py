@@ -91,12 +91,13 @@ TABLE_V_SETTINGS = (
     Setting("randomized", 22, 25),
 )
 
-# 6 attempts per run x the default 5 seeds gives as many.
+# The paper's randomized rows pool about 30 placing attempts per cell: 6 attempts per run x the default 5 seeds
+# gives as many.
 FULL_RANDOMIZED_ATTEMPTS = 6
 DEFAULT_SEEDS = 5
 # --quick, a smoke run of every row and column (a few attempts a cell: its rates say little): one seed; a
 # consecutive run stops after 3 attempts (the first, most entangled picks of each bin), a randomized run
-# after 1 (one fresh bin of the range). At 5 and 2 attempts the sim bench took 42 min on two slow cores.
+# after 1 (one fresh bin of the range), so that the whole quick bench stays short on the sim backend too.
 QUICK_SEEDS = 1
 QUICK_CONSECUTIVE_ATTEMPTS = 3
 QUICK_RANDOMIZED_ATTEMPTS = 1
