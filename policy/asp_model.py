@@ -14,9 +14,9 @@ Three image encoders (`backbone`):
   what lies around it; a global pool alone says how full the bin is but not where.
 - `compact-local`: the compact network whose head also gets the feature maps of its 28x28 and 14x14 stages
   sampled at the grasp (bilinear): what lies at and around the grasped point, a cable's width to a few
-  centimetres, in the same features wherever the grasp is. Grasps of one pile differ in outcome
-  (`benchmarks/sim_grasp_contrast.py`); with a global image and two coordinates the head would have to learn
-  the relation of every position to the 7x7 map from few piles.
+  centimetres, in the same features wherever the grasp is. Grasps of one pile differ in outcome; with a
+  global image and two coordinates the head would have to learn the relation of every position to the 7x7
+  map from few piles.
 
 The image is encoded once per observation; `score_pairs` then scores every (grasp, action)
 pair of that observation in one batch.

@@ -13,6 +13,6 @@ DEFAULT_POLICY_MODEL = "sim_fm"
 
 
 def shipped_model_path(name: str = DEFAULT_POLICY_MODEL) -> Path:
-    """A model that ships with the project: sim_plain (one plain fit), sim_im and sim_fm (active learning's
-    initial and final models on the same data; sim_fm is the default policy)."""
+    """A model that ships with the project: sim_im and sim_fm, active learning's initial and final models
+    on the simulated cell's data (sim_fm is the default policy)."""
     return SHIPPED_MODELS_DIR / f"{name}.pt"

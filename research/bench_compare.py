@@ -10,7 +10,7 @@ changes every later attempt of that run.
 
 from __future__ import annotations
 
-from cell.bench_records import read_records
+from cell.bench.records import read_records
 from research.common import two_runs
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cell.bench_records import RECORDS_FILE, read_records
+from cell.bench.records import RECORDS_FILE, read_records
 
 
 def finished(record: dict) -> bool:
