@@ -41,18 +41,9 @@ MM_PER_LEVEL = 0.2
 FLOOR_LEVEL = 2
 
 
-def load_height_png(
-    path: str | Path,
-    mm_per_px: float = MM_PER_PX,
-    mm_per_level: float = MM_PER_LEVEL,
-    camera_height_m: float = 1.0,
-    floor_level: int = FLOOR_LEVEL,
-    zero_is_no_data: bool = True,
-    camera_xy_m: tuple[float, float] = (0.0, 0.0),
-    stamp_s: float = 0.0,
-    sequence: int = 0,
-) -> DepthFrame:
-    """Read an 8-bit height image (1 channel, or 3 identical ones) as a `DepthFrame`.
+def load_height_png(path: str | Path, **scale) -> DepthFrame:
+    """Read an 8-bit height image (1 channel, or 3 identical ones) as a `DepthFrame`; `scale` takes the
+    keyword arguments of `height_image_to_frame`.
 
     Raises `BadObservation` naming the file when it is missing, unreadable, not 8-bit, or
     a colour image rather than a height map.
@@ -71,17 +62,7 @@ def load_height_png(
                 f"depth image {path} has {image.shape[2]} differing channels: a colour picture, not an 8-bit height map"
             )
         image = image[..., 0]
-    return height_image_to_frame(
-        image,
-        mm_per_px=mm_per_px,
-        mm_per_level=mm_per_level,
-        camera_height_m=camera_height_m,
-        floor_level=floor_level,
-        zero_is_no_data=zero_is_no_data,
-        camera_xy_m=camera_xy_m,
-        stamp_s=stamp_s,
-        sequence=sequence,
-    )
+    return height_image_to_frame(image, **scale)
 
 
 def height_image_to_frame(
