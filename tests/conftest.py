@@ -1,5 +1,5 @@
-"""Fixtures shared by the tests: the fake cell's config and whole runs on it, one torch thread, and the check
-that a loader rejects missing and garbage files."""
+"""Fixtures shared by the tests: the fake cell's config and whole runs on it (in process and by `cell run`), one
+torch thread, and the checks that a loader rejects missing, garbage and malformed files."""
 
 import pytest
 
@@ -50,9 +50,39 @@ def rejects_missing_and_garbage(tmp_path):
     def check(load, error, suffix, garbage, says):
         with pytest.raises(error, match="does not exist"):
             load(tmp_path / f"none{suffix}")
-        path = tmp_path / f"garbage{suffix}"
-        path.write_bytes(garbage)
-        with pytest.raises(error, match=says):
-            load(path)
+        _rejects_file(tmp_path / f"garbage{suffix}", garbage, load, error, says)
 
     return check
+
+
+def _rejects_file(path, content, load, error, says):
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content)
+    with pytest.raises(error, match=says) as raised:
+        load(path)
+    return raised.value
+
+
+@pytest.fixture
+def rejects_file(tmp_path):
+    """`rejects_file(load, name, content, error, says)`: `load` of the file `tmp_path / name` holding `content` (text
+    or bytes) raises `error` matching `says`. Returns the error raised."""
+
+    def check(load, name, content, error, says):
+        return _rejects_file(tmp_path / name, content, load, error, says)
+
+    return check
+
+
+@pytest.fixture
+def fake_run(tmp_path):
+    """`fake_run(*args)`: `cell run --backend fake --no-display --runs-dir tmp_path/runs ARGS`. Returns its exit
+    code."""
+    from cell.cli import main
+
+    def run(*args):
+        return main(["run", "--backend", "fake", "--no-display", "--runs-dir", str(tmp_path / "runs"), *args])
+
+    return run

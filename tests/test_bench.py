@@ -59,6 +59,11 @@ def markdown_cells(text: str) -> dict[tuple[str, str], str]:
     return cells
 
 
+def bench_cli(out, *args: str) -> int:
+    """`cell bench --backend fake --quick --out OUT ARGS`. Returns its exit code."""
+    return main(["bench", "--backend", "fake", "--quick", "--out", str(out), *args])
+
+
 def read_csv(path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
@@ -220,7 +225,7 @@ def test_the_command_line_runs_the_protocol_and_prints_the_table(tmp_path, monke
     monkeypatch.setattr(bench, "DEFAULT_MODEL_IM", tmp_path / "absent.pt")
     monkeypatch.setattr(bench, "DEFAULT_MODEL_FM", tmp_path / "absent.pt")
     out = tmp_path / "out"
-    assert main(["bench", "--backend", "fake", "--quick", "--seeds", "2", "--workers", "1", "--out", str(out)]) == 0
+    assert bench_cli(out, "--seeds", "2", "--workers", "1") == 0
     printed = capsys.readouterr().out
     assert "IM: skipped" in printed and "# Table V on the fake backend (quick protocol)" in printed
     rows = read_csv(out / "table.csv")
@@ -234,29 +239,10 @@ def test_the_command_line_runs_only_the_rows_and_columns_asked_for(tmp_path, mon
     monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
     out = tmp_path / "out"
     column = TINY_SETTINGS[0].key
-    assert (
-        main(
-            [
-                "bench",
-                "--backend",
-                "fake",
-                "--quick",
-                "--workers",
-                "1",
-                "--out",
-                str(out),
-                "--methods",
-                "DL",
-                "TFS",
-                "--settings",
-                column,
-            ]
-        )
-        == 0
-    )
+    assert bench_cli(out, "--workers", "1", "--methods", "DL", "TFS", "--settings", column) == 0
     rows = read_csv(out / "table.csv")
     assert {r["method"] for r in rows} == {"DL", "TFS"} and {r["setting"] for r in rows} == {column}
-    assert main(["bench", "--backend", "fake", "--quick", "--out", str(tmp_path / "o"), "--methods", "XX"]) == 2
+    assert bench_cli(tmp_path / "o", "--methods", "XX") == 2
     assert "--methods: no XX in Table V" in capsys.readouterr().err
 
 
@@ -431,50 +417,10 @@ def test_table_only_writes_the_table_of_the_runs_there_and_runs_nothing(tmp_path
     monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
     out = tmp_path / "out"
     dl_column, rand_column = TINY_SETTINGS[0].key, TINY_SETTINGS[1].key
-    assert (
-        main(
-            [
-                "bench",
-                "--backend",
-                "fake",
-                "--quick",
-                "--seeds",
-                "2",
-                "--workers",
-                "1",
-                "--out",
-                str(out),
-                "--methods",
-                "DL",
-                "--settings",
-                dl_column,
-            ]
-        )
-        == 0
-    )
+    assert bench_cli(out, "--seeds", "2", "--workers", "1", "--methods", "DL", "--settings", dl_column) == 0
     monkeypatch.setattr(bench, "run_job", lambda job: pytest.fail(f"--table-only ran {job.key}"))
-    assert (
-        main(
-            [
-                "bench",
-                "--backend",
-                "fake",
-                "--quick",
-                "--seeds",
-                "3",
-                "--out",
-                str(out),
-                "--methods",
-                "DL",
-                "RAND",
-                "--settings",
-                dl_column,
-                rand_column,
-                "--table-only",
-            ]
-        )
-        == 0
-    )
+    table_only = ["--seeds", "3", "--methods", "DL", "RAND", "--settings", dl_column, rand_column, "--table-only"]
+    assert bench_cli(out, *table_only) == 0
     rows = {(r["method"], r["setting"]): r for r in read_csv(out / "table.csv")}
     assert rows[("DL", dl_column)]["seeds"] == "0 1" and rows[("RAND", rand_column)]["runs"] == "0"
     text = (out / "table.md").read_text()
@@ -491,56 +437,17 @@ def test_table_only_writes_the_table_of_the_runs_there_and_runs_nothing(tmp_path
 def test_table_only_without_methods_or_settings_tables_what_the_folder_holds(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
     out, column = tmp_path / "out", TINY_SETTINGS[0].key
-    assert (
-        main(
-            [
-                "bench",
-                "--backend",
-                "fake",
-                "--quick",
-                "--workers",
-                "1",
-                "--out",
-                str(out),
-                "--methods",
-                "DL",
-                "--settings",
-                column,
-            ]
-        )
-        == 0
-    )
-    assert main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only"]) == 0
+    assert bench_cli(out, "--workers", "1", "--methods", "DL", "--settings", column) == 0
+    assert bench_cli(out, "--table-only") == 0
     assert [(r["method"], r["setting"]) for r in read_csv(out / "table.csv")] == [("DL", column)]
     assert "no run" not in (out / "table.md").read_text()
     assert "not asked for this time" not in (out / "table.md").read_text()  # nothing is, with --table-only
     other = tmp_path / "other.toml"
     other.write_text("[force_check]\nentangled_ratio = 2.0\n")
-    assert (
-        main(["bench", "--backend", "fake", "--quick", "--out", str(out), "--table-only", "--config", str(other)]) == 0
-    )
+    assert bench_cli(out, "--table-only", "--config", str(other)) == 0
     assert "under other conditions than this bench's" in (out / "table.md").read_text()
     assert f"DL {column} (1 runs)" in (out / "table.md").read_text()
-    assert (
-        main(
-            [
-                "bench",
-                "--backend",
-                "fake",
-                "--quick",
-                "--out",
-                str(out),
-                "--table-only",
-                "--config",
-                str(other),
-                "--methods",
-                "DL",
-                "--settings",
-                column,
-            ]
-        )
-        == 2
-    )
+    assert bench_cli(out, "--table-only", "--config", str(other), "--methods", "DL", "--settings", column) == 2
     assert "force_check.entangled_ratio" in capsys.readouterr().err
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -552,10 +459,10 @@ def test_a_bench_of_some_rows_keeps_the_other_rows_the_folder_holds_in_its_table
     monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
     out = tmp_path / "out"
     column = TINY_SETTINGS[0].key
-    common = ["bench", "--backend", "fake", "--quick", "--workers", "1", "--out", str(out), "--settings", column]
-    assert main([*common, "--seeds", "2", "--methods", "DL"]) == 0
+    common = ["--workers", "1", "--settings", column]
+    assert bench_cli(out, *common, "--seeds", "2", "--methods", "DL") == 0
     dl = read_csv(out / "table.csv")[0]
-    assert main([*common, "--seeds", "3", "--methods", "RAND"]) == 0
+    assert bench_cli(out, *common, "--seeds", "3", "--methods", "RAND") == 0
     rows = {r["method"]: r for r in read_csv(out / "table.csv")}
     assert set(rows) == {"DL", "RAND"} and rows["RAND"]["seeds"] == "0 1 2"
     assert rows["DL"]["seeds"] == "0 1" and rows["DL"]["successes"] == dl["successes"]  # DL did not run again
@@ -563,14 +470,14 @@ def test_a_bench_of_some_rows_keeps_the_other_rows_the_folder_holds_in_its_table
     assert f"tabled from the folder's earlier runs, not asked for this time: DL {column}" in text
     assert f"not asked for this time, so these cells pool fewer seeds: DL {column} (seeds 2)" in text
     assert TINY_SETTINGS[1].key not in text  # a column the folder holds no run of stays out
-    assert main([*common[:-1], TINY_SETTINGS[1].key, "--seeds", "1", "--methods", "DL"]) == 0
+    assert bench_cli(out, *common[:-1], TINY_SETTINGS[1].key, "--seeds", "1", "--methods", "DL") == 0
     tabled = next(line for line in (out / "table.md").read_text().splitlines() if "tabled from" in line)
     assert tabled.endswith(f"not asked for this time: DL {column}, RAND {column}.")  # not RAND's empty new cell
 
     # the folder's runs of another experiment stay out of a table that did not ask for them, and are no error
     other = tmp_path / "other.toml"
     other.write_text("[policy]\np_thld = 0.7\n")
-    assert main([*common, "--seeds", "1", "--methods", "TFS", "--config", str(other)]) == 0
+    assert bench_cli(out, *common, "--seeds", "1", "--methods", "TFS", "--config", str(other)) == 0
     assert [r["method"] for r in read_csv(out / "table.csv")] == ["TFS"]
 
 
@@ -579,27 +486,7 @@ def test_bench_compare_tells_the_runs_that_came_out_the_same_from_the_others(tmp
 
     monkeypatch.setattr(bench, "TABLE_V_SETTINGS", TINY_SETTINGS)
     first, column = tmp_path / "first", TINY_SETTINGS[0].key
-    assert (
-        main(
-            [
-                "bench",
-                "--backend",
-                "fake",
-                "--quick",
-                "--seeds",
-                "2",
-                "--workers",
-                "1",
-                "--out",
-                str(first),
-                "--methods",
-                "DL",
-                "--settings",
-                column,
-            ]
-        )
-        == 0
-    )
+    assert bench_cli(first, "--seeds", "2", "--workers", "1", "--methods", "DL", "--settings", column) == 0
     records = [json.loads(line) for line in (first / "runs.jsonl").read_text().splitlines()]
     changed = next(r for r in records if r["seed"] == 1)
     before = f"{changed['summary']['successes']}/{changed['summary']['attempts']}"

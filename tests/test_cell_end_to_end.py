@@ -2,7 +2,6 @@ import json
 
 import pytest
 
-from cell.cli import main
 from cell.run_log import read_attempts
 
 SUMMARY_KEYS = {
@@ -68,29 +67,10 @@ def test_same_seed_same_run(run_cell, small_config):
     assert strip(a.records) == strip(b.records)
 
 
-def test_cli_run_writes_summary_json(tmp_path, capsys):
+def test_cli_run_writes_summary_json(tmp_path, capsys, fake_run):
     out = tmp_path / "summary.json"
-    code = main(
-        [
-            "run",
-            "--backend",
-            "fake",
-            "--task",
-            "consecutive",
-            "--objects",
-            "3",
-            "--policy",
-            "tfs",
-            "--seed",
-            "4",
-            "--no-display",
-            "--summary-json",
-            str(out),
-            "--runs-dir",
-            str(tmp_path / "runs"),
-        ]
-    )
-    assert code == 0
+    args = ["--task", "consecutive", "--objects", "3", "--policy", "tfs", "--seed", "4", "--summary-json", str(out)]
+    assert fake_run(*args) == 0
     summary = json.loads(out.read_text())
     assert SUMMARY_KEYS <= summary.keys()
     assert summary["policy"] == "tfs" and summary["objects"] == 3

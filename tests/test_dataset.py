@@ -201,22 +201,30 @@ def _kill(process: subprocess.Popen) -> None:
     assert process.returncode == -signal.SIGKILL
 
 
-def test_a_kill_in_the_middle_of_an_index_line_leaves_a_readable_data_set(tmp_path):
+def _kill_in_the_append_of_sample(tmp_path, n: int, first: str, word: str) -> None:
+    """A child appends samples 0 to n - 1, then sample n with the write of its index line replaced by the statement
+    `first` (of the line's bytes, `data`), a print of `word` and a long sleep; it is killed once it has printed
+    `word`."""
     child = _child(
         tmp_path,
-        """
+        f"""
         writer = DatasetWriter(sys.argv[1])
-        for i in range(5):
+        for i in range({n}):
             writer.append(make_sample(i))
-        def torn(data):  # the 6th line: half of it reaches the disk, then the process is killed
-            writer._index.write(data[: len(data) // 2]); writer._index.flush()
-            print("TORN", flush=True); time.sleep(600)
-        writer._append_line = torn
-        writer.append(make_sample(5))
+        def stall(data):
+            {first}
+            print("{word}", flush=True); time.sleep(600)
+        writer._append_line = stall
+        writer.append(make_sample({n}))
     """,
     )
-    _wait_for(child, "TORN")
+    _wait_for(child, word)
     _kill(child)
+
+
+def test_a_kill_in_the_middle_of_an_index_line_leaves_a_readable_data_set(tmp_path):
+    half_a_line = "writer._index.write(data[: len(data) // 2]); writer._index.flush()"
+    _kill_in_the_append_of_sample(tmp_path, 5, half_a_line, "TORN")  # the 6th line: half of it reaches the disk
     raw = (tmp_path / "ds" / "index.jsonl").read_bytes()
     assert not raw.endswith(b"\n")  # the kill really left a torn line
     dataset = read_back_all(tmp_path / "ds")
@@ -229,20 +237,7 @@ def test_a_kill_in_the_middle_of_an_index_line_leaves_a_readable_data_set(tmp_pa
 
 
 def test_a_kill_between_image_and_index_line_leaves_only_an_ignored_image(tmp_path):
-    child = _child(
-        tmp_path,
-        """
-        writer = DatasetWriter(sys.argv[1])
-        for i in range(3):
-            writer.append(make_sample(i))
-        def stall(data):
-            print("IMAGE-WRITTEN", flush=True); time.sleep(600)
-        writer._append_line = stall
-        writer.append(make_sample(3))
-    """,
-    )
-    _wait_for(child, "IMAGE-WRITTEN")
-    _kill(child)
+    _kill_in_the_append_of_sample(tmp_path, 3, "pass", "IMAGE-WRITTEN")
     assert len(list((tmp_path / "ds" / "images").glob("*.png"))) == 4
     assert len(read_back_all(tmp_path / "ds")) == 3
 

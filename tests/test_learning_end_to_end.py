@@ -14,28 +14,24 @@ from policy.dataset import Dataset
 pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
+def active_learning(data, out, *args):
+    """`cell train --active-learning ARGS` on `data` into `out`: one epoch at first and one per round, on the CPU.
+    Returns its exit code."""
+    return main(
+        ["train", "--data", str(data), "--out", str(out), "--active-learning", "--device", "cpu"]
+        + ["--epochs", "1", "--fine-tune-epochs", "1", *args]
+    )
+
+
+# `cell run` of ASP on a fake bin of two, for `fake_run` (tests/conftest.py)
+ASP_ON_TWO = ("--objects", "2", "--policy", "asp")
+
+
 @pytest.fixture(scope="module")
 def collected(tmp_path_factory):
     data = tmp_path_factory.mktemp("learning") / "data"
-    code = main(
-        [
-            "collect",
-            "--backend",
-            "fake",
-            "--objects",
-            "3",
-            "4",
-            "--actions",
-            "cycle",
-            "--attempts",
-            "24",
-            "--out",
-            str(data),
-            "--seed",
-            "7",
-        ]
-    )
-    assert code == 0
+    args = ["--objects", "3", "4", "--actions", "cycle", "--attempts", "24", "--out", str(data), "--seed", "7"]
+    assert main(["collect", "--backend", "fake", *args]) == 0
     return data
 
 
@@ -71,29 +67,9 @@ def test_plain_training_writes_a_checkpoint_report_and_curve_and_resumes(collect
     assert [h["epoch"] for h in history] == [1, 2] and history[0] == first[0]  # epoch 1 was not redone
 
 
-def test_active_learning_then_the_cell_runs_the_final_model_with_recovery(collected, tmp_path):
+def test_active_learning_then_the_cell_runs_the_final_model_with_recovery(collected, tmp_path, fake_run):
     out = tmp_path / "al"
-    assert (
-        main(
-            [
-                "train",
-                "--data",
-                str(collected),
-                "--out",
-                str(out),
-                "--active-learning",
-                "--epochs",
-                "1",
-                "--fine-tune-epochs",
-                "1",
-                "--rounds",
-                "2",
-                "--device",
-                "cpu",
-            ]
-        )
-        == 0
-    )
+    assert active_learning(collected, out, "--rounds", "2") == 0
     for name in ("im.pt", "fm.pt", "round_0.pt", "report.md", "learning_curve.png", "rounds.json"):
         assert (out / name).is_file(), name
     rounds = json.loads((out / "rounds.json").read_text())["rounds"]
@@ -104,28 +80,8 @@ def test_active_learning_then_the_cell_runs_the_final_model_with_recovery(collec
     assert fm["model"]["backbone"] == "compact"
 
     summary_path = tmp_path / "summary.json"
-    code = main(
-        [
-            "run",
-            "--backend",
-            "fake",
-            "--objects",
-            "3",
-            "--policy",
-            "asp",
-            "--model",
-            str(out / "fm.pt"),
-            "--recovery",
-            "--seed",
-            "1",
-            "--no-display",
-            "--summary-json",
-            str(summary_path),
-            "--runs-dir",
-            str(tmp_path / "runs"),
-        ]
-    )
-    assert code == 0
+    args = ["--objects", "3", "--policy", "asp", "--model", str(out / "fm.pt"), "--recovery", "--seed", "1"]
+    assert fake_run(*args, "--summary-json", str(summary_path)) == 0  # its run folder under tmp_path / "runs"
     summary = json.loads(summary_path.read_text())
     assert summary["policy"] == "asp" and summary["recovery"] and summary["attempts"] >= 1
     assert summary["avg_action_complexity"] is not None
@@ -136,48 +92,26 @@ def test_active_learning_then_the_cell_runs_the_final_model_with_recovery(collec
     assert all((run_dir / a["plan_image"]).is_file() for a in attempts)
 
 
-def test_without_a_model_path_asp_runs_the_shipped_model_and_says_so_when_it_is_missing(tmp_path, capsys, monkeypatch):
+def test_without_a_model_path_asp_runs_the_shipped_model_and_says_so_when_it_is_missing(
+    tmp_path, capsys, monkeypatch, fake_run
+):
     import policy.shipped_models
 
-    base = [
-        "run",
-        "--backend",
-        "fake",
-        "--objects",
-        "2",
-        "--policy",
-        "asp",
-        "--no-display",
-        "--runs-dir",
-        str(tmp_path / "runs"),
-    ]
-    assert main(base) == 0
+    assert fake_run(*ASP_ON_TWO) == 0
     (run_dir,) = list((tmp_path / "runs").iterdir())
     assert all(a["plan"]["reason"].startswith("ASP") for a in read_attempts(run_dir))
     monkeypatch.setattr(policy.shipped_models, "SHIPPED_MODELS_DIR", tmp_path / "no-models")
-    assert main(base) == 2
+    assert fake_run(*ASP_ON_TWO) == 2
     err = capsys.readouterr().err
     assert "shipped model" in err and "does not exist" in err and "--model PATH" in err
 
 
-def test_running_asp_with_a_bad_model_is_a_usage_error(tmp_path, capsys):
-    base = [
-        "run",
-        "--backend",
-        "fake",
-        "--objects",
-        "2",
-        "--policy",
-        "asp",
-        "--no-display",
-        "--runs-dir",
-        str(tmp_path / "runs"),
-    ]
+def test_running_asp_with_a_bad_model_is_a_usage_error(tmp_path, capsys, fake_run):
     bad = tmp_path / "bad.pt"
     torch.save({"hello": 1}, bad)
-    assert main(base + ["--model", str(bad)]) == 2
+    assert fake_run(*ASP_ON_TWO, "--model", str(bad)) == 2
     assert "not an ASP checkpoint" in capsys.readouterr().err
-    assert main(base + ["--model", str(tmp_path / "missing.pt")]) == 2
+    assert fake_run(*ASP_ON_TWO, "--model", str(tmp_path / "missing.pt")) == 2
     assert "does not exist" in capsys.readouterr().err
 
 
@@ -188,24 +122,10 @@ def test_training_on_a_folder_that_is_no_data_set_is_a_usage_error(tmp_path, cap
 
 def test_active_learning_resumes_where_it_stopped(collected, tmp_path):
     out = tmp_path / "al"
-    common = [
-        "train",
-        "--data",
-        str(collected),
-        "--out",
-        str(out),
-        "--active-learning",
-        "--epochs",
-        "1",
-        "--fine-tune-epochs",
-        "1",
-        "--device",
-        "cpu",
-    ]
-    assert main(common + ["--rounds", "0"]) == 0  # the initial model only: FM is IM
+    assert active_learning(collected, out, "--rounds", "0") == 0  # the initial model only: FM is IM
     first = json.loads((out / "rounds.json").read_text())
     assert [r["model"] for r in first["rounds"]] == ["IM"] and (out / "fm.pt").is_file()
-    assert main(common + ["--rounds", "1", "--resume"]) == 0
+    assert active_learning(collected, out, "--rounds", "1", "--resume") == 0
     again = json.loads((out / "rounds.json").read_text())
     assert again["history"][0] == first["history"][0]  # IM was not trained again
     assert again["rounds"][0]["n_train"] == first["rounds"][0]["n_train"]
@@ -232,10 +152,7 @@ def test_p_thld_is_the_checkpoints_own_unless_a_number_is_given(tmp_path):
         ("[policy]\ntie_break = 'height'\n", "policy.tie_break"),
     ],
 )
-def test_learned_policy_settings_are_checked(tmp_path, text, message):
+def test_learned_policy_settings_are_checked(text, message, rejects_file):
     from cell.config import ConfigError, load_config
 
-    path = tmp_path / "cell.toml"
-    path.write_text(text)
-    with pytest.raises(ConfigError, match=message):
-        load_config(path)
+    rejects_file(load_config, "cell.toml", text, ConfigError, message)

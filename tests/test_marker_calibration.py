@@ -259,12 +259,9 @@ def test_toml_point_pairs(tmp_path):
         ("0.1 0.2 0.9 0.5 0.0 0.1 7\n", 1, "expected 6"),
     ],
 )
-def test_malformed_csv_rows_name_the_line(tmp_path, text, line, words):
-    path = tmp_path / "pairs.csv"
-    path.write_text(text)
-    with pytest.raises(PointPairsFileError, match=words) as raised:
-        calibrate_from_point_pairs(path)
-    assert raised.value.line == line and f"pairs.csv, line {line}:" in str(raised.value)
+def test_malformed_csv_rows_name_the_line(text, line, words, rejects_file):
+    error = rejects_file(calibrate_from_point_pairs, "pairs.csv", text, PointPairsFileError, words)
+    assert error.line == line and f"pairs.csv, line {line}:" in str(error)
 
 
 @pytest.mark.parametrize(
@@ -277,11 +274,8 @@ def test_malformed_csv_rows_name_the_line(tmp_path, text, line, words):
         ("[[pair]\n", "not valid TOML"),
     ],
 )
-def test_malformed_toml_pairs_are_named(tmp_path, text, words):
-    path = tmp_path / "pairs.toml"
-    path.write_text(text)
-    with pytest.raises(PointPairsFileError, match=words):
-        read_point_pairs(path)
+def test_malformed_toml_pairs_are_named(text, words, rejects_file):
+    rejects_file(read_point_pairs, "pairs.toml", text, PointPairsFileError, words)
 
 
 def test_missing_empty_and_degenerate_pairs_files(tmp_path):
