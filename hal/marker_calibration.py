@@ -620,3 +620,59 @@ def render_marker_depth(
     if noise_sigma_m > 0:
         depth = depth + np.random.default_rng(rng).normal(0.0, noise_sigma_m, depth.shape)
     return np.where(on_plate, depth, np.nan).astype(np.float32)
+
+
+# ---- rehearsal -----------------------------------------------------------------------------------
+
+
+def plate_in_tool(marker: MarkerSpec) -> np.ndarray:
+    """4x4 T_tool_marker of a plate facing up at the camera: marker x along tool x, marker z up (tool z down)."""
+    T = np.diag([1.0, -1.0, -1.0, 1.0])
+    T[:3, 3] = marker.offset_tool_m
+    return T
+
+
+def spread_tool_poses(
+    n: int,
+    seed: int,
+    low_m: tuple[float, float, float] = (0.3, -0.2, 0.1),
+    high_m: tuple[float, float, float] = (0.6, 0.2, 0.35),
+    tilt_deg: tuple[float, float] = (3.0, 10.0),
+) -> list[np.ndarray]:
+    """`n` T_cell_tool in the box `low_m`..`high_m` (cell frame), yaw varied, tilted about a random horizontal
+    axis: the spread of poses an operator should teach (an offset error shows only where the orientation varies)."""
+    rng = np.random.default_rng(seed)
+    poses = []
+    for _ in range(n):
+        x, y, z = rng.uniform(low_m, high_m)
+        T = tool_pose_matrix(TcpPose(x, y, z, rng.uniform(-math.pi / 2, math.pi / 2)))
+        axis = np.array([*rng.normal(size=2), 0.0])
+        T[:3, :3] = _rotation(axis / np.linalg.norm(axis), math.radians(rng.uniform(*tilt_deg))) @ T[:3, :3]
+        poses.append(T)
+    return poses
+
+
+def rendered_views(
+    T_cell_camera: np.ndarray,
+    intrinsics: Intrinsics | CameraModel,
+    marker: MarkerSpec,
+    tool_poses: Sequence[np.ndarray],
+    noise_sigma_grey: float = 2.0,
+    depth_noise_sigma_m: float | None = 0.0003,
+) -> list[MarkerView]:
+    """What a camera at `T_cell_camera` sees of the marker plate at each tool pose (named "view 1".. ),
+    with image noise and, unless `depth_noise_sigma_m` is None, a depth map."""
+    views = []
+    for i, T_cell_tool in enumerate(tool_poses):
+        T_camera_marker = np.linalg.inv(T_cell_camera) @ T_cell_tool @ plate_in_tool(marker)
+        image = render_marker_view(intrinsics, T_camera_marker, marker, noise_sigma_grey=noise_sigma_grey, rng=i)
+        depth = None
+        if depth_noise_sigma_m is not None:
+            depth = render_marker_depth(intrinsics, T_camera_marker, marker, depth_noise_sigma_m, rng=100 + i)
+        views.append(MarkerView(f"view {i + 1}", image, T_cell_tool, depth))
+    return views
+
+
+def _rotation(axis: np.ndarray, angle_rad: float) -> np.ndarray:
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle_rad) * K + (1 - math.cos(angle_rad)) * K @ K

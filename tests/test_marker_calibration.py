@@ -21,9 +21,12 @@ from hal.marker_calibration import (
     calibrate_from_point_pairs,
     calibrate_from_views,
     marker_centre_cell,
+    plate_in_tool,
     read_point_pairs,
     render_marker_depth,
     render_marker_view,
+    rendered_views,
+    spread_tool_poses,
     tool_pose_matrix,
     write_checked,
 )
@@ -33,9 +36,6 @@ TRUTH = CameraModel.looking_down(1032, 772, 1100.0, (0.45, 0.01, 1.0), yaw_rad=0
 INTRINSICS = Intrinsics(1032, 772, TRUTH.fx_px, TRUTH.fy_px, TRUTH.cx_px, TRUTH.cy_px)
 OFFSET_TOOL_M = (0.03, -0.02, -0.10)  # a plate 10 cm up the wrist from the TCP, off-centre
 MARKER = MarkerSpec(side_m=0.05, offset_tool_m=OFFSET_TOOL_M)
-# the plate faces up at the camera: marker x along tool x, marker z up (tool z points down)
-T_TOOL_MARKER = np.eye(4)
-T_TOOL_MARKER[:3, :3], T_TOOL_MARKER[:3, 3] = np.diag([1.0, -1.0, -1.0]), OFFSET_TOOL_M
 
 
 def rotation(axis, angle_rad) -> np.ndarray:
@@ -53,22 +53,6 @@ def tilted(T, angle_rad, axis):
 TRUE_T_CELL_CAMERA = tilted(TRUTH.T_cell_camera, math.radians(1.5), (1.0, 0.3, 0.0))
 
 
-def arm_poses(n: int, seed: int) -> list[np.ndarray]:
-    """T_cell_tool spread over the workspace, yaw varied, tilted 3-10 degrees about a random horizontal axis."""
-    rng = np.random.default_rng(seed)
-    poses = []
-    for _ in range(n):
-        x, y, z = rng.uniform([0.3, -0.2, 0.1], [0.6, 0.2, 0.35])
-        down = tool_pose_matrix(TcpPose(x, y, z, rng.uniform(-math.pi / 2, math.pi / 2)))
-        axis = (*rng.normal(size=2), 0.0)
-        poses.append(tilted(down, math.radians(rng.uniform(3, 10)), axis))
-    return poses
-
-
-def marker_in_camera(T_cell_tool) -> np.ndarray:
-    return np.linalg.inv(TRUE_T_CELL_CAMERA) @ T_cell_tool @ T_TOOL_MARKER
-
-
 def rotation_error_deg(R_a, R_b) -> float:
     return math.degrees(math.acos(np.clip((np.trace(R_a.T @ R_b) - 1) / 2, -1, 1)))
 
@@ -76,13 +60,7 @@ def rotation_error_deg(R_a, R_b) -> float:
 @pytest.fixture(scope="module")
 def views() -> list[MarkerView]:
     """10 rendered views with sensor noise (2 grey levels), depth maps with 0.3 mm noise."""
-    out = []
-    for i, T in enumerate(arm_poses(10, seed=7)):
-        T_camera_marker = marker_in_camera(T)
-        image = render_marker_view(INTRINSICS, T_camera_marker, MARKER, noise_sigma_grey=2.0, rng=i)
-        depth = render_marker_depth(INTRINSICS, T_camera_marker, MARKER, noise_sigma_m=0.0003, rng=100 + i)
-        out.append(MarkerView(f"view {i + 1}", image, T, depth))
-    return out
+    return rendered_views(TRUE_T_CELL_CAMERA, INTRINSICS, MARKER, spread_tool_poses(10, seed=7))
 
 
 def assert_recovered(result, translation_m, rotation_deg):
@@ -124,9 +102,9 @@ def test_marker_centres_on_both_sides_match_the_truth(views):
     """Each pair is the marker centre: cell side from TCP + offset, camera side from the image."""
     result = calibrate_from_views(views[:3], INTRINSICS, MARKER, centre_from="pnp")
     for view, point in zip(views, result.points):
-        true_cell = (view.tool_pose @ T_TOOL_MARKER)[:3, 3]
+        true_cell = (view.tool_pose @ plate_in_tool(MARKER))[:3, 3]
         np.testing.assert_allclose(point.cell_m, true_cell, atol=1e-12)
-        true_camera = marker_in_camera(view.tool_pose)[:3, 3]
+        true_camera = (np.linalg.inv(TRUE_T_CELL_CAMERA) @ view.tool_pose @ plate_in_tool(MARKER))[:3, 3]
         assert np.linalg.norm(point.camera_m - true_camera) < 0.002
 
 

@@ -6,6 +6,7 @@
     train        train the ASP model on data set folders
     bench        the paper's Table V protocol
     datagen      fully labelled simulated ASP data
+    calibrate    fit, check and write the camera-to-cell calibration
 
 Exit codes are in `cell.cli.exit_codes`; the subcommands import them, never this module.
 """
@@ -15,11 +16,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cell.cli import bench, collect, datagen, init_config, run, train
+from cell.cli import bench, calibrate, collect, datagen, init_config, run, train
 from cell.cli.exit_codes import EXIT_USAGE
 from cell.config import ConfigError
 
-SUBCOMMANDS = (run, init_config, collect, train, bench, datagen)  # in the order `cell --help` lists them
+SUBCOMMANDS = (run, init_config, collect, train, bench, datagen, calibrate)  # in the order `cell --help` lists them
 
 
 def build_parser() -> argparse.ArgumentParser:
