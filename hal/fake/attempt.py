@@ -9,11 +9,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from core.poses import TcpPose
 from hal.fake.config import FakeConfig
 from hal.fake.entanglement import EntanglementFeatures
 from hal.fake.motion_path import MotionPath
 from hal.fake.outcome import Effort
+from hal.simulated.attempt import GraspRecord
 
 # outcome: "empty" closed on nothing; "pending" still entangled, not yet judged; "single" the target
 # alone; "multiple" two or more harnesses; "dropped" slipped out of the fingers
@@ -21,11 +21,7 @@ OUTCOMES = ("empty", "pending", "single", "multiple", "dropped")
 
 
 @dataclass
-class AttemptRecord:
-    index: int
-    grasp_pose: TcpPose
-    grasp_s: float
-    held_ids: tuple[int, ...] = ()
+class AttemptRecord(GraspRecord):
     target_id: int | None = None
     features: EntanglementFeatures | None = None
     difficulty: float = 0.0

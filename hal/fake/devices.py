@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.observation import CameraModel, DepthFrame
-from hal.errors import DeviceTimeout
+from core.observation import CameraModel
 from hal.fake.bin import BinWorld
 from hal.fake.clock import SimClock
 from hal.fake.config import FakeConfig
@@ -13,12 +12,11 @@ from hal.fake.faults import FaultInjector
 from hal.fake.render import DepthRenderer
 from hal.fake.wrist import SimulatedWrist
 from hal.geometry import GripperGeometry
-from hal.interfaces import Arm, DepthCamera, Gripper
+from hal.interfaces import Arm, Gripper
+from hal.simulated.camera import SimulatedCamera
 
 
-class FakeCamera(DepthCamera):
-    name = "camera"
-
+class FakeCamera(SimulatedCamera):
     def __init__(
         self,
         clock: SimClock,
@@ -29,34 +27,10 @@ class FakeCamera(DepthCamera):
         seed: int,
         bin_geometry,
     ):
-        self._clock = clock
-        self._world = world
-        self._faults = faults
-        self._config = config
-        self._seed = seed
-        self.model = camera
         self.renderer = DepthRenderer(camera, bin_geometry, config)
-        self._sequence = 0
+        super().__init__(clock, camera, faults, config, seed, effects=self.renderer)
+        self._world = world
         self._cache: tuple[int, np.ndarray, np.ndarray] | None = None  # (world version, depth, ids)
-
-    def capture(self, timeout_s: float) -> DepthFrame:
-        if self._faults.take("camera_timeout"):
-            self._clock.sleep(timeout_s)
-            raise DeviceTimeout(self.name, f"no frame within {timeout_s:.3f} s (injected fault camera_timeout)")
-        if self._config.capture_time_s > timeout_s:
-            self._clock.sleep(timeout_s)
-            raise DeviceTimeout(
-                self.name, f"no frame within {timeout_s:.3f} s: a capture takes {self._config.capture_time_s:.3f} s"
-            )
-        self._clock.sleep(self._config.capture_time_s)
-        self._sequence += 1
-        shape = (self.model.height_px, self.model.width_px)
-        if self._faults.take("nan_frame"):
-            return DepthFrame(np.full(shape, np.nan, np.float32), self.model, self._clock.now(), self._sequence)
-        clean, ids = self.render_clean()
-        rng = np.random.default_rng([self._seed, 2, self._sequence])
-        depth = self.renderer.add_sensor_effects(clean, rng)
-        return DepthFrame(depth, self.model, self._clock.now(), self._sequence)
 
     def render_clean(self) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free depth and harness-id map of the bin as it is now (cached while nothing changes)."""

@@ -2,7 +2,7 @@
 
 Rays are scaled so that their component along the optical axis is 1, so the hit distance MuJoCo returns
 is the depth along the axis, as depth cameras report it. The gripper (geom group 3) is left out. The
-sensor effects (noise, NaN blobs, NaN at steep edges) are the fake camera's, with this config's values.
+sensor effects (noise, NaN blobs, NaN at steep edges) are the fake camera's, read from this config.
 """
 
 from __future__ import annotations
@@ -10,22 +10,20 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from core.observation import CameraModel, DepthFrame
-from hal.errors import DeviceTimeout
-from hal.fake.config import FakeConfig
+from core.observation import CameraModel
 from hal.fake.faults import FaultInjector
 from hal.fake.render import DepthRenderer
 from hal.geometry import BinGeometry
-from hal.interfaces import DepthCamera
 from hal.sim.config import SimConfig
 from hal.sim.scene import GRIPPER_GROUP
 from hal.sim.world import SimWorld
+from hal.simulated.camera import SimulatedCamera
 
 _CUTOFF_M = 10.0
 
 
-class SimCamera(DepthCamera):
-    name = "camera"
+class SimCamera(SimulatedCamera):
+    scans_at_start = True  # the scan is taken at the start of the capture time, the frame arrives at its end
 
     def __init__(
         self,
@@ -37,51 +35,18 @@ class SimCamera(DepthCamera):
         seed: int,
         bin_geometry: BinGeometry,
     ):
+        super().__init__(clock, camera, faults, config, seed, effects=DepthRenderer(camera, bin_geometry, config))
         self._world = world
-        self._clock = clock
-        self._faults = faults
-        self._config = config
-        self._seed = seed
-        self.model = camera
         R = camera.T_cell_camera[:3, :3]
         self._origin = np.ascontiguousarray(camera.T_cell_camera[:3, 3], dtype=float)
         self._rays = np.ascontiguousarray((camera.pixel_rays_camera() @ R.T).reshape(-1), dtype=float)
         self._groups = np.ones(6, np.uint8)
         self._groups[GRIPPER_GROUP] = 0
-        sensor = FakeConfig(
-            depth_noise_std_m=config.depth_noise_std_m,
-            dropout_fraction=config.dropout_fraction,
-            dropout_blob_radius_max_px=config.dropout_blob_radius_max_px,
-            edge_dropout=config.edge_dropout,
-            edge_dropout_probability=config.edge_dropout_probability,
-            edge_jump_m=config.edge_jump_m,
-            bin_wall_thickness_m=config.bin_wall_thickness_m,
-            table_z_m=config.table_z_m,
-        )
-        self._effects = DepthRenderer(camera, bin_geometry, sensor)
-        self._sequence = 0
 
-    def capture(self, timeout_s: float) -> DepthFrame:
-        if self._faults.take("camera_timeout"):
-            self._clock.sleep(timeout_s)
-            raise DeviceTimeout(self.name, f"no frame within {timeout_s:.3f} s (injected fault camera_timeout)")
-        if self._config.capture_time_s > timeout_s:
-            self._clock.sleep(timeout_s)
-            raise DeviceTimeout(
-                self.name, f"no frame within {timeout_s:.3f} s: a capture takes {self._config.capture_time_s:.3f} s"
-            )
+    def _scan(self) -> np.ndarray:
         if self._config.rest_before_capture:
             self._world.come_to_rest()  # outside the cell's clock: see SimConfig.rest_before_capture
-        # the scan is taken at the start of the capture time, the frame arrives at its end
-        clean, _ = self.render_clean()
-        self._clock.sleep(self._config.capture_time_s)
-        self._sequence += 1
-        shape = (self.model.height_px, self.model.width_px)
-        if self._faults.take("nan_frame"):
-            return DepthFrame(np.full(shape, np.nan, np.float32), self.model, self._clock.now(), self._sequence)
-        rng = np.random.default_rng([self._seed, 2, self._sequence])
-        depth = self._effects.add_sensor_effects(clean, rng)
-        return DepthFrame(depth, self.model, self._clock.now(), self._sequence)
+        return self.render_clean()[0]
 
     def render_clean(self) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free depth (float32 m along the optical axis, NaN: no hit) and the harness id seen per pixel

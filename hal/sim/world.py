@@ -26,6 +26,7 @@ from hal.sim.harness import make_layout
 from hal.sim.scene import ALL_BITS, STIRRER_PARKED_M, HarnessIndex, Placement, Scene, build_scene
 from hal.sim.shuffle import stir_path
 from hal.sim.weave import weave
+from hal.simulated.attempt import GraspRecord
 
 HELD_PARTS = ("connector", "clip", "cable")  # what a grasp can hold (`SimWorld.held_part`), most rigid first
 _SPECULATIVE = int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
@@ -37,13 +38,9 @@ _DIVERGED = (
 
 
 @dataclass
-class AttemptRecord:
+class AttemptRecord(GraspRecord):
     """What happened to one grasp, as the physics decided it (hidden from the cell, shown to tests)."""
 
-    index: int
-    grasp_pose: TcpPose
-    grasp_s: float
-    held_ids: tuple[int, ...] = ()
     peak_pull_n: float = 0.0  # largest filtered load on the gripper while holding
     slipped_s: float | None = None  # when the load tore the harness out of the fingers
     placed_ids: tuple[int, ...] = ()  # everything the place motion took out of the bin
