@@ -1,20 +1,23 @@
 """Every number of the fake cell in one frozen dataclass, filled field by field from `[backend.fake]` in TOML.
 
 Fields are plain floats, ints, bools, strings or tuples of floats so that a TOML table maps onto
-them one to one (TOML arrays arrive as lists and are turned into tuples here).
+them one to one (TOML arrays arrive as lists and are turned into tuples here). The fields the sim
+backend shares are declared once in `hal.simulated.config_fields`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
-from hal.types import MOTION_KINDS
+from hal.simulated.config_checks import FieldChecks, lists_to_tuples
+from hal.simulated.config_fields import ArmMotion, BinSurroundings, DepthSensor, GripperTiming, WristSensor
 
 
 @dataclass(frozen=True)
-class FakeConfig:
-    # --- harness geometry (the paper's harness: 74 cm, two connector pairs, loose rings) ---
+class FakeHarnessGeometry:
+    """The harnesses the fake bin is filled with and how they lie (the paper's harness: 74 cm, loose rings)."""
+
     harness_length_m: float = 0.74  # main line, end connector to end connector
     cable_radius_min_m: float = 0.004  # per harness radius drawn in [min, max]: 8-10 mm bundles
     cable_radius_max_m: float = 0.005
@@ -35,45 +38,15 @@ class FakeConfig:
     join_length_m: float = 0.03  # near a junction a cable piece does not rest on its own harness
     wall_margin_m: float = 0.003  # cables keep this clear of the inner walls
 
-    # --- bin and surroundings as the camera sees them ---
-    bin_wall_thickness_m: float = 0.01
-    table_z_m: float = -0.02  # the table the bin stands on, below the bin floor
 
-    # --- depth camera ---
-    capture_time_s: float = 1.0  # a structured-light scan and transfer (PhoXi M: about 0.5-1.5 s)
-    depth_noise_std_m: float = 0.001
-    dropout_fraction: float = 0.015  # share of pixels lost in small NaN blobs
-    dropout_blob_radius_max_px: int = 2
-    edge_dropout: bool = True  # NaN at some pixels of steep depth edges, as structured light does
-    edge_dropout_probability: float = 0.1
-    edge_jump_m: float = 0.006
+@dataclass(frozen=True)
+class FakeOutcomeModel:
+    """How the fake arm's motions disentangle a held harness, and how likely that frees it (logit units)."""
 
-    # --- gripper ---
-    gripper_close_time_s: float = 0.5  # open and close alike
-    grasp_centre_tolerance_m: float = 0.003  # fingertips may be this far above a cable's centre line and hold it
-
-    # --- arm ---
-    home_pose: tuple[float, float, float, float] = (0.45, 0.0, 0.45, 0.0)  # x, y, z, yaw at start
-    reach_min_m: tuple[float, float, float] = (0.0, -0.6, -0.005)  # reach box in the cell frame
-    reach_max_m: tuple[float, float, float] = (1.0, 0.6, 0.8)
-    # Used when a motion carries no nominal duration. Chosen so that an attempt's overhead
-    # besides the action (capture, approach, place, ...) is about 13 s: the paper's Table V
-    # PPH figures imply 17-22 s per attempt on its slower, uniform-speed motions.
-    duration_approach_s: float = 4.0
-    duration_descend_s: float = 1.0
-    duration_lift_s: float = 1.2
-    duration_helix_s: float = 5.0
-    duration_spin_s: float = 0.5
-    duration_place_s: float = 5.0
-    duration_recover_s: float = 5.0
-    duration_home_s: float = 2.0
-    duration_waypoints_s: float = 1.5
-    yaw_path_radius_m: float = 0.05  # a yaw change counts as this lever of path length when timing a path
-    helix_center_xy_m: tuple[float, float] = (0.525, 0.065)  # c_H: the helix angle is the path's winding about it
     lift_done_helix_fraction: float = 0.1  # a helix starting without a lift completes the lift in this share
     airborne_height_m: float = 0.03  # a held harness this far above its grasp is out of the bin (not rendered)
 
-    # --- outcome model (logit units; see hal/fake/outcome.py; fitted with hal/fake/calibrate.py) ---
+    # --- outcome model (see hal/fake/outcome.py; fitted with hal/fake/calibrate.py) ---
     base_logit: float = 2.12  # logit of success after a direct lift, before any difficulty
     helix_logit_angles_rad: tuple[float, ...] = (0.0, math.pi, 2 * math.pi, 4 * math.pi)
     helix_logit: tuple[float, ...] = (0.0, 1.18, 2.78, 3.44)  # logit gained by the helix angle done so far
@@ -95,12 +68,14 @@ class FakeConfig:
     thread_probability: float = 0.08  # chance that two harnesses crossing twice or more are threaded, hidden
     proneness_std: float = 0.6  # hidden per-harness difficulty spread
 
-    # --- wrist force model ---
-    ft_sample_rate_hz: float = 100.0
-    ft_noise_std_n: float = 0.05
-    ft_torque_noise_std_nm: float = 0.003
-    ft_raw_offset_max_n: float = 2.0  # raw sensor offset before bias, drawn per seed
-    tcp_offset_m: float = 0.12  # sensor origin above the TCP: the lever of torques
+
+@dataclass(frozen=True)
+class FakeConfig(
+    WristSensor, FakeOutcomeModel, ArmMotion, GripperTiming, DepthSensor, BinSurroundings, FakeHarnessGeometry
+):
+    """The whole `[backend.fake]` table; the bases are its sections from last to first (see config_fields)."""
+
+    # --- wrist force model: the pull of a harness still entangled
     drag_force_min_n: float = 1.5  # peak pull of a harness still entangled
     drag_force_max_n: float = 11.0
     grip_force_limit_n: float = 8.0  # a pull above this slips out of the fingers
@@ -108,26 +83,19 @@ class FakeConfig:
     weight_lift_height_m: float = 0.15  # lift above the grasp at which the whole weight hangs on the gripper
 
     def __post_init__(self):
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, list):
-                object.__setattr__(self, f.name, tuple(float(v) for v in value))
+        lists_to_tuples(self)
         self._check()
 
     def _check(self) -> None:
-        def bad(name, why):
-            raise ValueError(f"backend.fake.{name}: {why} (got {getattr(self, name)!r})")
-
-        for lo, hi in (
+        check = FieldChecks(self, "fake")
+        check.ordered(
             ("cable_radius_min_m", "cable_radius_max_m"),
             ("branches_min", "branches_max"),
             ("branch_length_min_m", "branch_length_max_m"),
             ("loop_diameter_min_m", "loop_diameter_max_m"),
             ("drag_force_min_n", "drag_force_max_n"),
-        ):
-            if getattr(self, lo) > getattr(self, hi):
-                bad(lo, f"must not exceed {hi}={getattr(self, hi)!r}")
-        for name in (
+        )
+        check.positive(
             "harness_length_m",
             "cable_radius_min_m",
             "segment_length_m",
@@ -140,11 +108,9 @@ class FakeConfig:
             "weight_lift_height_m",
             "end_scale_m",
             "near_radius_m",
-        ):
-            if getattr(self, name) <= 0:
-                bad(name, "must be positive")
-        if not 0.0 <= self.dropout_fraction < 1.0:
-            bad("dropout_fraction", "must be in [0, 1)")
+        )
+        check.share("dropout_fraction")
+        bad = check.bad
         if len(self.connector_size_m) != 3:
             bad("connector_size_m", "must be (along, across, height)")
         if len(self.helix_center_xy_m) != 2:
@@ -161,10 +127,4 @@ class FakeConfig:
             bad("helix_logit", "must not decrease (more helix never hurts)")
         if len(self.spin_logit) != len(self.helix_logit_angles_rad) or min(self.spin_logit) < 0:
             bad("spin_logit", "needs one non-negative value per helix_logit_angles_rad entry")
-        for kind in MOTION_KINDS:
-            if self.duration_for(kind) <= 0:
-                bad(f"duration_{kind}_s", "must be positive")
-
-    def duration_for(self, kind: str) -> float:
-        """Default duration of a motion kind (when the motion carries no nominal duration)."""
-        return float(getattr(self, f"duration_{kind}_s", self.duration_waypoints_s))
+        check.motion_durations()
