@@ -12,8 +12,9 @@ from hal.fake.faults import FaultInjector
 from hal.fake.render import DepthRenderer
 from hal.fake.wrist import SimulatedWrist
 from hal.geometry import GripperGeometry
-from hal.interfaces import Arm, Gripper
+from hal.interfaces import Arm
 from hal.simulated.camera import SimulatedCamera
+from hal.simulated.gripper import SimulatedGripper
 
 
 class FakeCamera(SimulatedCamera):
@@ -42,9 +43,7 @@ class FakeCamera(SimulatedCamera):
         return self._cache[1], self._cache[2]
 
 
-class FakeGripper(Gripper):
-    name = "gripper"
-
+class FakeGripper(SimulatedGripper):
     def __init__(
         self,
         clock: SimClock,
@@ -54,15 +53,9 @@ class FakeGripper(Gripper):
         faults: FaultInjector,
         config: FakeConfig,
     ):
-        self._clock = clock
+        super().__init__(clock, arm, geometry, faults, config)
         self._world = world
-        self._arm = arm
-        self._geometry = geometry
-        self._faults = faults
-        self._config = config
         self._closed = False
-        self._from_m = self._to_m = geometry.opening_m
-        self._start_s = self._end_s = 0.0
         self._grip_width_m = 0.0
 
     def open(self) -> None:
@@ -81,24 +74,13 @@ class FakeGripper(Gripper):
     def is_moving(self) -> bool:
         return self._clock.now() < self._end_s
 
-    def width_m(self) -> float:
-        now = self._clock.now()
-        target = self._to_m
+    def _target_m(self) -> float:
         if self._closed and not self._world.held_ids:
-            target = 0.0  # what it held left the fingers (placed, slipped): they close fully
-        if now >= self._end_s:
-            return target
-        share = (now - self._start_s) / (self._end_s - self._start_s)
-        return self._from_m + (target - self._from_m) * share
+            return 0.0  # what it held left the fingers (placed, slipped): they close fully
+        return self._to_m
 
     def is_holding(self) -> bool:
         return self._closed and not self.is_moving() and bool(self._world.held_ids)
-
-    def _move_to(self, width_m: float) -> None:
-        self._from_m = self.width_m()
-        self._to_m = width_m
-        self._start_s = self._clock.now()
-        self._end_s = self._start_s + self._config.gripper_close_time_s
 
 
 class FakeForceTorque(SimulatedWrist):

@@ -7,31 +7,24 @@ import numpy as np
 from hal.fake.faults import FaultInjector
 from hal.fake.wrist import SimulatedWrist
 from hal.geometry import GripperGeometry
-from hal.interfaces import Arm, Gripper
+from hal.interfaces import Arm
 from hal.sim.config import SimConfig
 from hal.sim.grasp import caught_segments
 from hal.sim.world import SimWorld
+from hal.simulated.gripper import SimulatedGripper
 
 GRAVITY_M_S2 = 9.81
 
 
-class SimGripper(Gripper):
+class SimGripper(SimulatedGripper):
     """Closing takes `gripper_close_time_s`; in the physics step nearest its end the fingers weld to whatever
     lies between them."""
-
-    name = "gripper"
 
     def __init__(
         self, world: SimWorld, clock, arm: Arm, geometry: GripperGeometry, faults: FaultInjector, config: SimConfig
     ):
+        super().__init__(clock, arm, geometry, faults, config)
         self._world = world
-        self._clock = clock
-        self._arm = arm
-        self._geometry = geometry
-        self._faults = faults
-        self._config = config
-        self._from_m = self._to_m = geometry.opening_m
-        self._start_s = self._end_s = 0.0
         self._closing = False  # a close waiting for its end to grasp
         self._force_empty = False
         world.pre_step.append(self._before_step)
@@ -55,15 +48,10 @@ class SimGripper(Gripper):
     def is_moving(self) -> bool:
         return self._closing or self._clock.now() < self._end_s - 1e-9  # a close is over once it has grasped
 
-    def width_m(self) -> float:
-        now = self._clock.now()
-        target = self._to_m
+    def _target_m(self) -> float:
         if self._world.gripper_closed and not self._closing:
-            target = self._world.grip_width_m if self._world.held_welds else 0.0
-        if now >= self._end_s:
-            return target
-        share = (now - self._start_s) / (self._end_s - self._start_s)
-        return self._from_m + (target - self._from_m) * share
+            return self._world.grip_width_m if self._world.held_welds else 0.0
+        return self._to_m
 
     def is_holding(self) -> bool:
         return self._world.gripper_closed and not self.is_moving() and bool(self._world.held_welds)
@@ -73,12 +61,6 @@ class SimGripper(Gripper):
         self._closing = False
         self._start_s = self._end_s = self._clock.now()
         self._from_m = self._to_m = self._world.grip_width_m if self._world.gripper_closed else self._geometry.opening_m
-
-    def _move_to(self, width_m: float) -> None:
-        self._from_m = self.width_m()
-        self._to_m = width_m
-        self._start_s = self._clock.now()
-        self._end_s = self._start_s + self._config.gripper_close_time_s
 
     def _before_step(self, t_next: float) -> None:
         # the step nearest the close's end grasps: the physics keeps within half a step of the clock, so that
