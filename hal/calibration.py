@@ -56,11 +56,13 @@ class CalibrationFileError(DeviceFault):
 
 @dataclass(frozen=True)
 class Intrinsics:
-    width_px: int
+    """The pinhole part of a `CameraModel` (its pose left out), as a calibration file stores it."""
+
+    width_px: int  # image size
     height_px: int
-    fx_px: float
+    fx_px: float  # focal lengths
     fy_px: float
-    cx_px: float
+    cx_px: float  # principal point
     cy_px: float
 
     def __post_init__(self):

@@ -9,12 +9,12 @@ from dataclasses import dataclass
 class BinGeometry:
     """The parts bin: an axis-aligned box in the cell frame; its floor is the cell's z = floor_z_m."""
 
-    center_x_m: float = 0.45
+    center_x_m: float = 0.45  # centre of the floor in the cell frame
     center_y_m: float = 0.0
-    size_x_m: float = 0.40
-    size_y_m: float = 0.44
+    size_x_m: float = 0.40  # inside the walls, along cell x
+    size_y_m: float = 0.44  # ... and along cell y
     floor_z_m: float = 0.0
-    wall_height_m: float = 0.12
+    wall_height_m: float = 0.12  # rim above the floor
 
     def interior_xy(self, margin_m: float) -> tuple[float, float, float, float]:
         """(x_min, x_max, y_min, y_max) of the bin shrunk by `margin_m` from its walls."""

@@ -102,16 +102,20 @@ class Gripper(Device):
     name = "gripper"
 
     @abc.abstractmethod
-    def open(self) -> None: ...
+    def open(self) -> None:
+        """Start opening the fingers fully; whatever they held is let go."""
 
     @abc.abstractmethod
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Start closing the fingers; they stop on what lies between them."""
 
     @abc.abstractmethod
-    def is_moving(self) -> bool: ...
+    def is_moving(self) -> bool:
+        """True while the fingers are still travelling after an `open` or `close`."""
 
     @abc.abstractmethod
-    def width_m(self) -> float: ...
+    def width_m(self) -> float:
+        """The gap between the fingers now."""
 
     @abc.abstractmethod
     def is_holding(self) -> bool:

@@ -19,9 +19,9 @@ from hal.types import Motion
 class HelixParams:
     """H = (c_H, r_x, r_y, h_0, h) of the paper, with its values as defaults (section V.B)."""
 
-    center_x_m: float = 0.525
+    center_x_m: float = 0.525  # c_H, in the cell frame
     center_y_m: float = 0.065
-    radius_x_m: float = 0.10
+    radius_x_m: float = 0.10  # r_x, r_y: the semi-axes of the helix's ellipse
     radius_y_m: float = 0.225
     start_height_m: float = 0.32  # h_0: the grasp is lifted straight up to here first
     rise_m: float = 0.14  # h: height gained over the whole helix

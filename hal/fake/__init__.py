@@ -6,8 +6,6 @@ calls -> the same frames, forces and outcomes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 from core.observation import CameraModel
 from hal.fake.arm import FakeArm
 from hal.fake.bin import BinWorld
@@ -17,7 +15,7 @@ from hal.fake.devices import FakeCamera, FakeForceTorque, FakeGripper
 from hal.fake.faults import FAULT_KINDS, FaultInjector
 from hal.fake.referee import FakeReferee
 from hal.geometry import BinGeometry, GripperGeometry
-from hal.interfaces import Backend
+from hal.simulated.backend import SimulatedBackend
 
 __all__ = [
     "FAULT_KINDS",
@@ -35,10 +33,8 @@ __all__ = [
 ]
 
 
-@dataclass
-class FakeBackend(Backend):
-    world: BinWorld | None = field(default=None, repr=False)
-    faults: FaultInjector | None = field(default=None, repr=False)
+class FakeBackend(SimulatedBackend):
+    """The fake cell's devices; `world` is its `BinWorld`."""
 
 
 def build_fake_backend(

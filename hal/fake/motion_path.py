@@ -6,8 +6,8 @@ path length on a lever of `yaw_path_radius_m` (so a spin in place takes time too
 Helix angle: the angle the path winds around the helix centre c_H (`helix_center_xy_m`, the cell's
 helix centre), unwrapped, as executed so far. An elliptic helix started anywhere around c_H has wound
 exactly pi, 2 pi, 4 pi after half, one, two turns, however it blends in from the lifted grasp; a vertical
-lift winds nothing. (The turning of the path's own direction was tried first: the blend from the grasp
-onto the ellipse throws it off by up to a half turn.)
+lift winds nothing (the turning of the path's own direction would not: the blend from the grasp onto the
+ellipse throws it off by up to a half turn).
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ from __future__ import annotations
 import numpy as np
 
 from core.poses import TcpPose
-from hal.fake.config import FakeConfig
+from hal.simulated.config_fields import ArmMotion
 from hal.types import Motion
 
 
 class MotionPath:
-    def __init__(self, motion: Motion, start: TcpPose, duration_s: float, config: FakeConfig):
+    def __init__(self, motion: Motion, start: TcpPose, duration_s: float, config: ArmMotion):
         self.kind = motion.kind
         self.duration_s = float(duration_s)
         poses = (start, *motion.waypoints)

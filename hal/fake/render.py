@@ -9,19 +9,26 @@ Cable profiles assume an optical axis close to vertical, as for the cell's overh
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import cv2
 import numpy as np
 
 from core.observation import CameraModel
-from hal.fake.config import FakeConfig
 from hal.fake.harness import Harness
 from hal.geometry import BinGeometry
+
+if TYPE_CHECKING:
+    from hal.fake.config import FakeConfig
+    from hal.sim.config import SimConfig
 
 _SHIFT = 3  # sub-pixel precision of cv2 drawing
 
 
 class DepthRenderer:
-    def __init__(self, camera: CameraModel, bin_geometry: BinGeometry, config: FakeConfig):
+    """Renders the fake bin; its sensor effects serve the sim camera too (both configs hold the same fields)."""
+
+    def __init__(self, camera: CameraModel, bin_geometry: BinGeometry, config: FakeConfig | SimConfig):
         self.camera = camera
         self.config = config
         R = camera.T_cell_camera[:3, :3]
@@ -149,7 +156,7 @@ class DepthRenderer:
 
 
 def _background_depth(
-    origin: np.ndarray, rays: np.ndarray, bin_geometry: BinGeometry, config: FakeConfig
+    origin: np.ndarray, rays: np.ndarray, bin_geometry: BinGeometry, config: FakeConfig | SimConfig
 ) -> np.ndarray:
     """Ray-cast the empty bin: floor, inner and outer wall faces, rim, and the table around it."""
     ox, oy, oz = origin

@@ -72,16 +72,14 @@ class NextageConfig:
 
     # --- where the robot stands: its WAIST frame in the cell frame ---
     # Chosen by search, not taken from the paper. The paper's numbers read as WAIST coordinates (README)
-    # would put the robot at the identity, but with this joint table a vertical tool there reaches only
-    # 30 of 81 points of the 4 pi helix and none of the bin's far half at z = 0.02. The default below
+    # would put the robot at the identity, but with this joint table a vertical tool there reaches little
+    # of the 4 pi helix and none of the bin's far half near the floor. The default below
     # stands the robot 6 cm forward, 15 cm to the right, its WAIST 15 cm above the bin floor and turned
     # 0.3 rad clockwise, so that the bin and the helix lie in front of it and to its left, under the
-    # left shoulder. It maximised, over a grid of candidates, the share of (grasp, action) pairs that
-    # plan for grasps on a 5 x 5 grid over the default bin (3 cm margin, z 0.03, 6 yaws): 51 %. The arm
-    # alone cannot do better: it never reaches grasps more than ~0.25 m beyond the bin centre together
-    # with the helix, and its wrist roll (+-163 deg) cannot hold the +-90 deg spin at every grasp yaw.
-    # With use_chest_joint = true, the placement (0.12, -0.10, 0.05, 0.0) plans 99 % of them, and every
-    # action from every grasp 3 cm inside the walls at 8 yaws (chest_assisted_config(), tested).
+    # left shoulder: over a grid of candidates, the most (grasp, action) pairs over the bin plan from it.
+    # The arm alone reaches no grasp far beyond the bin centre together with the helix, and its wrist roll
+    # (+-163 deg) cannot hold the +-90 deg spin at every grasp yaw; with use_chest_joint = true,
+    # chest_assisted_config() plans every action from every grasp inside the walls (tested).
     base_x_m: float = 0.06
     base_y_m: float = -0.15
     base_z_m: float = 0.15

@@ -20,13 +20,10 @@ speculative contacts while a bin settles; a diverged state raises `DeviceFault` 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 from core.observation import CameraModel
 from hal.errors import DeviceFault
 from hal.fake.faults import FAULT_KINDS, FaultInjector
 from hal.geometry import BinGeometry, GripperGeometry
-from hal.interfaces import Backend
 from hal.sim.arm import SimArm
 from hal.sim.camera import SimCamera
 from hal.sim.clock import PhysicsClock
@@ -36,6 +33,7 @@ from hal.sim.referee import SimReferee
 from hal.sim.scene import Placement
 from hal.sim.trajectory import CartesianSource, NextageSource, TrajectorySource
 from hal.sim.world import AttemptRecord, SimWorld, Snapshot
+from hal.simulated.backend import SimulatedBackend
 
 __all__ = [
     "FAULT_KINDS",
@@ -59,10 +57,8 @@ __all__ = [
 ]
 
 
-@dataclass
-class SimBackend(Backend):
-    world: SimWorld | None = field(default=None, repr=False)
-    faults: FaultInjector | None = field(default=None, repr=False)
+class SimBackend(SimulatedBackend):
+    """The physics-simulated cell's devices; `world` is its `SimWorld`."""
 
     def snapshot(self) -> tuple:
         """The whole cell now; only while the arm and gripper are still (a motion is not part of it)."""

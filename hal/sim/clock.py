@@ -11,9 +11,8 @@ class PhysicsClock(Clock):
 
     The physics runs in whole timesteps; `physics_now()` is the time asked for, which the physics keeps within
     half a step of (either side), so many short sleeps equal one long one. Planning time (`add_compute_time`) counts
-    on `now()` (PPH includes it) but is not physics time: nothing moves while the cell plans, and a run
-    comes out the same however fast this machine plans (stepping through the measured time made every run
-    of a seed differ from the second attempt on). The devices run on `device_time()`, physics time.
+    on `now()` (PPH includes it) but is not physics time: nothing moves while the cell plans, so a run's
+    physics comes out the same however fast this machine plans. The devices run on `device_time()`, physics time.
     """
 
     def __init__(self, world: SimWorld, start_s: float = 0.0):

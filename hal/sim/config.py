@@ -137,10 +137,10 @@ class SimPile:
 
 @dataclass(frozen=True)
 class SimParking:
-    """Where delivered harnesses go: parked out of view, far from the bin."""
+    """Where delivered harnesses go: out of view, far from the bin."""
 
-    park_origin_m: tuple[float, float, float] = (5.0, 0.0, 0.0)
-    park_spacing_m: float = 1.5
+    park_origin_m: tuple[float, float, float] = (5.0, 0.0, 0.0)  # the first is parked here
+    park_spacing_m: float = 1.5  # the next ones this far apart along cell x
 
 
 @dataclass(frozen=True)
@@ -153,7 +153,7 @@ class SimGrip:
     # a pull above this (held for grip_slip_time_s) slips out of the fingers: about what a two-finger grip of
     # some 30 N on a taped bundle holds. It equals the cell's protective stop (cell/safety.py max_force_n)
     grip_force_limit_n: float = 30.0
-    grip_slip_time_s: float = 0.1
+    grip_slip_time_s: float = 0.1  # how long such a pull must last
     # the fingers caught more than one segment of a harness: the one nearest the TCP is welded in full, the
     # others held at their position with this share of a weld's torque (1: in full)
     extra_weld_torquescale: float = 0.0

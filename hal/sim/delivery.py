@@ -74,7 +74,7 @@ def deliver(world: SimWorld) -> None:
 
 
 # the carry retries a blow-up at these shares of the timestep: dragging a tangle over the rim at place speed can
-# diverge at 4 ms (3 of 52 runs at 15 consecutive objects) where 2 ms holds (the carry of DL, seed 2, attempt 4)
+# diverge at the normal timestep where a finer one holds
 CARRY_RETRY_TIMESTEP_SHARES = (0.5, 0.25)
 
 

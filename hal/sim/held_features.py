@@ -2,12 +2,8 @@
 
 Measured once the fingers have closed, before any action. They are not inputs of the policy (a real cell
 has none of them); `cell datagen` records them with every sample so that what decides an outcome in the sim
-can be studied, and used as extra training targets. On 198 piles of 6-18 harnesses (a direct lift failed
-on 58), they separated direct-lift failures from successes only a little, as ROC AUC: contacts 0.64, covered
-share 0.62, harnesses touched 0.60. What decides an outcome lies deeper in how the harnesses interlock,
-so it also measures how far the held harness winds around each other one (`hal.sim.entanglement`). That did no
-better: on 240 piles (benchmarks/sim_drag_partners.py) the held harness's linking marked dl failures at AUC 0.60.
-Features of the depth image around the grasp did worse: none that we tried came above 0.56.
+can be studied, and used as extra training targets. Besides contacts and cover, it measures how far the
+held harness winds around each other one (`hal.sim.entanglement`), as outcomes depend on how harnesses interlock.
 """
 
 from __future__ import annotations

@@ -54,7 +54,6 @@ class CartesianSource:
 
     def plan(self, motion: Motion, start: TcpPose) -> TcpTrajectory:
         duration = motion.nominal_duration_s or self._config.duration_for(motion.kind)
-        # MotionPath reads only yaw_path_radius_m and helix_center_xy_m, which SimConfig shares with FakeConfig
         return _UniformPath(MotionPath(motion, start, duration, self._config))
 
 

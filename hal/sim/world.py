@@ -176,8 +176,7 @@ class SimWorld:
         for at most `rest_time_max_s`; returns the simulated time taken. Outside the cell's clock.
 
         A dense pile that `settle` calls calm still creeps at a few mm/s, and it settles again once the filling
-        options are off. Captured then, it is stale by the time the fingers close (measured at 23 objects:
-        4.7 mm on average, up to 18 mm, over the next 5 s), and grasps close on nothing.
+        options are off. Captured then, it is stale by the time the fingers close, and grasps close on nothing.
         """
         c, m, d = self.config, self.model, self.data
         start = d.time
