@@ -71,6 +71,8 @@ class DepthCamera(Device):
 
 
 class Arm(Device):
+    """Moves the TCP through a `Motion`'s waypoints, one motion at a time, without blocking."""
+
     name = "arm"
 
     @abc.abstractmethod
@@ -123,6 +125,8 @@ class Gripper(Device):
 
 
 class ForceTorqueSensor(Device):
+    """The wrist force/torque sensor between the arm's flange and the gripper."""
+
     name = "wrist_ft"
 
     @abc.abstractmethod

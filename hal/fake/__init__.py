@@ -12,10 +12,10 @@ from hal.fake.bin import BinWorld
 from hal.fake.clock import SimClock
 from hal.fake.config import FakeConfig
 from hal.fake.devices import FakeCamera, FakeForceTorque, FakeGripper
-from hal.fake.faults import FAULT_KINDS, FaultInjector
 from hal.fake.referee import FakeReferee
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.simulated.backend import SimulatedBackend
+from hal.simulated.faults import FAULT_KINDS, FaultInjector
 
 __all__ = [
     "FAULT_KINDS",

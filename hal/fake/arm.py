@@ -11,9 +11,9 @@ from core.poses import TcpPose
 from hal.fake.bin import BinWorld
 from hal.fake.clock import SimClock
 from hal.fake.config import FakeConfig
-from hal.fake.faults import FaultInjector
 from hal.fake.motion_path import MotionPath
 from hal.simulated.arm import SimulatedArm
+from hal.simulated.faults import FaultInjector
 from hal.types import Motion, MotionState
 
 

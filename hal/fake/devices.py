@@ -8,13 +8,13 @@ from core.observation import CameraModel
 from hal.fake.bin import BinWorld
 from hal.fake.clock import SimClock
 from hal.fake.config import FakeConfig
-from hal.fake.faults import FaultInjector
 from hal.fake.render import DepthRenderer
-from hal.fake.wrist import SimulatedWrist
 from hal.geometry import GripperGeometry
 from hal.interfaces import Arm
 from hal.simulated.camera import SimulatedCamera
+from hal.simulated.faults import FaultInjector
 from hal.simulated.gripper import SimulatedGripper
+from hal.simulated.wrist import SimulatedWrist
 
 
 class FakeCamera(SimulatedCamera):

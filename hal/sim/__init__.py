@@ -9,7 +9,8 @@ and grasp); `load_scene(placements)` puts hand-built harnesses in the bin (`hal.
 Modules: config (SimConfig), harness (rest shapes, segment trees), drop (initial packing), shuffle (the
 stir of a reloaded bin), scene (MjSpec model), world (data, stepping, welds, parking, snapshots), delivery
 (what a place took out), clock, camera (mj_multiRay), trajectory (arm motion sources: Cartesian, NEXTAGE
-planner), arm, grasp (what the fingers close on), devices (gripper, wrist F/T), referee.
+planner), arm, grasp (what the fingers close on), devices (gripper, wrist F/T), referee. What the devices do
+alike on the fake cell (state machines, faults, config checks) is in `hal.simulated`.
 
 Physics (MuJoCo 4.x, no plugins): each harness a tree of 6 cm capsules, free root at the first junction,
 ball joints with stiffness EI/l towards the coiled rest shape, box connectors the size of the real housings
@@ -22,7 +23,6 @@ from __future__ import annotations
 
 from core.observation import CameraModel
 from hal.errors import DeviceFault
-from hal.fake.faults import FAULT_KINDS, FaultInjector
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.sim.arm import SimArm
 from hal.sim.camera import SimCamera
@@ -34,6 +34,7 @@ from hal.sim.scene import Placement
 from hal.sim.trajectory import CartesianSource, NextageSource, TrajectorySource
 from hal.sim.world import AttemptRecord, SimWorld, Snapshot
 from hal.simulated.backend import SimulatedBackend
+from hal.simulated.faults import FAULT_KINDS, FaultInjector
 
 __all__ = [
     "FAULT_KINDS",

@@ -7,11 +7,11 @@ whatever the gripper holds is dragged along by its weld. Faults strike halfway, 
 from __future__ import annotations
 
 from core.poses import TcpPose
-from hal.fake.faults import FaultInjector
 from hal.sim.config import SimConfig
 from hal.sim.trajectory import TcpTrajectory, TrajectorySource
 from hal.sim.world import SimWorld
 from hal.simulated.arm import SimulatedArm
+from hal.simulated.faults import FaultInjector
 from hal.types import Motion, MotionState
 
 

@@ -11,13 +11,13 @@ import mujoco
 import numpy as np
 
 from core.observation import CameraModel
-from hal.fake.faults import FaultInjector
 from hal.fake.render import DepthRenderer
 from hal.geometry import BinGeometry
 from hal.sim.config import SimConfig
 from hal.sim.scene import GRIPPER_GROUP
 from hal.sim.world import SimWorld
 from hal.simulated.camera import SimulatedCamera
+from hal.simulated.faults import FaultInjector
 
 _CUTOFF_M = 10.0
 

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from hal.fake.faults import FaultInjector
-from hal.fake.wrist import SimulatedWrist
 from hal.geometry import GripperGeometry
 from hal.interfaces import Arm
 from hal.sim.config import SimConfig
 from hal.sim.grasp import caught_segments
 from hal.sim.world import SimWorld
+from hal.simulated.faults import FaultInjector
 from hal.simulated.gripper import SimulatedGripper
+from hal.simulated.wrist import SimulatedWrist
 
 GRAVITY_M_S2 = 9.81
 

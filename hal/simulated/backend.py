@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from hal.interfaces import Backend
-
-if TYPE_CHECKING:
-    from hal.fake.faults import FaultInjector
+from hal.simulated.faults import FaultInjector
 
 
 @dataclass

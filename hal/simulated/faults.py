@@ -1,4 +1,4 @@
-"""Fault injection for the fake cell: make a device fail the way real ones do, with the typed HAL error.
+"""Fault injection for the simulated cells: make a device fail the way real ones do, with the typed HAL error.
 
 backend.faults.inject("camera_timeout")                 # the next capture times out
 backend.faults.inject("motion_fault", during="helix")   # the next helix faults halfway

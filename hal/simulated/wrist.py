@@ -15,8 +15,8 @@ import math
 import numpy as np
 
 from hal.errors import DeviceTimeout
-from hal.fake.faults import FaultInjector
 from hal.interfaces import ForceTorqueSensor
+from hal.simulated.faults import FaultInjector
 from hal.types import Wrench
 
 
