@@ -75,7 +75,7 @@ class FakeConfig(
 ):
     """The whole `[backend.fake]` table; the bases are its sections from last to first (see config_fields)."""
 
-    # --- wrist force model: the pull of a harness still entangled
+    # --- wrist force model (the fake's own): the pull of a harness still entangled
     drag_force_min_n: float = 1.5  # peak pull of a harness still entangled
     drag_force_max_n: float = 11.0
     grip_force_limit_n: float = 8.0  # a pull above this slips out of the fingers
