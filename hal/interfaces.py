@@ -71,6 +71,8 @@ class DepthCamera(Device):
 
 
 class Arm(Device):
+    """Moves the TCP through a `Motion`'s waypoints, one motion at a time, without blocking."""
+
     name = "arm"
 
     @abc.abstractmethod
@@ -102,16 +104,20 @@ class Gripper(Device):
     name = "gripper"
 
     @abc.abstractmethod
-    def open(self) -> None: ...
+    def open(self) -> None:
+        """Start opening the fingers fully; whatever they held is let go."""
 
     @abc.abstractmethod
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Start closing the fingers; they stop on what lies between them."""
 
     @abc.abstractmethod
-    def is_moving(self) -> bool: ...
+    def is_moving(self) -> bool:
+        """True while the fingers are still travelling after an `open` or `close`."""
 
     @abc.abstractmethod
-    def width_m(self) -> float: ...
+    def width_m(self) -> float:
+        """The gap between the fingers now."""
 
     @abc.abstractmethod
     def is_holding(self) -> bool:
@@ -119,6 +125,8 @@ class Gripper(Device):
 
 
 class ForceTorqueSensor(Device):
+    """The wrist force/torque sensor between the arm's flange and the gripper."""
+
     name = "wrist_ft"
 
     @abc.abstractmethod

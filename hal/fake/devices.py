@@ -4,21 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.observation import CameraModel, DepthFrame
-from hal.errors import DeviceTimeout
+from core.observation import CameraModel
 from hal.fake.bin import BinWorld
 from hal.fake.clock import SimClock
 from hal.fake.config import FakeConfig
-from hal.fake.faults import FaultInjector
 from hal.fake.render import DepthRenderer
-from hal.fake.wrist import SimulatedWrist
 from hal.geometry import GripperGeometry
-from hal.interfaces import Arm, DepthCamera, Gripper
+from hal.interfaces import Arm
+from hal.simulated.camera import SimulatedCamera
+from hal.simulated.faults import FaultInjector
+from hal.simulated.gripper import SimulatedGripper
+from hal.simulated.wrist import SimulatedWrist
 
 
-class FakeCamera(DepthCamera):
-    name = "camera"
-
+class FakeCamera(SimulatedCamera):
     def __init__(
         self,
         clock: SimClock,
@@ -29,34 +28,10 @@ class FakeCamera(DepthCamera):
         seed: int,
         bin_geometry,
     ):
-        self._clock = clock
-        self._world = world
-        self._faults = faults
-        self._config = config
-        self._seed = seed
-        self.model = camera
         self.renderer = DepthRenderer(camera, bin_geometry, config)
-        self._sequence = 0
+        super().__init__(clock, camera, faults, config, seed, effects=self.renderer)
+        self._world = world
         self._cache: tuple[int, np.ndarray, np.ndarray] | None = None  # (world version, depth, ids)
-
-    def capture(self, timeout_s: float) -> DepthFrame:
-        if self._faults.take("camera_timeout"):
-            self._clock.sleep(timeout_s)
-            raise DeviceTimeout(self.name, f"no frame within {timeout_s:.3f} s (injected fault camera_timeout)")
-        if self._config.capture_time_s > timeout_s:
-            self._clock.sleep(timeout_s)
-            raise DeviceTimeout(
-                self.name, f"no frame within {timeout_s:.3f} s: a capture takes {self._config.capture_time_s:.3f} s"
-            )
-        self._clock.sleep(self._config.capture_time_s)
-        self._sequence += 1
-        shape = (self.model.height_px, self.model.width_px)
-        if self._faults.take("nan_frame"):
-            return DepthFrame(np.full(shape, np.nan, np.float32), self.model, self._clock.now(), self._sequence)
-        clean, ids = self.render_clean()
-        rng = np.random.default_rng([self._seed, 2, self._sequence])
-        depth = self.renderer.add_sensor_effects(clean, rng)
-        return DepthFrame(depth, self.model, self._clock.now(), self._sequence)
 
     def render_clean(self) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free depth and harness-id map of the bin as it is now (cached while nothing changes)."""
@@ -68,9 +43,7 @@ class FakeCamera(DepthCamera):
         return self._cache[1], self._cache[2]
 
 
-class FakeGripper(Gripper):
-    name = "gripper"
-
+class FakeGripper(SimulatedGripper):
     def __init__(
         self,
         clock: SimClock,
@@ -80,15 +53,9 @@ class FakeGripper(Gripper):
         faults: FaultInjector,
         config: FakeConfig,
     ):
-        self._clock = clock
+        super().__init__(clock, arm, geometry, faults, config)
         self._world = world
-        self._arm = arm
-        self._geometry = geometry
-        self._faults = faults
-        self._config = config
         self._closed = False
-        self._from_m = self._to_m = geometry.opening_m
-        self._start_s = self._end_s = 0.0
         self._grip_width_m = 0.0
 
     def open(self) -> None:
@@ -107,24 +74,13 @@ class FakeGripper(Gripper):
     def is_moving(self) -> bool:
         return self._clock.now() < self._end_s
 
-    def width_m(self) -> float:
-        now = self._clock.now()
-        target = self._to_m
+    def _target_m(self) -> float:
         if self._closed and not self._world.held_ids:
-            target = 0.0  # what it held left the fingers (placed, slipped): they close fully
-        if now >= self._end_s:
-            return target
-        share = (now - self._start_s) / (self._end_s - self._start_s)
-        return self._from_m + (target - self._from_m) * share
+            return 0.0  # what it held left the fingers (placed, slipped): they close fully
+        return self._to_m
 
     def is_holding(self) -> bool:
         return self._closed and not self.is_moving() and bool(self._world.held_ids)
-
-    def _move_to(self, width_m: float) -> None:
-        self._from_m = self.width_m()
-        self._to_m = width_m
-        self._start_s = self._clock.now()
-        self._end_s = self._start_s + self._config.gripper_close_time_s
 
 
 class FakeForceTorque(SimulatedWrist):

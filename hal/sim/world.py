@@ -26,6 +26,7 @@ from hal.sim.harness import make_layout
 from hal.sim.scene import ALL_BITS, STIRRER_PARKED_M, HarnessIndex, Placement, Scene, build_scene
 from hal.sim.shuffle import stir_path
 from hal.sim.weave import weave
+from hal.simulated.attempt import GraspRecord
 
 HELD_PARTS = ("connector", "clip", "cable")  # what a grasp can hold (`SimWorld.held_part`), most rigid first
 _SPECULATIVE = int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
@@ -37,13 +38,9 @@ _DIVERGED = (
 
 
 @dataclass
-class AttemptRecord:
+class AttemptRecord(GraspRecord):
     """What happened to one grasp, as the physics decided it (hidden from the cell, shown to tests)."""
 
-    index: int
-    grasp_pose: TcpPose
-    grasp_s: float
-    held_ids: tuple[int, ...] = ()
     peak_pull_n: float = 0.0  # largest filtered load on the gripper while holding
     slipped_s: float | None = None  # when the load tore the harness out of the fingers
     placed_ids: tuple[int, ...] = ()  # everything the place motion took out of the bin
@@ -179,8 +176,7 @@ class SimWorld:
         for at most `rest_time_max_s`; returns the simulated time taken. Outside the cell's clock.
 
         A dense pile that `settle` calls calm still creeps at a few mm/s, and it settles again once the filling
-        options are off. Captured then, it is stale by the time the fingers close (measured at 23 objects:
-        4.7 mm on average, up to 18 mm, over the next 5 s), and grasps close on nothing.
+        options are off. Captured then, it is stale by the time the fingers close, and grasps close on nothing.
         """
         c, m, d = self.config, self.model, self.data
         start = d.time
