@@ -51,10 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     for path in paths:
         median_ms, times_ms, n_grasps = time_image(path, params, args.repeats)
         medians.append(median_ms)
-        print(
-            f"{path.name}: median {median_ms:.1f} ms (min {min(times_ms):.1f}, max {max(times_ms):.1f}, "
-            f"{args.repeats} runs), {n_grasps} candidates"
-        )
+        spread = f"min {min(times_ms):.1f}, max {max(times_ms):.1f}, {args.repeats} runs"
+        print(f"{path.name}: median {median_ms:.1f} ms ({spread}), {n_grasps} candidates")
     print(f"fge_median_ms={statistics.median(medians):.1f}")
     return 0
 

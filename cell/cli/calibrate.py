@@ -18,19 +18,8 @@ import numpy as np
 from cell.cli.exit_codes import EXIT_FAULT, EXIT_OK, EXIT_USAGE
 from cell.config import load_config
 from cell.factory import camera_model
+from hal import marker_calibration as markers
 from hal.calibration import DegenerateCalibration, Intrinsics
-from hal.marker_calibration import (
-    MarkerSpec,
-    MarkerViewError,
-    PointPairsFileError,
-    ResidualLimits,
-    ResidualOverLimit,
-    calibrate_from_point_pairs,
-    calibrate_from_views,
-    rendered_views,
-    spread_tool_poses,
-    write_checked,
-)
 
 REHEARSAL_TILT_RAD = math.radians(1.5)  # how far the rehearsal's true camera leans from the configured one
 
@@ -52,21 +41,23 @@ def add_parser(commands) -> None:
 
 
 def handle(args) -> int:
-    limits = ResidualLimits(rms_m=args.max_rms_mm * 1e-3, max_m=args.max_residual_mm * 1e-3)
+    limits = markers.ResidualLimits(rms_m=args.max_rms_mm * 1e-3, max_m=args.max_residual_mm * 1e-3)
     truth = None
     try:
         if args.pairs:
-            result = calibrate_from_point_pairs(args.pairs, limits)
+            result = markers.calibrate_from_point_pairs(args.pairs, limits)
         else:
             config = load_config(args.config)
             truth, intrinsics = _rehearsal_camera(config)
-            marker = MarkerSpec(side_m=0.04, offset_tool_m=(0.03, -0.02, -0.10))
+            marker = markers.MarkerSpec(side_m=0.04, offset_tool_m=(0.03, -0.02, -0.10))
             x, y = config.bin.center_x_m, config.bin.center_y_m
             # poses the camera sees whole: over the bin, the plate well below the camera
-            poses = spread_tool_poses(args.views, args.seed, (x - 0.08, y - 0.08, 0.1), (x + 0.08, y + 0.08, 0.25))
-            views = rendered_views(truth, intrinsics, marker, poses)
-            result = calibrate_from_views(views, intrinsics, marker, limits)
-    except (PointPairsFileError, MarkerViewError, DegenerateCalibration, OSError) as bad:
+            poses = markers.spread_tool_poses(
+                args.views, args.seed, (x - 0.08, y - 0.08, 0.1), (x + 0.08, y + 0.08, 0.25)
+            )
+            views = markers.rendered_views(truth, intrinsics, marker, poses)
+            result = markers.calibrate_from_views(views, intrinsics, marker, limits)
+    except (markers.PointPairsFileError, markers.MarkerViewError, DegenerateCalibration, OSError) as bad:
         print(f"calibration failed: {bad}", file=sys.stderr)
         return EXIT_USAGE
     print(result.report())
@@ -76,8 +67,8 @@ def handle(args) -> int:
         angle_deg = math.degrees(math.acos(np.clip((np.trace(T[:3, :3].T @ truth[:3, :3]) - 1) / 2, -1, 1)))
         print(f"against the rendering camera: {offset_mm:.2f} mm, {angle_deg:.3f} deg")
     try:
-        write_checked(result, args.out)
-    except ResidualOverLimit as over:
+        markers.write_checked(result, args.out)
+    except markers.ResidualOverLimit as over:
         print(f"not written: {over}", file=sys.stderr)
         return EXIT_FAULT
     print(f"wrote {args.out}")
