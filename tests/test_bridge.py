@@ -21,6 +21,19 @@ from hal.nextage.sim_controller import SimController
 
 SERVER_FILE = Path(__file__).resolve().parents[1] / "hal" / "nextage" / "bridge_server.py"
 PERIOD_S = 0.005
+KEY = b"0123456789abcdef0123456789abcdef"  # the shared secret of these tests' servers and clients
+
+
+def _client(config):
+    return BridgeClient(config, key=KEY)
+
+
+@pytest.fixture(scope="module")
+def key_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bridge") / "key"
+    path.write_bytes(KEY + b"\n")
+    path.chmod(0o600)
+    return path
 
 
 @pytest.fixture
@@ -32,9 +45,9 @@ def sim():
 
 @pytest.fixture
 def served(sim):
-    server = BridgeServer(sim, "127.0.0.1", 0).start()
+    server = BridgeServer(sim, "127.0.0.1", 0, key=KEY).start()
     host, port = server.address
-    client = BridgeClient(
+    client = _client(
         BridgeConfig(host=host, port=port, call_timeout_s=1.0, reconnect_attempts=1, reconnect_delay_s=0.02)
     )
     yield sim, server, client
@@ -50,7 +63,7 @@ def larm_from(client, delta_rad, joint=0):
 
 def test_play_progresses_in_real_time(served):
     sim, _, client = served
-    assert client.connect()["version"] == 1
+    assert client.connect()["version"] == 2
     client.servo_on()
     start, target = larm_from(client, 0.3)
     duration_s = 0.4
@@ -179,9 +192,9 @@ class _BlockingController(SimController):
 
 def test_a_call_that_does_not_answer_times_out():
     controller = _BlockingController()
-    server = BridgeServer(controller, "127.0.0.1", 0).start()
+    server = BridgeServer(controller, "127.0.0.1", 0, key=KEY).start()
     try:
-        client = BridgeClient(BridgeConfig(port=server.address[1], call_timeout_s=0.2))
+        client = _client(BridgeConfig(port=server.address[1], call_timeout_s=0.2))
         t0 = time.monotonic()
         with pytest.raises(DeviceTimeout, match="stop within 0.2 s"):
             client.stop()
@@ -195,7 +208,7 @@ def test_a_call_that_does_not_answer_times_out():
 
 def test_no_server_at_all_is_a_device_fault_after_the_retries():
     port = _free_port()
-    client = BridgeClient(BridgeConfig(port=port, reconnect_attempts=2, reconnect_delay_s=0.02))
+    client = _client(BridgeConfig(port=port, reconnect_attempts=2, reconnect_delay_s=0.02))
     t0 = time.monotonic()
     with pytest.raises(DeviceFault, match="link to the bridge .* is down.*3 attempt"):
         client.ping()
@@ -203,16 +216,16 @@ def test_no_server_at_all_is_a_device_fault_after_the_retries():
 
 
 def test_reconnects_after_a_server_restart(sim):
-    server = BridgeServer(sim, "127.0.0.1", 0).start()
+    server = BridgeServer(sim, "127.0.0.1", 0, key=KEY).start()
     port = server.address[1]
-    client = BridgeClient(BridgeConfig(port=port, reconnect_attempts=20, reconnect_delay_s=0.02))
+    client = _client(BridgeConfig(port=port, reconnect_attempts=20, reconnect_delay_s=0.02))
     client.servo_on()
     server.shutdown()
     restarted = []
 
     def restart():
         time.sleep(0.15)  # the client is retrying by now
-        restarted.append(BridgeServer(sim, "127.0.0.1", port).start())
+        restarted.append(BridgeServer(sim, "127.0.0.1", port, key=KEY).start())
 
     thread = threading.Thread(target=restart, daemon=True)
     thread.start()
@@ -227,18 +240,18 @@ def test_reconnects_after_a_server_restart(sim):
 
 def test_play_is_not_repeated_on_a_dropped_link(sim):
     """A reset mid-call may have started the motion: play must fail, not send it twice."""
-    server = BridgeServer(sim, "127.0.0.1", 0).start()
+    server = BridgeServer(sim, "127.0.0.1", 0, key=KEY).start()
     port = server.address[1]
     server.shutdown()
-    client = BridgeClient(BridgeConfig(port=port, reconnect_attempts=0))
+    client = _client(BridgeConfig(port=port, reconnect_attempts=0))
     with pytest.raises(DeviceFault, match="link .* down"):
         client.play("larm", [sim.joint_angles("larm")], [0.1])
 
 
 def test_watchdog_stops_motion_when_the_cell_goes_quiet(sim):
-    server = BridgeServer(sim, "127.0.0.1", 0, watchdog_s=0.2).start()
+    server = BridgeServer(sim, "127.0.0.1", 0, watchdog_s=0.2, key=KEY).start()
     try:
-        client = BridgeClient(BridgeConfig(port=server.address[1]))
+        client = _client(BridgeConfig(port=server.address[1]))
         client.servo_on()
         _, target = larm_from(client, 0.5)
         client.play("larm", [target], [3.0])
@@ -265,9 +278,20 @@ def _free_port():
         return s.getsockname()[1]
 
 
-def _spawn_server(python, *extra):
+def _spawn_server(python, key_file, *extra):
     process = subprocess.Popen(
-        [python, str(SERVER_FILE), "--dry-run", "--host", "127.0.0.1", "--port", "0", *extra],
+        [
+            python,
+            str(SERVER_FILE),
+            "--dry-run",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--key-file",
+            str(key_file),
+            *extra,
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
@@ -294,9 +318,9 @@ def _kill(process):
     process.stdout.close()
 
 
-def test_server_process_killed_gives_a_typed_error():
-    process, port = _spawn_server(sys.executable)
-    client = BridgeClient(BridgeConfig(port=port, reconnect_attempts=2, reconnect_delay_s=0.02))
+def test_server_process_killed_gives_a_typed_error(key_file):
+    process, port = _spawn_server(sys.executable, key_file)
+    client = _client(BridgeConfig(port=port, reconnect_attempts=2, reconnect_delay_s=0.02))
     try:
         client.connect()
         client.servo_on()
@@ -313,8 +337,8 @@ def test_a_dropped_bridge_stops_the_cell(sim):
     """Wired into a fake cell as a controller heartbeat: the lost link ends the run with a fault."""
     from tests.conftest import run_cell, small_config
 
-    server = BridgeServer(sim, "127.0.0.1", 0).start()
-    client = BridgeClient(BridgeConfig(port=server.address[1], reconnect_attempts=1, reconnect_delay_s=0.01))
+    server = BridgeServer(sim, "127.0.0.1", 0, key=KEY).start()
+    client = _client(BridgeConfig(port=server.address[1], reconnect_attempts=1, reconnect_delay_s=0.01))
     polls = []
 
     def prepare(backend):
@@ -365,10 +389,10 @@ def test_server_compiles_under_python2():
 
 
 @pytest.mark.skipif(PYTHON2 is None, reason="no python2 interpreter here")
-def test_python2_server_talks_to_the_client():
-    process, port = _spawn_server(PYTHON2, "--watchdog", "0")
+def test_python2_server_talks_to_the_client(key_file):
+    process, port = _spawn_server(PYTHON2, key_file, "--watchdog", "0")
     try:
-        client = BridgeClient(BridgeConfig(port=port))
+        client = _client(BridgeConfig(port=port))
         assert client.connect()["server"] == "harness-bridge"
         assert client.groups() == {"torso": 1, "head": 2, "rarm": 6, "larm": 6}
         with pytest.raises(DeviceFault, match="servo"):

@@ -38,10 +38,13 @@ values = st.recursive(
 )
 
 
+KEY = b"fuzz-bridge-shared-key-0123456789"
+
+
 @pytest.fixture(scope="module")
 def server():
     controller = SimController(control_period_s=0.005)
-    bridge = BridgeServer(controller, "127.0.0.1", 0).start()
+    bridge = BridgeServer(controller, "127.0.0.1", 0, key=KEY).start()
     yield bridge
     bridge.shutdown()
     controller.close()
@@ -60,7 +63,8 @@ def xml_safe(value):
 @given(st.sampled_from(METHODS), st.lists(values, max_size=4))
 def test_raw_calls_get_an_answer_or_an_xmlrpc_fault_and_the_server_lives(server, method, args):
     host, port = server.address
-    proxy = xmlrpc.client.ServerProxy(f"http://{host}:{port}", allow_none=False)
+    signer = BridgeClient(BridgeConfig(host=host, port=port), key=KEY)  # every raw call signed, as a cell's
+    proxy = xmlrpc.client.ServerProxy(f"http://{host}:{port}", signer.authenticated_transport(), allow_none=False)
     if not all(xml_safe(a) for a in args):
         return
     try:
@@ -69,6 +73,7 @@ def test_raw_calls_get_an_answer_or_an_xmlrpc_fault_and_the_server_lives(server,
         assert isinstance(fault.faultCode, int) and fault.faultString
     proxy.stop()  # the server still answers (and nothing keeps moving)
     assert proxy.ping()
+    proxy.release()  # the next example's session may take the lease
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -76,10 +81,11 @@ def test_raw_calls_get_an_answer_or_an_xmlrpc_fault_and_the_server_lives(server,
 def test_the_client_turns_every_bad_request_into_a_typed_error(server, group, angles, durations):
     host, port = server.address
     client = BridgeClient(
-        BridgeConfig(host=host, port=port, call_timeout_s=1.0, reconnect_attempts=1, reconnect_delay_s=0.01)
+        BridgeConfig(host=host, port=port, call_timeout_s=1.0, reconnect_attempts=1, reconnect_delay_s=0.01), key=KEY
     )
     try:
         client.play(group, angles, durations)
     except (HalError, ValueError, TypeError):
         pass  # typed: a HAL error from the controller, or the client's own argument check
     client.stop()
+    client.release()  # the next example's client may take the lease

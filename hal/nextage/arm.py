@@ -2,8 +2,8 @@
 
 Every motion is planned whole before anything is sent: an unreachable waypoint or a
 trajectory over the limits raises before the controller sees a point. Progress is the
-controller's own report (moving or not) against the planned duration; the TCP pose comes
-from forward kinematics of the joint angles the controller reports.
+controller's own report (moving or not) against the planned duration; arrival and the TCP pose
+come from the ACTUAL joint angles the controller measures (forward kinematics of them).
 """
 
 from __future__ import annotations
@@ -43,7 +43,10 @@ class NextageArm(Arm):
         self.bridge.servo_on()
 
     def disconnect(self) -> None:
-        self.stop()
+        try:
+            self.stop()
+        finally:
+            self.bridge.release()  # another cell may take the bridge over now
 
     def joint_angles(self) -> np.ndarray:
         arm = self.bridge.joint_angles(ARM_GROUP)

@@ -2,7 +2,8 @@
 
 The bin, camera, gripper and wrist are the fake cell's; the arm is a `DryRunArm`: each
 motion is first planned by the NEXTAGE planner (IK, toppra, limit checks), sent over the
-XML-RPC bridge to a simulated hrpsys controller on loopback and played there (faster than
+XML-RPC bridge (authenticated with a key generated for the run) to a simulated hrpsys
+controller on loopback and played there (faster than
 real time by `time_scale`), and checked to arrive at the trajectory's end; only then does
 the fake arm run it, for the planned duration, so the bin and the cell clock follow the
 NEXTAGE timing. Playing blocks the tick for duration / time_scale: acceptable in a dry run,
@@ -11,6 +12,7 @@ which is a check, not a cell.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -96,10 +98,11 @@ class LoopbackController:
             home["torso"], q_home = q_home[:1].tolist(), q_home[1:]
         home["larm"] = q_home.tolist()
         self.controller = SimController(control_period_s=control_period_s, initial_pose_rad=home)
-        self.server = BridgeServer(self.controller, host="127.0.0.1", port=0)
+        key = os.urandom(32)  # a key of this process's own: the loopback bridge authenticates like the real one
+        self.server = BridgeServer(self.controller, host="127.0.0.1", port=0, key=key)
         self.server.start()
         host, port = self.server.address
-        self.client = BridgeClient(BridgeConfig(host=host, port=port))
+        self.client = BridgeClient(BridgeConfig(host=host, port=port), key=key)
 
     def close(self) -> None:
         self.server.shutdown()
