@@ -263,3 +263,14 @@ def test_python27_bridge_reports_an_unreachable_naming_service_and_an_estop(key_
         process.wait(5)
         process.stdout.close()
         process.stderr.close()
+
+
+def test_go_initial_plays_every_group_to_hironxs_initial_pose(served):
+    hrpsys, client = served
+    client.servo_on()
+    client.go_initial(0.2)
+    with pytest.raises(DeviceFault, match="busy"):
+        client.play("larm", [client.joint_angles("larm")], [0.1])
+    assert wait_until(lambda: not client.status().moving)
+    np.testing.assert_allclose(np.degrees(client.joint_angles("larm")), double.INITIAL_POSE_DEG[3], atol=1e-9)
+    np.testing.assert_allclose(np.degrees(client.joint_angles("rarm")), double.INITIAL_POSE_DEG[2], atol=1e-9)
