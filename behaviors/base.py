@@ -107,5 +107,8 @@ class MoveArm(CellBehaviour):
     def terminate(self, new_status: Status) -> None:
         # Pre-empted (INVALID) or failed while our motion runs: the arm must not keep going.
         if self._started and new_status in (Status.INVALID, Status.FAILURE):
-            self.arm.stop()
+            try:
+                self.arm.stop()
+            except HalError as error:  # a lost link: the runner stops again and reports; the bridge's watchdog holds
+                self.feedback_message = f"stop failed: {error}"
         self._started = False

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from behaviors.force_check import ForceCheckParams
 from cell.safety import SafetyConfig
+from core.observation import CameraModel
 from hal.fake.config import FakeConfig
 from hal.geometry import BinGeometry, GripperGeometry
 from hal.nextage.model import NextageConfig, chest_assisted_config
@@ -110,6 +111,79 @@ class CameraConfig:
     capture_timeout_s: float = 3.0
     max_frame_age_s: float = 5.0  # plan only on a frame this fresh
 
+    def model(self) -> CameraModel:
+        return CameraModel.looking_down(
+            self.width_px, self.height_px, self.focal_px, (self.x_m, self.y_m, self.z_m), self.yaw_rad
+        )
+
+
+# ---- [backend.real]: how the cell reaches the real robot's devices
+
+GRIPPERS = ("robotiq", "nextage-hand")
+CAMERAS = ("phoxi", "replay")
+PHOXI_ROUTES = ("gigev", "gentl")
+
+
+@dataclass(frozen=True)
+class RealCellConfig:
+    # the bridge on the robot PC (hal/nextage/bridge_server.py) and the key file both sides share
+    bridge_host: str = "nextage"
+    bridge_port: int = 8765
+    bridge_key_file: str = "bridge.key"
+    gripper: str = "robotiq"
+    robotiq_port: str = "/dev/ttyUSB0"
+    robotiq_model: str = "2F-85"
+    hand_stroke_time_s: float = 0.5  # the NEXTAGE hand has no feedback: a close takes this long
+    hand_holding_load_n: float = 0.4  # and holding is judged from at least this wrist load after the lift
+    # python-can interface and channel of the wrist sensor; an empty interface reads python-can's own
+    # config file (~/.canrc or can.ini). socketcan ignores the bitrate: set it on the link
+    # (`ip link set can0 type can bitrate 1000000`)
+    wrist_interface: str = "socketcan"
+    wrist_channel: str = "can0"
+    wrist_bitrate: int = 1_000_000
+    # raw counts per N and per N m: they differ between RFT models (the sensor's manual gives them)
+    wrist_force_divisor: float = 50.0
+    wrist_torque_divisor: float = 2000.0
+    wrist_rate_hz: int = 1000
+    camera: str = "phoxi"
+    phoxi_cti_file: str = "/opt/Photoneo/PhoXiControl/API/lib/photoneo.cti"
+    phoxi_route: str = "gigev"  # gigev: GigE Vision firmware, by serial number; gentl: Photoneo's producer, by id
+    phoxi_device_id: str = ""
+    phoxi_serial_number: str = ""
+    replay_folder: str = ""  # camera = "replay": the depth images to play back
+    calibration_file: str = "calibration.toml"  # from `cell calibrate`
+    calibration_max_rms_m: float = 0.002
+    fk_tolerance_m: float = 0.005  # the controller's own wrist pose and our kinematics of its joints agree this well
+    bias_max_spread_n: float = 0.5  # the wrist is still while its bias is taken: its load spreads less than this
+
+    def problems(self) -> list[str]:
+        """What is wrong with these settings, each naming its key (empty when they are usable)."""
+        out = []
+        for key, value, choices in (
+            ("gripper", self.gripper, GRIPPERS),
+            ("camera", self.camera, CAMERAS),
+            ("phoxi_route", self.phoxi_route, PHOXI_ROUTES),
+        ):
+            if value not in choices:
+                out.append(f"backend.real.{key} = {value!r} is not one of {', '.join(map(repr, choices))}")
+        for key in (
+            "hand_stroke_time_s",
+            "hand_holding_load_n",
+            "wrist_force_divisor",
+            "wrist_torque_divisor",
+            "wrist_rate_hz",
+            "calibration_max_rms_m",
+            "fk_tolerance_m",
+            "bias_max_spread_n",
+        ):
+            if not getattr(self, key) > 0:
+                out.append(f"backend.real.{key} must be > 0, got {getattr(self, key)!r}")
+        if not 0 < self.bridge_port < 65536:
+            out.append(f"backend.real.bridge_port must be 1..65535, got {self.bridge_port}")
+        if self.camera == "replay" and not self.replay_folder:
+            out.append("backend.real.camera = 'replay' needs backend.real.replay_folder")
+        return out
+
 
 @dataclass(frozen=True)
 class BackendConfig:
@@ -119,11 +193,16 @@ class BackendConfig:
     # real bridge, on the fake cell; the only way to run the nextage backend here (no hardware)
     dry_run: bool = False
     dry_run_time_scale: float = 20.0  # the simulated controller plays trajectories this much faster
+    # nextage: the real cell's code path against doubles of the robot's software and the devices' firmware,
+    # with the fake cell's bin deciding outcomes
+    rehearse: bool = False
+    rehearse_speed: float = 1.0  # a rehearsal plays motions this much faster than the robot would
     fake: FakeConfig = field(default_factory=FakeConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     # the chest as a seventh joint: the arm alone cannot plan many of the (grasp, action) pairs over the bin
     # (hal/nextage/model.py explains the placement search)
     nextage: NextageConfig = field(default_factory=chest_assisted_config)
+    real: RealCellConfig = field(default_factory=RealCellConfig)
 
 
 @dataclass(frozen=True)
@@ -175,6 +254,11 @@ class CellConfig:
         _choice("backend.name", self.backend.name, BACKENDS)
         _positive("task.objects", self.task.objects)
         _positive("backend.dry_run_time_scale", self.backend.dry_run_time_scale)
+        _positive("backend.rehearse_speed", self.backend.rehearse_speed)
+        if self.backend.dry_run and self.backend.rehearse:
+            raise ConfigError("backend.dry_run and backend.rehearse exclude each other: choose one")
+        for problem in self.backend.real.problems():
+            raise ConfigError(problem)
         _positive("run.tick_period_s", self.run.tick_period_s)
         _positive("camera.capture_timeout_s", self.camera.capture_timeout_s)
         _positive("camera.width_px", self.camera.width_px)

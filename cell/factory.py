@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from cell.config import CellConfig, ConfigError
 from core.observation import CameraModel
 from hal.interfaces import Backend
@@ -10,11 +12,11 @@ from policy.plan import Policy
 
 
 def camera_model(config: CellConfig) -> CameraModel:
-    c = config.camera
-    return CameraModel.looking_down(c.width_px, c.height_px, c.focal_px, (c.x_m, c.y_m, c.z_m), c.yaw_rad)
+    return config.camera.model()
 
 
-def make_backend(config: CellConfig, seed: int) -> Backend:
+def make_backend(config: CellConfig, seed: int, rehearsal_faults: tuple[str, ...] = ()) -> Backend:
+    """The backend `config` names; `rehearsal_faults` (a rehearsal only) inject what the start-up checks catch."""
     name = config.backend.name
     if name == "fake":
         return _fake_backend(config, seed)
@@ -25,20 +27,44 @@ def make_backend(config: CellConfig, seed: int) -> Backend:
             config.backend.sim, camera_model(config), config.bin, config.hand.geometry(), config.task.objects, seed
         )
     if name == "nextage":
-        if not config.backend.dry_run:
-            raise ConfigError(
-                "backend nextage: only --dry-run (backend.dry_run = true) runs here; the real cell "
-                "also needs a gripper driver, which the project does not have yet"
-            )
-        from hal.nextage.dry_run import with_dry_run_arm
-        from hal.nextage.planner import NextagePlanner
+        if config.backend.dry_run:
+            return _dry_run_backend(config, seed)
+        if config.backend.rehearse:
+            return _rehearsal_backend(config, seed, rehearsal_faults)
+        from cell.real_cell.devices import build_real_backend
 
-        try:
-            planner = NextagePlanner(config.backend.nextage)
-        except ValueError as bad:
-            raise ConfigError(f"[backend.nextage]: {bad}") from None
-        return with_dry_run_arm(_fake_backend(config, seed), planner, config.backend.dry_run_time_scale)
+        return build_real_backend(config)
     raise ConfigError(f"backend.name = {name!r}: no such backend (available: fake, sim, nextage)")
+
+
+def _dry_run_backend(config: CellConfig, seed: int) -> Backend:
+    from hal.nextage.dry_run import with_dry_run_arm
+    from hal.nextage.planner import NextagePlanner
+
+    try:
+        planner = NextagePlanner(config.backend.nextage)
+    except ValueError as bad:
+        raise ConfigError(f"[backend.nextage]: {bad}") from None
+    return with_dry_run_arm(_fake_backend(config, seed), planner, config.backend.dry_run_time_scale)
+
+
+def _rehearsal_backend(config: CellConfig, seed: int, faults: tuple[str, ...]) -> Backend:
+    """The real cell's backend over the rehearsal's doubles; disconnecting it ends the doubles."""
+    from cell.real_cell.rehearsal import start_rehearsal
+
+    rehearsal = start_rehearsal(config, seed, faults)
+    backend = rehearsal.backend
+    disconnect = backend.disconnect
+
+    def disconnect_and_close():
+        try:
+            disconnect()
+        finally:
+            print(rehearsal.report(), file=sys.stderr)
+            rehearsal.close()
+
+    backend.disconnect = disconnect_and_close
+    return backend
 
 
 def _fake_backend(config: CellConfig, seed: int) -> Backend:

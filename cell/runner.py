@@ -38,6 +38,7 @@ class RunResult:
     fault: keys.Fault | None
     run_dir: Path | None = None
     records: list[dict] = field(default_factory=list)
+    arm_stop_error: str | None = None  # why the final stop of the arm failed (a lost link), if it did
 
     @property
     def stopped_by_fault(self) -> bool:
@@ -83,6 +84,7 @@ class CellRunner:
             self.metrics.add(record["outcome"], action_by_name(plan["action"]).complexity if plan else None)
         self._cell_time_before_s = self.records[-1]["cell_time_s"] if self.records else 0.0
         self._stop_signal: str | None = None
+        self._arm_stop_error: str | None = None
 
     # ---- the loop ----------------------------------------------------------------------
 
@@ -148,7 +150,7 @@ class CellRunner:
             self.log.write_summary(summary, self.summary_json)
             self.log.close()
         self.view.close()
-        return RunResult(summary, fault, self.log.run_dir if self.log else None, self.records)
+        return RunResult(summary, fault, self.log.run_dir if self.log else None, self.records, self._arm_stop_error)
 
     def _run_attempt(self) -> tuple[keys.Fault | None, Status]:
         """Tick until the attempt ends. Returns the fault that ended it, if any."""
@@ -243,6 +245,7 @@ class CellRunner:
         try:
             self.backend.arm.stop()
         except HalError as error:
+            self._arm_stop_error = str(error)
             self.view.message(f"arm stop failed: {error}")
 
     def _running_leaf(self) -> str:

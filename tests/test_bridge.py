@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import glob
-import os
-import shutil
 import subprocess
 import sys
 import threading
@@ -14,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cell.real_cell.rehearsal import robot_pc_python
 from hal.errors import DeviceFault, DeviceTimeout, HalError, SafetyStop
 from hal.nextage.bridge_client import BridgeClient, BridgeConfig
 from hal.nextage.bridge_server import FAULT_BUSY, BridgeServer, ControllerError
@@ -357,26 +355,7 @@ def test_a_dropped_bridge_stops_the_cell(sim, run_cell, small_config):
     assert len(polls) == 3 and result.summary["attempts"] == 0
 
 
-def _python2():
-    """A Python 2 interpreter that really runs (pyenv shims exist without one), or None."""
-    candidates = [shutil.which("python2"), shutil.which("python2.7")]
-    candidates += sorted(glob.glob(os.path.expanduser("~/.pyenv/versions/2.7*/bin/python2.7")))
-    for exe in filter(None, candidates):
-        try:
-            ok = (
-                subprocess.run(
-                    [exe, "-c", "import sys; sys.exit(sys.version_info[0] != 2)"], capture_output=True, timeout=10
-                ).returncode
-                == 0
-            )
-        except (OSError, subprocess.TimeoutExpired):
-            ok = False
-        if ok:
-            return exe
-    return None
-
-
-PYTHON2 = _python2()
+PYTHON2 = robot_pc_python()
 
 
 @pytest.mark.skipif(PYTHON2 is None, reason="no python2 interpreter here")

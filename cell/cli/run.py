@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from cell.cli.exit_codes import EXIT_FAULT, EXIT_OK
+from cell.cli.exit_codes import EXIT_FAULT, EXIT_OK, EXIT_USAGE
 from cell.config import BACKENDS, POLICIES, TASK_KINDS, CellConfig, load_config
 
 
@@ -16,12 +16,35 @@ def add_parser(commands) -> None:
         "run", help="run a picking task (default: simulated cell, shipped policy, 10 objects, consecutive)"
     )
     run.add_argument("--config", help="TOML config file (defaults for every key not in it)")
-    run.add_argument("--backend", choices=BACKENDS, help="fake, sim (MuJoCo), or nextage (with --dry-run)")
+    run.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        help="fake, sim (MuJoCo), or nextage (the real cell; --dry-run or --rehearse run it here)",
+    )
     run.add_argument(
         "--dry-run",
         action="store_true",
         default=None,
         help="nextage: plan and play every motion on a simulated controller over the bridge",
+    )
+    run.add_argument(
+        "--rehearse",
+        action="store_true",
+        default=None,
+        help="nextage: the real cell's code path against doubles of the robot PC and the devices, the fake bin "
+        "deciding outcomes",
+    )
+    run.add_argument(
+        "--rehearse-fault",
+        action="append",
+        default=[],
+        metavar="FAULT",
+        help="--rehearse: inject a fault the start-up checks must catch (repeatable; see cell.real_cell.rehearsal)",
+    )
+    run.add_argument(
+        "--check",
+        action="store_true",
+        help="nextage: connect every device, run the start-up checks, print them and exit (nothing moves)",
     )
     run.add_argument(
         "--resume",
@@ -71,7 +94,14 @@ def config_from_args(args) -> CellConfig:
     backend = dataclasses.replace(
         config.backend,
         **{
-            k: v for k, v in {"name": args.backend, "seed": args.seed, "dry_run": args.dry_run}.items() if v is not None
+            k: v
+            for k, v in {
+                "name": args.backend,
+                "seed": args.seed,
+                "dry_run": args.dry_run,
+                "rehearse": args.rehearse,
+            }.items()
+            if v is not None
         },
     )
     run = dataclasses.replace(
@@ -106,7 +136,9 @@ def handle(args) -> int:
             f"-{config.task.kind}-{config.task.objects}-s{seed}"
         )
         log = RunLog.create(config.run.runs_dir, label)
-    backend = make_backend(config, seed)
+    if args.check:
+        return check_cell(config, seed, tuple(args.rehearse_fault))
+    backend = make_backend(config, seed, tuple(args.rehearse_fault))
     policy = make_policy(config, seed)
     runner = CellRunner(
         config,
@@ -122,7 +154,39 @@ def handle(args) -> int:
     print(json.dumps(result.summary, indent=2))
     if result.fault is not None:
         print(f"cell stopped: {result.fault.describe()}", file=sys.stderr)
-        print(f"the arm was stopped; the run log is in {result.run_dir}", file=sys.stderr)
+        if result.arm_stop_error:
+            print(
+                f"the arm could not be told to stop ({result.arm_stop_error}): on the real robot the bridge's "
+                f"watchdog stops it when the cell falls silent; check it. The run log is in {result.run_dir}",
+                file=sys.stderr,
+            )
+        else:
+            print(f"the arm was stopped; the run log is in {result.run_dir}", file=sys.stderr)
         return EXIT_FAULT
     print(f"done: {result.summary['stop_reason']}; run folder {result.run_dir}", file=sys.stderr)
+    return EXIT_OK
+
+
+def check_cell(config: CellConfig, seed: int, rehearsal_faults: tuple[str, ...]) -> int:
+    """`cell run --check`: the real cell's start-up checks alone; nothing moves."""
+    from cell.factory import make_backend
+    from cell.real_cell.checks import StartupCheckFailed
+
+    if config.backend.name != "nextage" or config.backend.dry_run:
+        print("--check runs the real cell's start-up checks: use it with --backend nextage (or --rehearse)")
+        return EXIT_USAGE
+    backend = make_backend(config, seed, rehearsal_faults)
+    try:
+        backend.connect()
+        report, failed = backend.check_report, None
+    except StartupCheckFailed as failure:
+        report, failed = failure.report, failure
+    finally:
+        backend.disconnect()
+    for result in report:
+        print(result.line())
+    if failed is not None:
+        print(f"start-up check failed: {failed}; nothing moved", file=sys.stderr)
+        return EXIT_FAULT
+    print("every start-up check passed")
     return EXIT_OK

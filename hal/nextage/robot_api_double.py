@@ -36,7 +36,9 @@ as a bridge can tell:
   (recorded in `deprecated_calls`).
 
 Fault knobs, on an instance or (for a double in another process) as JSON in the environment
-variable ROBOT_API_DOUBLE_KNOBS, read by the constructor: `reachable` (["host:port", ...]),
+variable ROBOT_API_DOUBLE_KNOBS, read by the constructor: `start_pose_rad` ({group: [rad, ...]}, the
+pose the arm stands in at init(); else the off pose), `estop_file` (the emergency stop is pressed
+once that file exists), `reachable` (["host:port", ...]),
 `robot_names`, `servo_power_fails` (servoOn leaves the power off), `estop_after_s` (the
 emergency stop is pressed that long after init()), and the methods `press_estop()`,
 `release_estop()`, `set_servo_alarm(joint, code)`, `fail_servo_power(fails)`.
@@ -259,6 +261,8 @@ class HrpsysConfigurator(object):
         self.robot_names = list(knobs.get("robot_names", ["RobotHardware0"]))
         self.servo_power_fails = bool(knobs.get("servo_power_fails", False))
         self._estop_after_s = knobs.get("estop_after_s")
+        self._start_pose_rad = knobs.get("start_pose_rad", {})  # {group: [rad, ...]}: where the arm stands
+        self._estop_file = knobs.get("estop_file")  # the emergency stop is pressed once this file exists
         self._estop_at = None
         self.configurator_name = cname
         self._lock = threading.RLock()
@@ -277,7 +281,7 @@ class HrpsysConfigurator(object):
             flat = [math.radians(a) for pose in OFF_POSE_DEG for a in pose]
             start = 0
             for name, joints in GROUPS:
-                self._groups[name] = _Group(flat[start : start + len(joints)])
+                self._groups[name] = _Group(self._start_pose_rad.get(name, flat[start : start + len(joints)]))
                 start += len(joints)
             if self._estop_after_s is not None:
                 self._estop_at = _now() + float(self._estop_after_s)
@@ -385,6 +389,8 @@ class HrpsysConfigurator(object):
     # ---- internals (with the lock held) ------------------------------------------------------
 
     def _tick(self):
+        if self._estop_file and not self._estop and os.path.exists(self._estop_file):
+            self._estop_at = _now()
         if self._estop_at is not None and _now() >= self._estop_at:
             self._estop_at = None
             self._estop = True

@@ -53,6 +53,10 @@ class SimulatedWrist(ForceTorqueSensor):
     def set_bias(self) -> None:
         self._bias = self._raw()[0]
 
+    def raw_wrench(self) -> np.ndarray:
+        """(6,) what the sensor itself reads now, before any bias: force (N), then torque (N m)."""
+        return self._raw()[0]
+
     def _raw(self) -> tuple[np.ndarray, float]:
         c = self._config
         sample = int(math.floor(self._clock.now() * c.ft_sample_rate_hz + 1e-9))
