@@ -16,14 +16,9 @@ import os
 import statistics
 import sys
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from hal.nextage.bridge_client import BridgeClient, BridgeConfig  # noqa: E402
-from hal.nextage.bridge_server import BridgeServer, DryRunController, HrpsysController  # noqa: E402
+from hal.nextage.bridge_client import BridgeClient, BridgeConfig
+from hal.nextage.bridge_server import BridgeServer, DryRunController, HrpsysController
 
 
 def percentile(values: list[float], share: float) -> float:
