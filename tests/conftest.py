@@ -1,6 +1,8 @@
 """Fixtures shared by the tests: the fake cell's config and whole runs on it (in process and by `cell run`), one
 torch thread, and the checks that a loader rejects missing, garbage and malformed files."""
 
+import time
+
 import pytest
 
 from cell.experiment import configure, run_task
@@ -86,3 +88,18 @@ def fake_run(tmp_path):
         return main(["run", "--backend", "fake", "--no-display", "--runs-dir", str(tmp_path / "runs"), *args])
 
     return run
+
+
+@pytest.fixture
+def wait_until():
+    """`wait_until(condition, timeout_s)`: poll until `condition()` is true; False if it never became so."""
+
+    def wait(condition, timeout_s: float = 3.0, poll_s: float = 0.002) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(poll_s)
+        return True
+
+    return wait

@@ -100,7 +100,7 @@ def test_sequence_passes_its_points(served):
     np.testing.assert_allclose(client.joint_angles("larm"), points[-1])
 
 
-def test_stop_halts_within_one_control_period(served):
+def test_stop_halts_within_one_control_period(served, wait_until):
     sim, _, client = served
     client.servo_on()
     start, target = larm_from(client, 1.0)  # 1 rad in 1 s: angle = start + elapsed time
@@ -117,15 +117,6 @@ def test_stop_halts_within_one_control_period(served):
     # held where the motion was when stop() returned, give or take one control period
     assert held - start[0] <= (t_stopped - t_play) + PERIOD_S
     assert held - start[0] > 0.1
-
-
-def wait_until(condition, timeout_s=2.0):
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.002)
-    return True
 
 
 def test_servo_off_refuses_motion(served):

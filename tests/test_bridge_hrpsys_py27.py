@@ -41,15 +41,6 @@ def served():
     server.shutdown()
 
 
-def wait_until(condition, timeout_s=3.0):
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
-
-
 def test_the_naming_service_is_set_before_the_client_is_created():
     hrpsys = controller()
     assert double.rtm.seen[-1] == ("nextage", 15005)  # what initCORBA found when the constructor ran
@@ -73,7 +64,7 @@ def test_servo_on_is_confirmed_with_is_servo_on(served):
     assert client.status().servo_on
 
 
-def test_chest_and_arm_play_together_busy_is_per_group_and_stop_holds(served):
+def test_chest_and_arm_play_together_busy_is_per_group_and_stop_holds(served, wait_until):
     hrpsys, client = served
     client.connect()
     client.servo_on()
@@ -142,7 +133,7 @@ def test_hands_go_through_the_hands_object(served):
         client.hand_open("middle")
 
 
-def test_the_doubles_pose_is_the_urdfs_forward_kinematics(served):
+def test_the_doubles_pose_is_the_urdfs_forward_kinematics(served, wait_until):
     """The start-up check's two sides agree: the double's getCurrentPose and Pinocchio on the project URDF."""
     hrpsys, client = served
     model = pin.buildModelFromUrdf(str(URDF_PATH))
@@ -240,7 +231,7 @@ def test_python27_bridge_drives_the_double_through_a_whole_motion(key_file):
 
 
 @pytest.mark.skipif(PYTHON2 is None, reason="python2.7 is not installed here: the robot PC's bridge is not run")
-def test_python27_bridge_reports_an_unreachable_naming_service_and_an_estop(key_file):
+def test_python27_bridge_reports_an_unreachable_naming_service_and_an_estop(key_file, wait_until):
     process = _spawn(key_file, "--nameserver-host", "nextage-typo")
     try:
         assert process.wait(20) == 3
@@ -265,7 +256,7 @@ def test_python27_bridge_reports_an_unreachable_naming_service_and_an_estop(key_
         process.stderr.close()
 
 
-def test_go_initial_plays_every_group_to_hironxs_initial_pose(served):
+def test_go_initial_plays_every_group_to_hironxs_initial_pose(served, wait_until):
     hrpsys, client = served
     client.servo_on()
     client.go_initial(0.2)

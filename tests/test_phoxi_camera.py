@@ -42,6 +42,18 @@ def calibration_file(tmp_path):
     return save_calibration(CameraCalibration(T_CELL_CAMERA, 0.0004, 0.0009, 12, INTRINSICS), tmp_path / "cal.toml")
 
 
+def over(scanner, calibration_file, route="gigev", **camera_kwargs) -> PhoxiCamera:
+    """The driver over the double `scanner`, on its clock."""
+    return PhoxiCamera(
+        "photoneo.cti",
+        calibration_file,
+        route=route,
+        clock=scanner.clock,
+        harvester_factory=harvester_factory(scanner),
+        **camera_kwargs,
+    )
+
+
 def make(calibration_file, route="gigev", intrinsics=INTRINSICS, source=None, clock=None, **scanner_kwargs):
     clock = clock or SimClock()
     scenes = source or Scenes(scene(0))
@@ -49,10 +61,7 @@ def make(calibration_file, route="gigev", intrinsics=INTRINSICS, source=None, cl
         route, intrinsics, scenes, clock=clock, device_id="2019-05-018-LC3", serial_number="PHX-0042", **scanner_kwargs
     )
     key = {"device_id": "2019-05-018-LC3"} if route == "gentl" else {"serial_number": "PHX-0042"}
-    camera = PhoxiCamera(
-        "photoneo.cti", calibration_file, route=route, clock=clock, harvester_factory=harvester_factory(scanner), **key
-    )
-    return camera, scanner, scenes
+    return over(scanner, calibration_file, route, **key), scanner, scenes
 
 
 def assert_depth_equal(frame, expected_m):
@@ -108,14 +117,7 @@ def test_gentl_sets_the_real_features_and_takes_the_id_with_or_without_its_prefi
     assert (nodes.SendDepthMap.value, nodes.SendTexture.value, nodes.SendPointCloud.value) == (True, True, False)
     assert not nodes.SendNormalMap.value and not nodes.SendConfidenceMap.value
     assert camera.device_id == "PhotoneoTL_DEV_2019-05-018-LC3"
-    full = PhoxiCamera(
-        "photoneo.cti",
-        calibration_file,
-        route="gentl",
-        device_id="PhotoneoTL_DEV_2019-05-018-LC3",
-        clock=scanner.clock,
-        harvester_factory=harvester_factory(scanner),
-    )
+    full = over(scanner, calibration_file, "gentl", device_id="PhotoneoTL_DEV_2019-05-018-LC3")
     camera.disconnect()
     full.connect()
     assert_depth_equal(full.capture(2.0), scenes.depth)
@@ -238,15 +240,7 @@ def test_texture_comes_with_the_depth(calibration_file):
 
 def test_no_texture_asked_for_none_sent(calibration_file):
     _, scanner, _ = make(calibration_file, "gigev")
-    camera = PhoxiCamera(
-        "photoneo.cti",
-        calibration_file,
-        route="gigev",
-        serial_number="PHX-0042",
-        clock=scanner.clock,
-        harvester_factory=harvester_factory(scanner),
-        texture=False,
-    )
+    camera = over(scanner, calibration_file, serial_number="PHX-0042", texture=False)
     camera.connect()
     assert {c for c, on in scanner._enabled.items() if on} == {"Range"}
     assert camera.capture_with_texture(2.0).texture is None
@@ -324,14 +318,7 @@ def test_the_fake_bin_served_through_the_double_as_a_rehearsal_does(tmp_path):
     scanner = SimulatedScanner(
         "gigev", model, lambda: backend.camera.render_clean()[0], serial_number="PHX-1", clock=backend.clock
     )
-    camera = PhoxiCamera(
-        "photoneo.cti",
-        path,
-        route="gigev",
-        serial_number="PHX-1",
-        clock=backend.clock,
-        harvester_factory=harvester_factory(scanner),
-    )
+    camera = over(scanner, path, serial_number="PHX-1")
     camera.connect()
     frame = camera.capture(3.0)
     frame.validate()

@@ -137,16 +137,7 @@ def rig():
         fake.close()
 
 
-def wait_until(condition, timeout_s=1.0):
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.005)
-    return True
-
-
-def test_round_trip_through_the_driver(rig):
+def test_round_trip_through_the_driver(rig, wait_until):
     fake, sensor = rig()
     wrench = sensor.read(0.2)
     np.testing.assert_allclose(wrench.force_n, FORCE_N, atol=1e-9)
@@ -162,7 +153,7 @@ def test_round_trip_through_the_driver(rig):
     assert fake.commands[0] == (CMD_START, 0)
 
 
-def test_streamed_samples_keep_their_order_and_values(rig):
+def test_streamed_samples_keep_their_order_and_values(rig, wait_until):
     fake, sensor = rig(linked, rate_hz=2000.0)
     # a count, not a rate (benchmarks/rft.py measures the rate): a busy machine just takes longer
     assert wait_until(lambda: sensor.stats().samples >= 400, timeout_s=5.0)
@@ -174,7 +165,7 @@ def test_streamed_samples_keep_their_order_and_values(rig):
     assert all(b >= a for a, b in zip(stamps, stamps[1:]))
 
 
-def test_software_bias_zeroes_the_current_load(rig):
+def test_software_bias_zeroes_the_current_load(rig, wait_until):
     fake, sensor = rig()
     sensor.set_bias()
     wrench = sensor.read(0.2)
@@ -187,7 +178,7 @@ def test_software_bias_zeroes_the_current_load(rig):
     np.testing.assert_allclose(sensor.read(0.2).force_n, [2.5, -2.5, 101.0], atol=1e-9)
 
 
-def test_sensor_side_bias_sends_0x11(rig):
+def test_sensor_side_bias_sends_0x11(rig, wait_until):
     fake, sensor = rig(sensor_bias=True, software_bias=False)
     sensor.set_bias()
     assert wait_until(lambda: (CMD_BIAS, 1) in fake.commands)
@@ -197,7 +188,7 @@ def test_sensor_side_bias_sends_0x11(rig):
     assert wait_until(lambda: abs(sensor.read(0.2).force_n[2] - 100.0) < 1e-9)
 
 
-def test_overload_flag(rig):
+def test_overload_flag(rig, wait_until):
     fake, sensor = rig(constant((0.0, 0.0, 400.0), (0.0, 0.0, 0.0)), fake_kwargs={"rated_force_n": 300.0})
     sample = sensor.read_sample(0.2)
     assert sample.overload == 0b100 and sensor.overloaded
@@ -248,7 +239,7 @@ def test_unknown_interface_is_a_device_fault():
         ("foreign_id", 0, 1),
     ],
 )
-def test_broken_pairs_are_dropped_and_counted_never_mispaired(rig, kind, dropped, malformed):
+def test_broken_pairs_are_dropped_and_counted_never_mispaired(rig, kind, dropped, malformed, wait_until):
     fake, sensor = rig(linked)
     sensor.drain()
     fake.inject(kind)
@@ -261,7 +252,7 @@ def test_broken_pairs_are_dropped_and_counted_never_mispaired(rig, kind, dropped
     sensor.read(0.1)  # a single bad frame does not fault the sensor
 
 
-def test_persistent_malformed_frames_are_a_device_fault(rig):
+def test_persistent_malformed_frames_are_a_device_fault(rig, wait_until):
     fake, sensor = rig(malformed_limit=20)
     fake.inject("short", 300)  # 0.3 s of broken frames at 1 kHz
     time.sleep(0.06)
@@ -293,7 +284,7 @@ def test_bus_error_is_a_typed_error():
         fake.close()
 
 
-def test_disconnect_stops_streaming_and_joins_the_reader(rig):
+def test_disconnect_stops_streaming_and_joins_the_reader(rig, wait_until):
     fake, sensor = rig()
     assert fake.streaming
     thread = sensor._thread

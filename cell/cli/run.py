@@ -73,40 +73,19 @@ def add_parser(commands) -> None:
     run.set_defaults(handler=handle)
 
 
+def given(section, **values):
+    """`section` with the options the command line gave (those not None)."""
+    return dataclasses.replace(section, **{key: value for key, value in values.items() if value is not None})
+
+
 def config_from_args(args) -> CellConfig:
     config = load_config(args.config)
-    task = dataclasses.replace(
-        config.task,
-        **{
-            k: v
-            for k, v in {
-                "kind": args.task,
-                "objects": args.objects,
-                "recovery": args.recovery,
-                "max_attempts": args.max_attempts,
-            }.items()
-            if v is not None
-        },
+    task = given(
+        config.task, kind=args.task, objects=args.objects, recovery=args.recovery, max_attempts=args.max_attempts
     )
-    policy = dataclasses.replace(
-        config.policy, name=args.policy or config.policy.name, model_path=args.model or config.policy.model_path
-    )
-    backend = dataclasses.replace(
-        config.backend,
-        **{
-            k: v
-            for k, v in {
-                "name": args.backend,
-                "seed": args.seed,
-                "dry_run": args.dry_run,
-                "rehearse": args.rehearse,
-            }.items()
-            if v is not None
-        },
-    )
-    run = dataclasses.replace(
-        config.run, display=config.run.display and not args.no_display, runs_dir=args.runs_dir or config.run.runs_dir
-    )
+    policy = given(config.policy, name=args.policy, model_path=args.model)
+    backend = given(config.backend, name=args.backend, seed=args.seed, dry_run=args.dry_run, rehearse=args.rehearse)
+    run = given(config.run, display=config.run.display and not args.no_display, runs_dir=args.runs_dir)
     return dataclasses.replace(config, task=task, policy=policy, backend=backend, run=run).validate()
 
 
