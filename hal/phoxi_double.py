@@ -209,9 +209,7 @@ class SimulatedScanner:
         self.width, self.height = int(intrinsics.width_px), int(intrinsics.height_px)
         self.fx, self.fy = float(intrinsics.fx_px), float(intrinsics.fy_px)
         self.cx, self.cy = float(intrinsics.cx_px), float(intrinsics.cy_px)
-        self.frame_source = frame_source
-        self.depth_unit = depth_unit
-        self.scan_time_s = scan_time_s
+        self.frame_source, self.depth_unit, self.scan_time_s = frame_source, depth_unit, scan_time_s
         self.clock = clock or WallClock()
         self.abc_transform = abc_transform
         self.present = True
