@@ -676,3 +676,74 @@ def rendered_views(
 def _rotation(axis: np.ndarray, angle_rad: float) -> np.ndarray:
     K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     return np.eye(3) + math.sin(angle_rad) * K + (1 - math.cos(angle_rad)) * K @ K
+
+
+# ---- views on disk -------------------------------------------------------------------------------
+
+VIEWS_FILE = "views.toml"
+
+
+def write_views(
+    folder: str | Path, views: Sequence[MarkerView], intrinsics: Intrinsics | CameraModel, marker: MarkerSpec
+) -> Path:
+    """Save `views` as a views folder: one PNG per view (and a .npy depth map where it has one) and `views.toml`
+    with the intrinsics, the marker and each view's tool pose; `read_views` reads it back."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    k = _as_intrinsics(intrinsics)
+    lines = [
+        f"marker_side_m = {marker.side_m!r}",
+        f"marker_offset_tool_m = {list(map(float, marker.offset_tool_m))!r}",
+        f'marker_dictionary = "{marker.dictionary}"',
+        f"marker_id = {marker.marker_id}",
+        "",
+        "[intrinsics]",
+        *(f"{name} = {getattr(k, name)!r}" for name in ("width_px", "height_px", "fx_px", "fy_px", "cx_px", "cy_px")),
+    ]
+    for i, view in enumerate(views):
+        stem = f"view_{i + 1:02d}"
+        cv2.imwrite(str(folder / f"{stem}.png"), _grey_u8(view))
+        lines += ["", "[[view]]", f'name = "{view.name}"', f'image = "{stem}.png"']
+        if view.depth_m is not None:
+            np.save(folder / f"{stem}.npy", np.asarray(view.depth_m, dtype=np.float32))
+            lines.append(f'depth = "{stem}.npy"')
+        rows = ", ".join("[" + ", ".join(f"{x:.9f}" for x in row) + "]" for row in tool_pose_matrix(view.tool_pose))
+        lines.append(f"T_cell_tool = [{rows}]")
+    path = folder / VIEWS_FILE
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def read_views(path: str | Path) -> tuple[list[MarkerView], Intrinsics, MarkerSpec]:
+    """The views, intrinsics and marker of a views file (`write_views`; a cell records one per arm pose).
+
+    Raises `MarkerViewError` naming the view whose image, depth map or pose cannot be used."""
+    path = Path(path)
+    try:
+        table = tomllib.loads(path.read_text())
+        k = table["intrinsics"]
+        intrinsics = Intrinsics(
+            int(k["width_px"]), int(k["height_px"]), *(float(k[n]) for n in ("fx_px", "fy_px", "cx_px", "cy_px"))
+        )
+        marker = MarkerSpec(
+            side_m=float(table["marker_side_m"]),
+            offset_tool_m=tuple(float(x) for x in table["marker_offset_tool_m"]),
+            dictionary=table.get("marker_dictionary", "DICT_4X4_50"),
+            marker_id=int(table.get("marker_id", 0)),
+        )
+        entries = table["view"]
+    except (OSError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as bad:
+        raise MarkerViewError(str(path), f"not a usable views file ({type(bad).__name__}: {bad})") from None
+    views = []
+    for i, entry in enumerate(entries):
+        name = str(entry.get("name", f"view {i + 1}"))
+        image = cv2.imread(str(path.parent / str(entry.get("image", ""))), cv2.IMREAD_UNCHANGED)
+        if image is None:
+            raise MarkerViewError(name, f"image {entry.get('image')!r} is missing or not an image")
+        depth = np.load(path.parent / entry["depth"]) if "depth" in entry else None
+        try:
+            pose = tool_pose_matrix(np.array(entry["T_cell_tool"], dtype=float))
+        except (KeyError, ValueError) as bad:
+            raise MarkerViewError(name, f"T_cell_tool: {bad}") from None
+        views.append(MarkerView(name, image, pose, depth))
+    return views, intrinsics, marker

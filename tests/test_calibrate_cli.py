@@ -22,13 +22,27 @@ def write_pairs(path, noise_m: float, seed: int = 1) -> np.ndarray:
 
 
 def test_a_rehearsal_recovers_the_rendering_camera_and_writes_the_file(tmp_path, capsys):
-    out = tmp_path / "calibration.toml"
-    assert main(["calibrate", "--rehearse", "--views", "8", "--out", str(out)]) == EXIT_OK
+    out, views = tmp_path / "calibration.toml", tmp_path / "views"
+    assert main(["calibrate", "--rehearse", "--poses", "8", "--save-views", str(views), "--out", str(out)]) == EXIT_OK
     text = capsys.readouterr().out
     assert "per-point residuals" in text and "view 8" in text
     offset_mm = float(text.split("against the rendering camera: ")[1].split(" mm")[0])
     assert offset_mm < 1.0
     assert load_calibration(out).n_points == 8
+    # the saved views folder, read back as a cell's recorded views, gives the same fit
+    again = tmp_path / "again.toml"
+    assert main(["calibrate", "--views-file", str(views / "views.toml"), "--out", str(again)]) == EXIT_OK
+    assert np.allclose(load_calibration(again).T_cell_camera, load_calibration(out).T_cell_camera, atol=1e-6)
+
+
+def test_a_views_file_with_a_missing_image_names_the_view(tmp_path, capsys):
+    views = tmp_path / "views"
+    assert (
+        main(["calibrate", "--rehearse", "--poses", "4", "--save-views", str(views), "--out", str(tmp_path / "c")]) == 0
+    )
+    (views / "view_03.png").unlink()
+    assert main(["calibrate", "--views-file", str(views / "views.toml"), "--out", str(tmp_path / "d")]) == EXIT_USAGE
+    assert "view 3" in capsys.readouterr().err
 
 
 def test_point_pairs_within_the_limit_are_written(tmp_path):

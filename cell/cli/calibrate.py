@@ -1,6 +1,7 @@
 """`cell calibrate`: the camera-to-cell calibration, fitted, checked against its limits and written.
 
     cell calibrate --pairs pairs.csv --out calibration.toml       # measured point pairs (camera, cell)
+    cell calibrate --views-file views/views.toml --out calibration.toml   # marker images, one per arm pose
     cell calibrate --rehearse --out /tmp/calibration.toml         # rendered marker views, known camera
 
 `--rehearse` runs the marker path end to end on rendered ArUco views of a plate on the gripper, seen by
@@ -30,12 +31,18 @@ def add_parser(commands) -> None:
     source.add_argument(
         "--pairs", metavar="FILE", help="point pairs, camera x y z and cell x y z in metres (CSV or TOML)"
     )
+    source.add_argument(
+        "--views-file",
+        metavar="FILE",
+        help="views.toml: marker images with the tool pose of each (see hal.marker_calibration)",
+    )
     source.add_argument("--rehearse", action="store_true", help="rendered marker views seen by the configured camera")
     p.add_argument("--out", required=True, help="calibration file to write (TOML)")
     p.add_argument("--config", help="TOML config file (the camera for --rehearse)")
     p.add_argument("--max-rms-mm", type=float, default=2.0, help="refuse a fit whose RMS residual is larger")
     p.add_argument("--max-residual-mm", type=float, default=5.0, help="refuse a fit with a point further off")
-    p.add_argument("--views", type=int, default=10, help="--rehearse: arm poses")
+    p.add_argument("--poses", type=int, default=10, help="--rehearse: arm poses")
+    p.add_argument("--save-views", metavar="DIR", help="--rehearse: also write the rendered views as a views folder")
     p.add_argument("--seed", type=int, default=0, help="--rehearse: the arm poses and the image noise")
     p.set_defaults(handler=handle)
 
@@ -46,6 +53,9 @@ def handle(args) -> int:
     try:
         if args.pairs:
             result = markers.calibrate_from_point_pairs(args.pairs, limits)
+        elif args.views_file:
+            views, intrinsics, marker = markers.read_views(args.views_file)
+            result = markers.calibrate_from_views(views, intrinsics, marker, limits)
         else:
             config = load_config(args.config)
             truth, intrinsics = _rehearsal_camera(config)
@@ -53,9 +63,11 @@ def handle(args) -> int:
             x, y = config.bin.center_x_m, config.bin.center_y_m
             # poses the camera sees whole: over the bin, the plate well below the camera
             poses = markers.spread_tool_poses(
-                args.views, args.seed, (x - 0.08, y - 0.08, 0.1), (x + 0.08, y + 0.08, 0.25)
+                args.poses, args.seed, (x - 0.08, y - 0.08, 0.1), (x + 0.08, y + 0.08, 0.25)
             )
             views = markers.rendered_views(truth, intrinsics, marker, poses)
+            if args.save_views:
+                print(f"views written to {markers.write_views(args.save_views, views, intrinsics, marker)}")
             result = markers.calibrate_from_views(views, intrinsics, marker, limits)
     except (markers.PointPairsFileError, markers.MarkerViewError, DegenerateCalibration, OSError) as bad:
         print(f"calibration failed: {bad}", file=sys.stderr)
