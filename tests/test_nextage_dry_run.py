@@ -2,6 +2,7 @@
 controller over the real bridge, and checked, with the cell running on the fake bin."""
 
 import dataclasses
+import socket
 
 import pytest
 
@@ -10,6 +11,8 @@ from cell.config import ConfigError
 from cell.display import SilentView
 from cell.experiment import configure
 from cell.factory import make_backend, make_policy
+from cell.real_cell.checks import StartupCheckFailed
+from cell.real_cell.devices import RealBackend
 from cell.runner import CellRunner
 
 
@@ -56,11 +59,39 @@ def test_grasps_the_arm_cannot_plan_are_passed_over_and_the_task_still_completes
     assert all(reason.startswith("grasp #") and "arm: " in reason for reason in skipped)  # the planner's words
 
 
-def test_without_dry_run_the_nextage_backend_says_what_is_missing():
+def test_without_dry_run_the_nextage_backend_is_the_real_cell_and_stops_at_its_first_check(tmp_path):
+    key_file = tmp_path / "bridge.key"
+    key_file.write_bytes(b"k" * 32)
+    key_file.chmod(0o600)
     config = dry_run_config()
-    config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, dry_run=False))
-    with pytest.raises(ConfigError, match="gripper driver"):
-        make_backend(config, 0)
+    real = dataclasses.replace(
+        config.backend.real,
+        bridge_host="127.0.0.1",
+        bridge_port=free_port(),
+        phoxi_serial_number="PHX-1",
+        bridge_key_file=str(key_file),
+    )
+    config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, dry_run=False, real=real))
+    backend = make_backend(config, 0)
+    assert isinstance(backend, RealBackend)
+    try:
+        with pytest.raises(StartupCheckFailed, match=f"bridge: .*127.0.0.1:{real.bridge_port}") as failed:
+            backend.connect()
+    finally:
+        backend.disconnect()
+    assert [result.name for result in failed.value.report] == ["bridge"]  # nothing after it ran
+    assert "start bridge_server.py on the robot PC" in str(failed.value)
+    unnamed = dataclasses.replace(
+        config, backend=dataclasses.replace(config.backend, real=dataclasses.replace(real, phoxi_serial_number=""))
+    )
+    with pytest.raises(ConfigError, match="phoxi_serial_number is empty"):
+        make_backend(unnamed, 0)
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
 
 
 def test_cli_dry_run(tmp_path):

@@ -81,6 +81,13 @@ def _camera(real: RealCellConfig, clock: Clock):
         return ReplayCamera(real.replay_folder, clock)
     from hal.phoxi_camera import PhoxiCamera
 
+    if real.phoxi_route == "gigev" and not real.phoxi_serial_number:
+        raise ConfigError(
+            "backend.real.phoxi_serial_number is empty: set the scanner's serial number (on its label), "
+            "or phoxi_route = 'gentl' with phoxi_device_id (the id PhoXi Control shows)"
+        )
+    if real.phoxi_route == "gentl" and not real.phoxi_device_id:
+        raise ConfigError("backend.real.phoxi_device_id is empty: set the id PhoXi Control shows for the scanner")
     key = (
         {"device_id": real.phoxi_device_id}
         if real.phoxi_route == "gentl"
