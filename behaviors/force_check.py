@@ -81,6 +81,7 @@ class ForceCheck(CellBehaviour):
         if self.clock.now() - self._started_s < self.params.hold_window_s:
             return Status.RUNNING
         trace = self.bb.get(keys.FORCE_TRACE) or []
+        self.gripper.after_lift()  # the action has lifted the harness: a hand without feedback feels it now
         verdict, why = judge_force(np.array(self._samples), trace, self.params, self.gripper.is_holding())
         self.bb.set(keys.FORCE_VERDICT, verdict, overwrite=True)
         self.feedback_message = f"{verdict}: {why}"

@@ -123,6 +123,10 @@ class Gripper(Device):
     def is_holding(self) -> bool:
         """True when the fingers stopped on something."""
 
+    def after_lift(self) -> None:
+        """The arm has lifted what the gripper closed on: a gripper that cannot feel what it holds (no width
+        feedback) judges `is_holding` from the wrist load from now on. Others need not do anything."""
+
 
 class ForceTorqueSensor(Device):
     """The wrist force/torque sensor between the arm's flange and the gripper."""

@@ -71,7 +71,11 @@ def test_each_start_up_fault_is_caught_with_what_to_fix_and_nothing_moves(fault)
     assert backend.arm.nextage_arm.last_trajectory is None  # no motion was planned, let alone sent
 
 
-def test_a_rehearsed_task_runs_the_real_path_and_the_wrist_stream_loses_nothing(tmp_path, speed_config, capsys):
+@pytest.mark.parametrize("gripper", ["robotiq", "nextage-hand"])
+def test_a_rehearsed_task_runs_the_real_path_and_the_wrist_stream_loses_nothing(
+    tmp_path, speed_config, gripper, capsys
+):
+    speed_config.write_text(speed_config.read_text() + f'[backend.real]\ngripper = "{gripper}"\n')
     summary_path = tmp_path / "summary.json"
     argv = ["run", "--backend", "nextage", "--rehearse", "--objects", "1", "--config", str(speed_config)]
     argv += ["--no-display", "--runs-dir", str(tmp_path / "runs"), "--summary-json", str(summary_path)]

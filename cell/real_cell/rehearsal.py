@@ -44,6 +44,7 @@ from hal.nextage import bridge_server
 from hal.nextage.arm import NextageArm
 from hal.nextage.bridge_client import BridgeClient, BridgeConfig
 from hal.nextage.fake_rft import FakeRftSensor
+from hal.nextage.hand import NextageHand, NextageHandConfig
 from hal.nextage.planner import NextagePlanner
 from hal.nextage.rft import RftForceTorqueSensor
 from hal.phoxi_camera import PhoxiCamera
@@ -192,6 +193,9 @@ class RehearsalGripper(Gripper):
         self._follow_fake_bin()
         return self.driver.is_holding()
 
+    def after_lift(self) -> None:
+        self.driver.after_lift()
+
     def _follow_fake_bin(self) -> None:
         # a harness between the fingers stops them at its width; once it is gone (placed, slipped) they close
         if self.world.held_ids:
@@ -199,6 +203,38 @@ class RehearsalGripper(Gripper):
             self.device.object_position = int(round(registers.FULL_SCALE * share))
         else:
             self.device.object_position = None
+
+
+class RehearsalHand(Gripper):
+    """The NEXTAGE hand's driver through the bridge (the double's hands), the fake gripper closing in the fake bin."""
+
+    name = "gripper"
+
+    def __init__(self, hand: NextageHand, fake: Gripper):
+        self.hand, self.fake = hand, fake
+
+    def connect(self) -> None:
+        self.hand.connect()
+
+    def open(self) -> None:
+        self.fake.open()
+        self.hand.open()
+
+    def close(self) -> None:
+        self.fake.close()
+        self.hand.close()
+
+    def is_moving(self) -> bool:
+        return self.hand.is_moving() or self.fake.is_moving()
+
+    def width_m(self) -> float:
+        return self.hand.width_m()
+
+    def is_holding(self) -> bool:
+        return self.hand.is_holding()
+
+    def after_lift(self) -> None:
+        self.hand.after_lift()
 
 
 @dataclasses.dataclass
@@ -305,22 +341,26 @@ def _start(config: CellConfig, seed: int, faults: set, folder: Path, closers: li
         for _ in range(8):
             scanner.drop_next_scan()
 
+    wrist = RftForceTorqueSensor(
+        dataclasses.replace(wrist_config(real), interface="virtual", channel=channel, bitrate=None)
+    )
     planner = NextagePlanner(config.backend.nextage)
     bridge = BridgeClient(BridgeConfig(host="127.0.0.1", port=port, key_file=str(cell_key), reconnect_attempts=1))
+    if real.gripper == "robotiq":
+        driver = RobotiqGripper(RobotiqConfig(port=device.url, model=real.robotiq_model), clock)
+        gripper = RehearsalGripper(driver, fake.gripper, device, fake.world)
+    else:  # the robot's own hand, through the bridge: holding judged from the wrist after the lift
+        hand = NextageHand(
+            bridge, clock, wrist, real.hand_holding_load_n, NextageHandConfig(stroke_time_s=real.hand_stroke_time_s)
+        )
+        gripper = RehearsalHand(hand, fake.gripper)
     backend = build_real_backend(
         config,
         clock=clock,
         bridge=bridge,
         arm=RehearsalArm(NextageArm(planner, bridge, WallClock(), time_scale=speed), fake.arm),
-        gripper=RehearsalGripper(
-            RobotiqGripper(RobotiqConfig(port=device.url, model=real.robotiq_model), clock),
-            fake.gripper,
-            device,
-            fake.world,
-        ),
-        wrist=RftForceTorqueSensor(
-            dataclasses.replace(wrist_config(real), interface="virtual", channel=channel, bitrate=None)
-        ),
+        gripper=gripper,
+        wrist=wrist,
         camera=PhoxiCamera(
             real.phoxi_cti_file,
             calibration_file,
