@@ -4,7 +4,9 @@ Tasks are consecutive picking (empty the bin), one after another, cycling throug
 bin sizes (the paper: each action on clusters of 6, 10, 12 and 18 objects) with seeds
 seed, seed + 1, ... until the asked number of attempts is reached. One task = one scene.
 The label is the attempt record's `success` (one harness alone in the place bin); the object
-count is how many harnesses were in the bin before the attempt.
+count is how many harnesses were in the bin before the attempt. On a cell without a referee (a real
+one) that success is the attempt's label (`cell.labels`): the operator's answer, or the force check's
+unconfirmed verdict; the sample's `extra["label"]` says which (`confirmed`), so training can filter.
 """
 
 from __future__ import annotations
@@ -15,10 +17,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TextIO
 
 from cell.config import CellConfig
+from cell.display import SilentView
 from cell.experiment import configure, run_task
 from cell.factory import bin_workspace
+from cell.labels import KeySource
 from cell.progress import counter
 from policy.collection_policy import CollectionPolicy
 from policy.dataset import DatasetWriter, GraspLabel, Sample
@@ -39,8 +44,22 @@ class CollectionSummary:
     out_dir: Path
 
 
-def _source(backend_name: str) -> str:
-    return backend_name if backend_name in ("fake", "sim") else "real"
+def _source(config: CellConfig) -> str:
+    backend = config.backend
+    if backend.name == "nextage":  # a dry run is the fake cell's bin with the NEXTAGE arm's motions
+        return "fake" if backend.dry_run else "real"
+    return backend.name
+
+
+class _QuestionView(SilentView):
+    """Silent but for the operator's label questions, which go where the progress lines go (above a bar)."""
+
+    def __init__(self, show: Callable[[str], None], keys: KeySource | TextIO | None):
+        super().__init__(keys=keys)
+        self._show = show
+
+    def show_question(self, question: str) -> None:
+        self._show(question)
 
 
 class _SampleRecorder:
@@ -73,6 +92,8 @@ class _SampleRecorder:
             "grasp_rank": plan.grasps.index(plan.grasp) + 1,
             "placed_count": record.get("placed_count"),
         }
+        if "label" in record:  # a cell without a referee: who says so, and whether anyone confirmed it
+            extra["label"] = dict(record["label"])
         truth = self._hidden_truth()
         if truth:
             extra["truth"] = truth
@@ -116,16 +137,19 @@ def collect(
     seed: int = DEFAULT_SEED,
     stream=None,
     progress: Callable[[str], None] | None = None,
+    keys: KeySource | TextIO | None = None,
 ) -> CollectionSummary:
     """Run tasks until `attempts` samples are recorded; `progress` gets a line per task (default: printed to
-    `stream`, stderr), and moves its bar per attempt where it has one (`cell.progress`)."""
+    `stream`, stderr), and moves its bar per attempt where it has one (`cell.progress`). On a cell without a
+    referee and `run.labels = "operator"`, the label questions go to `progress` too and `keys` answers them
+    (`cell.display.LineView`; default: the terminal)."""
     if attempts < 1:
         raise ValueError(f"attempts must be >= 1, got {attempts}")
     if not objects or any(n < 1 for n in objects):
         raise ValueError(f"objects must be a list of bin sizes >= 1, got {objects}")
     workspace = bin_workspace(config)
     policy = CollectionPolicy(config.fge_params(), workspace, actions=actions, grasps=grasps, seed=seed)
-    source = _source(config.backend.name)
+    source = _source(config)
     if progress is None:
 
         def progress(line: str) -> None:
@@ -135,6 +159,7 @@ def collect(
     started = time.monotonic()
     done = successes = tasks = faults = barren = 0
     count(0, attempts)
+    view = _QuestionView(progress, keys)
     with DatasetWriter(out_dir) as writer:
         while done < attempts:
             n_objects = objects[tasks % len(objects)]
@@ -149,7 +174,12 @@ def collect(
                 count(done + recorder.attempts, attempts)
 
             result, _ = run_task(
-                task_config, task_seed, prepare=recorder.prepare, attempt_listeners=[recorder, counted], policy=policy
+                task_config,
+                task_seed,
+                prepare=recorder.prepare,
+                view=view,
+                attempt_listeners=[recorder, counted],
+                policy=policy,
             )
             tasks += 1
             done += recorder.attempts
@@ -160,6 +190,9 @@ def collect(
                     f"  task {tasks} ({scene}) stopped by a fault after {recorder.attempts} attempts: "
                     f"{result.fault.describe()}"
                 )
+            if result.fault is None and str(result.summary["stop_reason"]).startswith("stopped by operator"):
+                progress(f"stopping: {result.summary['stop_reason']} in task {tasks}")  # not on to the next bin
+                break
             barren = barren + 1 if recorder.attempts == 0 else 0
             if barren >= MAX_BARREN_TASKS:
                 progress(f"stopping: {barren} tasks in a row gave no attempt")

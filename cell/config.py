@@ -35,6 +35,7 @@ POLICIES = ("dl", "rand", "tfs", "asp")
 DEVICES = ("auto", "cpu", "cuda")
 ASP_BACKBONES = ("auto", "compact", "compact-local", "resnet50")  # auto: whatever the checkpoint holds
 BACKENDS = ("fake", "sim", "nextage")
+LABEL_MODES = ("operator", "auto")  # who labels attempts on a cell without a referee (cell/labels.py)
 
 
 @dataclass(frozen=True)
@@ -133,6 +134,10 @@ class RunConfig:
     display: bool = True  # live tree view when stdout is a terminal
     sim_speed: float = 10.0  # simulated seconds per wall second in the live view; 0 = as fast as possible
     save_plan_images: bool = True
+    # on a cell without a referee (a real one): "operator" confirms or corrects each attempt's outcome with one
+    # key (where stdin is not a terminal: one answer per line; none left: as "auto"), "auto" leaves the force
+    # check's verdict unconfirmed. Fake and sim cells have a referee: there it does not apply
+    labels: str = "operator"
 
 
 @dataclass(frozen=True)
@@ -173,6 +178,7 @@ class CellConfig:
                 f"own), got {p_thld!r}"
             )
         _choice("backend.name", self.backend.name, BACKENDS)
+        _choice("run.labels", self.run.labels, LABEL_MODES)
         _positive("task.objects", self.task.objects)
         _positive("backend.dry_run_time_scale", self.backend.dry_run_time_scale)
         _positive("run.tick_period_s", self.run.tick_period_s)

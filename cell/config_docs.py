@@ -320,6 +320,9 @@ MEANINGS: dict[str, dict[str, str]] = {
         "display": "live tree view when the output is a terminal",
         "sim_speed": "simulated seconds per wall second in the live view; 0: as fast as possible",
         "save_plan_images": "write plans/plan_NNNN.png for every attempt",
+        "labels": '"operator": on a cell without a referee (a real one) the operator confirms or corrects each '
+        "attempt's outcome with one key (s, m, d, e, Enter: the force check's proposal); \"auto\": the proposal "
+        "stands, unconfirmed. Fake and sim cells have a referee: it does not apply there",
     },
 }
 

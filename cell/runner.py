@@ -16,6 +16,7 @@ from behaviors.base import FaultRaised
 from behaviors.force_check import FREE
 from cell.config import CellConfig, to_toml
 from cell.display import LineView, LiveView
+from cell.labels import Label, Labeller, label_counts, unconfirmed
 from cell.metrics import TaskMetrics
 from cell.plan_image import save_plan_image
 from cell.run_log import RunLog
@@ -56,6 +57,7 @@ class CellRunner:
         seed: int = 0,
         attempt_listeners: list[AttemptListener] = (),
         previous_records: list[dict] = (),
+        labeller: Labeller | None = None,
     ):
         self.config = config
         self.backend = backend
@@ -65,6 +67,9 @@ class CellRunner:
         self.summary_json = summary_json
         self.seed = seed
         self.attempt_listeners = list(attempt_listeners)
+        # asked only where the backend has no referee (a real cell); the view shows the question and reads the key
+        self.labeller = labeller or Labeller(config.run.labels, ask=self.view.ask, say=self.view.message)
+        self._answering_s = 0.0  # cell time spent waiting for the operator's labels: not picking time, not in PPH
         self.safety = SafetySupervisor(
             backend.arm,
             backend.wrist,
@@ -107,7 +112,7 @@ class CellRunner:
                 for node in self.tree.iterate():  # the view shows only this attempt's messages
                     node.feedback_message = ""
                 fault, status = self._run_attempt()
-                self.metrics.cell_time_s = self._cell_time_before_s + clock.now() - cell_start
+                self.metrics.cell_time_s = self._cell_time_before_s + clock.now() - cell_start - self._answering_s
                 if fault is not None:
                     stop_reason = fault.describe()
                     break
@@ -115,6 +120,8 @@ class CellRunner:
                     stop_reason = "bin empty: no graspable harness left"
                     break
                 record = self._record_attempt(status)
+                if self._stop_signal:  # Ctrl-C at a label question: the attempt is recorded, nothing more starts
+                    break
                 empty_in_a_row = empty_in_a_row + 1 if record["outcome"] == "empty_grasp" else 0
                 if empty_in_a_row >= self.config.task.max_consecutive_empty_grasps:
                     fault = keys.Fault(
@@ -141,6 +148,8 @@ class CellRunner:
         if self._stop_signal and fault is None:
             stop_reason = f"stopped by operator ({self._stop_signal})"
         summary = self._summary(stop_reason, time.monotonic() - wall_start)
+        if self.backend.referee is None:  # how far the metrics rest on an operator's word
+            summary["labels"] = label_counts(self.records)
         if fault is not None:
             summary["fault"] = {"phase": fault.phase, "kind": fault.kind, "message": fault.message}
         if self.log:
@@ -191,8 +200,12 @@ class CellRunner:
     def _record_attempt(self, status: Status) -> dict:
         plan, frame = self.bb.get(keys.PLAN), self.bb.get(keys.FRAME)
         outcome, placed = self._outcome(status)
-        self.metrics.add(outcome, plan.action.complexity if plan else None)
         number = len(self.records) + 1
+        label = None
+        if self.backend.referee is None:  # a real cell: the force check's verdict is only a proposal
+            label = self._label(number, outcome)
+            outcome = label.outcome
+        self.metrics.add(outcome, plan.action.complexity if plan else None)
         record = {
             "attempt": number,
             "outcome": outcome,
@@ -204,6 +217,8 @@ class CellRunner:
             "cell_time_s": round(self.metrics.cell_time_s, 3),
             "objects_left": self._objects_left(),
         }
+        if label is not None:
+            record["label"] = label.as_dict()
         if self.log and plan is not None and frame is not None and self.config.run.save_plan_images:
             path = self.log.plan_image_path(number)
             save_plan_image(path, frame, plan, self.config.hand)
@@ -216,6 +231,19 @@ class CellRunner:
             listener(record, frame, plan)
         return record
 
+    def _label(self, number: int, proposed: str) -> Label:
+        """Ask while the arm is parked: the tree has ended, so its last motion (the place, or clear of the bin)
+        is done and nothing moves until the next attempt starts."""
+        clock = self.backend.clock
+        asked_s = clock.now()
+        try:
+            return self.labeller.label(number, proposed, self.bb.get(keys.FORCE_VERDICT))
+        except KeyboardInterrupt:  # Ctrl-C at the question (a raw terminal sends no SIGINT): keep it, then stop
+            self._stop_signal = self._stop_signal or "SIGINT"
+            return unconfirmed(proposed)
+        finally:
+            self._answering_s += clock.now() - asked_s
+
     def _outcome(self, status: Status) -> tuple[str, int | None]:
         if self.bb.get(keys.HOLDING) is False:
             return "empty_grasp", 0
@@ -225,7 +253,7 @@ class CellRunner:
         if result != "placed" or status is not Status.SUCCESS:
             raise RuntimeError(f"attempt ended {status} with result {result!r} and no fault: a tree bug")
         referee = self.backend.referee
-        if referee is None:  # a real cell: the force check is our best knowledge
+        if referee is None:  # a real cell: the force check proposes (cell/labels.py), the operator may correct
             return ("single" if self.bb.get(keys.FORCE_VERDICT) == FREE else "multiple"), None
         placed = referee.last_placed_count()
         return ("single" if placed == 1 else "multiple" if placed > 1 else "dropped"), placed
@@ -281,20 +309,29 @@ class CellRunner:
         )
         avg = m.avg_action_complexity
         left = self._objects_left()
+        labels = ""
+        if self.backend.referee is None:
+            counts = label_counts(self.records)
+            labels = f"  labels confirmed {counts['confirmed']}/{len(self.records)}"
         return [
             f"harness cell | backend {self.backend.name} | policy {self.policy.name}"
             f"{' + recovery' if c.task.recovery else ''} | {c.task.kind} task, {c.task.objects} objects",
             f"attempt {len(self.records) + 1}: {current}",
             f"picks {m.successes}/{m.attempts}  success {m.success_rate:.1%}  PPH {m.pph:.0f}  "
             f"avg A {'-' if avg is None else f'{avg:.1f}'}  objects left {'?' if left is None else left}  "
-            f"cell time {self.backend.clock.now():.1f} s",
+            f"cell time {self.backend.clock.now():.1f} s{labels}",
         ]
 
     def _attempt_line(self, record: dict) -> str:
         m, plan = self.metrics, record["plan"]
         what = f"{plan['action']} at ({plan['grasp']['u_px']}, {plan['grasp']['v_px']})" if plan else "-"
+        label = record.get("label")
+        how = ""
+        if label is not None:
+            how = f" ({label['by']}" if label["confirmed"] else " (unconfirmed"
+            how += f", proposed {label['proposed']})" if label["outcome"] != label["proposed"] else ")"
         return (
-            f"attempt {record['attempt']}: {what} -> {record['outcome']} | picks {m.successes}/{m.attempts} "
+            f"attempt {record['attempt']}: {what} -> {record['outcome']}{how} | picks {m.successes}/{m.attempts} "
             f"success {m.success_rate:.1%} PPH {m.pph:.0f} objects left {record['objects_left']}"
         )
 

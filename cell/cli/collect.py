@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 from cell.cli.exit_codes import EXIT_OK
+from cell.config import LABEL_MODES
 from cell.progress import command_progress
 from policy.collection_policy import ACTION_MODES, GRASP_MODES
 
@@ -14,9 +15,21 @@ def add_parser(commands) -> None:
     collect.add_argument("--config", help="TOML config file (defaults for every key not in it)")
     collect.add_argument(
         "--backend",
-        choices=("fake", "sim"),
-        help="the cell to collect on (default: the config's, the simulated cell); "
-        "for fully labelled sim data see `cell datagen`",
+        choices=("fake", "sim", "nextage"),
+        help="the cell to collect on (default: the config's, the simulated cell); nextage: the real cell, whose "
+        "attempts are labelled by the operator (--labels); for fully labelled sim data see `cell datagen`",
+    )
+    collect.add_argument(
+        "--dry-run",
+        action="store_true",
+        default=None,
+        help="nextage: the fake cell with every motion planned and played over the bridge (`cell run --dry-run`)",
+    )
+    collect.add_argument(
+        "--labels",
+        choices=LABEL_MODES,
+        help="on a cell without a referee (a real one): the operator confirms each attempt's outcome with one key "
+        "(operator, the default run.labels), or the force check's verdict stands, marked unconfirmed (auto)",
     )
     collect.add_argument(
         "--objects",
@@ -49,8 +62,12 @@ def handle(args) -> int:
     from cell.config import load_config
 
     config = load_config(args.config)
-    if args.backend:
-        config = dataclasses.replace(config, backend=dataclasses.replace(config.backend, name=args.backend)).validate()
+    backend = {k: v for k, v in {"name": args.backend, "dry_run": args.dry_run}.items() if v is not None}
+    config = dataclasses.replace(
+        config,
+        backend=dataclasses.replace(config.backend, **backend),
+        run=dataclasses.replace(config.run, labels=args.labels or config.run.labels),
+    ).validate()
     with command_progress("attempt") as progress:
         summary = collect(
             config,

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from cell.cli.exit_codes import EXIT_FAULT, EXIT_OK
-from cell.config import BACKENDS, POLICIES, TASK_KINDS, CellConfig, load_config
+from cell.config import BACKENDS, LABEL_MODES, POLICIES, TASK_KINDS, CellConfig, load_config
 
 
 def add_parser(commands) -> None:
@@ -45,6 +45,12 @@ def add_parser(commands) -> None:
     run.add_argument("--seed", type=int, help="seed of the bin and the policy")
     run.add_argument("--max-attempts", type=int)
     run.add_argument("--no-display", action="store_true", help="plain lines instead of the live tree view")
+    run.add_argument(
+        "--labels",
+        choices=LABEL_MODES,
+        help="on a cell without a referee (a real one): the operator confirms each attempt's outcome with one key "
+        "(operator, the default run.labels), or the force check's verdict stands unconfirmed (auto)",
+    )
     run.add_argument("--summary-json", help="also write the summary here")
     run.add_argument("--runs-dir", help="where run folders go (default: runs/)")
     run.set_defaults(handler=handle)
@@ -75,7 +81,10 @@ def config_from_args(args) -> CellConfig:
         },
     )
     run = dataclasses.replace(
-        config.run, display=config.run.display and not args.no_display, runs_dir=args.runs_dir or config.run.runs_dir
+        config.run,
+        display=config.run.display and not args.no_display,
+        runs_dir=args.runs_dir or config.run.runs_dir,
+        labels=args.labels or config.run.labels,
     )
     return dataclasses.replace(config, task=task, policy=policy, backend=backend, run=run).validate()
 
@@ -94,10 +103,11 @@ def handle(args) -> int:
             config.task
             if args.max_attempts is None
             else dataclasses.replace(config.task, max_attempts=args.max_attempts)
-        )  # the one setting a resume may change: how long to go on
-        config = dataclasses.replace(
-            config, task=task, run=dataclasses.replace(config.run, display=config.run.display and not args.no_display)
+        )  # what a resume may change: how long to go on, and who labels (the operator may have to leave)
+        run = dataclasses.replace(
+            config.run, display=config.run.display and not args.no_display, labels=args.labels or config.run.labels
         )
+        config = dataclasses.replace(config, task=task, run=run)
     else:
         config = config_from_args(args)
         seed, previous = config.backend.seed, []
