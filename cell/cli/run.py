@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from cell.cli.exit_codes import EXIT_FAULT, EXIT_OK, EXIT_USAGE
-from cell.config import BACKENDS, POLICIES, TASK_KINDS, CellConfig, load_config
+from cell.config import BACKENDS, LABEL_MODES, POLICIES, TASK_KINDS, CellConfig, load_config
 
 
 def add_parser(commands) -> None:
@@ -68,6 +68,12 @@ def add_parser(commands) -> None:
     run.add_argument("--seed", type=int, help="seed of the bin and the policy")
     run.add_argument("--max-attempts", type=int)
     run.add_argument("--no-display", action="store_true", help="plain lines instead of the live tree view")
+    run.add_argument(
+        "--labels",
+        choices=LABEL_MODES,
+        help="on a cell without a referee (a real one): the operator confirms each attempt's outcome with one key "
+        "(operator, the default run.labels), or the force check's verdict stands unconfirmed (auto)",
+    )
     run.add_argument("--summary-json", help="also write the summary here")
     run.add_argument("--runs-dir", help="where run folders go (default: runs/)")
     run.set_defaults(handler=handle)
@@ -85,7 +91,9 @@ def config_from_args(args) -> CellConfig:
     )
     policy = given(config.policy, name=args.policy, model_path=args.model)
     backend = given(config.backend, name=args.backend, seed=args.seed, dry_run=args.dry_run, rehearse=args.rehearse)
-    run = given(config.run, display=config.run.display and not args.no_display, runs_dir=args.runs_dir)
+    run = given(
+        config.run, display=config.run.display and not args.no_display, runs_dir=args.runs_dir, labels=args.labels
+    )
     return dataclasses.replace(config, task=task, policy=policy, backend=backend, run=run).validate()
 
 
@@ -103,20 +111,21 @@ def handle(args) -> int:
             config.task
             if args.max_attempts is None
             else dataclasses.replace(config.task, max_attempts=args.max_attempts)
-        )  # the one setting a resume may change: how long to go on
-        config = dataclasses.replace(
-            config, task=task, run=dataclasses.replace(config.run, display=config.run.display and not args.no_display)
+        )  # what a resume may change: how long to go on, and who labels (the operator may have to leave)
+        run = dataclasses.replace(
+            config.run, display=config.run.display and not args.no_display, labels=args.labels or config.run.labels
         )
+        config = dataclasses.replace(config, task=task, run=run)
     else:
         config = config_from_args(args)
+        if args.check:
+            return check_cell(config, config.backend.seed, tuple(args.rehearse_fault))
         seed, previous = config.backend.seed, []
         label = (
             f"{config.backend.name}-{config.policy.name}{'-r' if config.task.recovery else ''}"
             f"-{config.task.kind}-{config.task.objects}-s{seed}"
         )
         log = RunLog.create(config.run.runs_dir, label)
-    if args.check:
-        return check_cell(config, seed, tuple(args.rehearse_fault))
     backend = make_backend(config, seed, tuple(args.rehearse_fault))
     policy = make_policy(config, seed)
     runner = CellRunner(
