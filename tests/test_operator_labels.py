@@ -335,7 +335,7 @@ def test_cell_run_takes_labels_and_rejects_others(fake_run, capsys):
 def real_cell(monkeypatch):
     """`cell run` / `cell collect` build the fake cell without its referee, whatever backend they are given."""
 
-    def build(config, seed):
+    def build(config, seed, rehearsal_faults=()):
         fake = dataclasses.replace(config, backend=dataclasses.replace(config.backend, name="fake"))
         return dataclasses.replace(without_referee(make_backend(fake, seed)), name="real-stand-in")
 
@@ -408,9 +408,9 @@ def test_collect_on_a_real_cell_with_scripted_keys(tmp_path, real_cell):
     assert sum("force check" in line for line in lines) == 4  # the questions went where the progress lines go
 
 
-def test_collect_refuses_the_real_nextage_it_cannot_build(tmp_path, capsys):
+def test_collect_on_the_real_nextage_says_which_device_setting_is_missing(tmp_path, capsys):
     assert main(["collect", "--backend", "nextage", "--attempts", "1", "--out", str(tmp_path / "d")]) == 2
-    assert "only --dry-run" in capsys.readouterr().err
+    assert "backend.real.phoxi_serial_number is empty" in capsys.readouterr().err
 
 
 # ---- a fake cell with its referee is as it was ----------------------------------------------------------------
