@@ -68,7 +68,7 @@ def test_each_start_up_fault_is_caught_with_what_to_fix_and_nothing_moves(fault)
     assert words in str(failed.value)
     assert failed.value.report[-1].name == check and not failed.value.report[-1].passed
     assert all(result.passed for result in failed.value.report[:-1])
-    assert backend.arm.nextage_arm.last_trajectory is None  # no motion was planned, let alone sent
+    assert backend.arm.real.last_trajectory is None  # no motion was planned, let alone sent
 
 
 @pytest.mark.parametrize("gripper", ["robotiq", "nextage-hand"])

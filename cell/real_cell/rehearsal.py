@@ -111,90 +111,100 @@ class PacedClock(Clock):
         self.sim_clock.sleep(duration_s)  # the wall clock has spent it already
 
 
-class RehearsalArm(Arm):
+class Paired:
+    """A real device's driver, and its twin in the fake bin driven along with it."""
+
+    def __init__(self, real, fake):
+        self.real, self.fake = real, fake
+
+    def connect(self) -> None:
+        self.real.connect()
+        self.fake.connect()
+
+    def disconnect(self) -> None:
+        try:
+            self.real.disconnect()
+        finally:
+            self.fake.disconnect()
+
+
+class RehearsalArm(Paired, Arm):
     """The real arm's code path (`NextageArm` to the robot PC double); the fake arm moves the fake bin along."""
 
     name = "arm"
 
-    def __init__(self, nextage_arm: NextageArm, fake_arm: Arm):
-        self.nextage_arm, self.fake_arm = nextage_arm, fake_arm
-
-    def connect(self) -> None:
-        self.nextage_arm.connect()
-        self.fake_arm.connect()
-
-    def disconnect(self) -> None:
-        try:
-            self.nextage_arm.disconnect()
-        finally:
-            self.fake_arm.disconnect()
-
     def joint_angles(self) -> np.ndarray:
-        return self.nextage_arm.joint_angles()
+        return self.real.joint_angles()
 
     def start_motion(self, motion: Motion) -> None:
-        self.nextage_arm.start_motion(motion)  # plans and sends first: raises before the fake bin moves
-        planned_s = self.nextage_arm.last_trajectory.duration_s
-        self.fake_arm.start_motion(Motion(motion.kind, motion.waypoints, planned_s))
+        self.real.start_motion(motion)  # plans and sends first: raises before the fake bin moves
+        self.fake.start_motion(Motion(motion.kind, motion.waypoints, self.real.last_trajectory.duration_s))
 
     def poll_motion(self) -> MotionProgress:
-        real = self.nextage_arm.poll_motion()
-        fake = self.fake_arm.poll_motion()
+        real, fake = self.real.poll_motion(), self.fake.poll_motion()
         if real.state is MotionState.DONE and fake.state is MotionState.RUNNING:
             return fake  # the robot has arrived; the fake bin's arm finishes the same motion
         return real
 
     def stop(self) -> None:
         try:
-            self.nextage_arm.stop()
+            self.real.stop()
         finally:
-            self.fake_arm.stop()
+            self.fake.stop()
 
     def tcp_pose(self):
-        return self.nextage_arm.tcp_pose()
+        return self.real.tcp_pose()
 
     def pick_problem(self, pick):
-        return self.nextage_arm.pick_problem(pick)
+        return self.real.pick_problem(pick)
 
 
-class RehearsalGripper(Gripper):
-    """The Robotiq driver against its simulated device; the fake gripper says where a harness stops the fingers."""
+class RehearsalGripper(Paired, Gripper):
+    """A gripper driver over its double; the fake gripper closes in the fake bin, which decides what it holds."""
 
     name = "gripper"
 
-    def __init__(self, driver: RobotiqGripper, fake: Gripper, device: SimulatedRobotiq, world):
-        self.driver, self.fake, self.device, self.world = driver, fake, device, world
-        self._stroke_m = STROKES_M[driver.config.model]
-
-    def connect(self) -> None:
-        self.driver.connect()
-
-    def disconnect(self) -> None:
-        self.driver.disconnect()
-
     def open(self) -> None:
         self.fake.open()
-        self.device.object_position = None
-        self.driver.open()
+        self.real.open()
+
+    def close(self) -> None:
+        self.fake.close()
+        self.real.close()
+
+    def is_moving(self) -> bool:
+        return self.real.is_moving() or self.fake.is_moving()
+
+    def width_m(self) -> float:
+        return self.real.width_m()
+
+    def is_holding(self) -> bool:
+        return self.real.is_holding()
+
+    def after_lift(self) -> None:
+        self.real.after_lift()
+
+
+class RehearsalRobotiq(RehearsalGripper):
+    """The Robotiq driver against its simulated device, whose fingers stop where the fake bin's harness is."""
+
+    def __init__(self, driver: RobotiqGripper, fake: Gripper, device: SimulatedRobotiq, world):
+        super().__init__(driver, fake)
+        self.device, self.world = device, world
+        self._stroke_m = STROKES_M[driver.config.model]
 
     def close(self) -> None:
         self.fake.close()
         self._follow_fake_bin()
-        self.driver.close()
+        self.real.close()
 
     def is_moving(self) -> bool:
         self._follow_fake_bin()
-        return self.driver.is_moving() or self.fake.is_moving()
-
-    def width_m(self) -> float:
-        return self.driver.width_m()
+        return super().is_moving()
 
     def is_holding(self) -> bool:
         self._follow_fake_bin()
-        return self.driver.is_holding()
-
-    def after_lift(self) -> None:
-        self.driver.after_lift()
+        return super().is_holding()
 
     def _follow_fake_bin(self) -> None:
         # a harness between the fingers stops them at its width; once it is gone (placed, slipped) they close
@@ -203,38 +213,6 @@ class RehearsalGripper(Gripper):
             self.device.object_position = int(round(registers.FULL_SCALE * share))
         else:
             self.device.object_position = None
-
-
-class RehearsalHand(Gripper):
-    """The NEXTAGE hand's driver through the bridge (the double's hands), the fake gripper closing in the fake bin."""
-
-    name = "gripper"
-
-    def __init__(self, hand: NextageHand, fake: Gripper):
-        self.hand, self.fake = hand, fake
-
-    def connect(self) -> None:
-        self.hand.connect()
-
-    def open(self) -> None:
-        self.fake.open()
-        self.hand.open()
-
-    def close(self) -> None:
-        self.fake.close()
-        self.hand.close()
-
-    def is_moving(self) -> bool:
-        return self.hand.is_moving() or self.fake.is_moving()
-
-    def width_m(self) -> float:
-        return self.hand.width_m()
-
-    def is_holding(self) -> bool:
-        return self.hand.is_holding()
-
-    def after_lift(self) -> None:
-        self.hand.after_lift()
 
 
 @dataclasses.dataclass
@@ -348,12 +326,12 @@ def _start(config: CellConfig, seed: int, faults: set, folder: Path, closers: li
     bridge = BridgeClient(BridgeConfig(host="127.0.0.1", port=port, key_file=str(cell_key), reconnect_attempts=1))
     if real.gripper == "robotiq":
         driver = RobotiqGripper(RobotiqConfig(port=device.url, model=real.robotiq_model), clock)
-        gripper = RehearsalGripper(driver, fake.gripper, device, fake.world)
+        gripper = RehearsalRobotiq(driver, fake.gripper, device, fake.world)
     else:  # the robot's own hand, through the bridge: holding judged from the wrist after the lift
         hand = NextageHand(
             bridge, clock, wrist, real.hand_holding_load_n, NextageHandConfig(stroke_time_s=real.hand_stroke_time_s)
         )
-        gripper = RehearsalHand(hand, fake.gripper)
+        gripper = RehearsalGripper(hand, fake.gripper)
     backend = build_real_backend(
         config,
         clock=clock,
