@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from cell.config import CellConfig, ConfigError, RealCellConfig
+from cell.real_cell.checks import run_startup_checks
 from hal.interfaces import Backend, Clock, WallClock
 from hal.nextage.arm import NextageArm
 from hal.nextage.bridge_client import BridgeClient, BridgeConfig
@@ -26,8 +27,6 @@ class RealBackend(Backend):
     check_report: list = field(default_factory=list)
 
     def connect(self) -> None:
-        from cell.real_cell.checks import run_startup_checks
-
         self.check_report = run_startup_checks(self, self.cell_config)
 
 
