@@ -21,14 +21,16 @@ from hal.marker_calibration import (
     calibrate_from_point_pairs,
     calibrate_from_views,
     marker_centre_cell,
-    plate_in_tool,
     read_point_pairs,
+    tool_pose_matrix,
+    write_checked,
+)
+from hal.marker_rendering import (
+    plate_in_tool,
     render_marker_depth,
     render_marker_view,
     rendered_views,
     spread_tool_poses,
-    tool_pose_matrix,
-    write_checked,
 )
 
 # a PhoXi-M-like camera 1 m above the cell, looking down, turned a little and tilted 1.5 degrees

@@ -20,6 +20,7 @@ from cell.cli.exit_codes import EXIT_FAULT, EXIT_OK, EXIT_USAGE
 from cell.config import load_config
 from cell.factory import camera_model
 from hal import marker_calibration as markers
+from hal import marker_rendering as rendering
 from hal.calibration import DegenerateCalibration, Intrinsics
 
 REHEARSAL_TILT_RAD = math.radians(1.5)  # how far the rehearsal's true camera leans from the configured one
@@ -62,10 +63,10 @@ def handle(args) -> int:
             marker = markers.MarkerSpec(side_m=0.04, offset_tool_m=(0.03, -0.02, -0.10))
             x, y = config.bin.center_x_m, config.bin.center_y_m
             # poses the camera sees whole: over the bin, the plate well below the camera
-            poses = markers.spread_tool_poses(
+            poses = rendering.spread_tool_poses(
                 args.poses, args.seed, (x - 0.08, y - 0.08, 0.1), (x + 0.08, y + 0.08, 0.25)
             )
-            views = markers.rendered_views(truth, intrinsics, marker, poses)
+            views = rendering.rendered_views(truth, intrinsics, marker, poses)
             if args.save_views:
                 print(f"views written to {markers.write_views(args.save_views, views, intrinsics, marker)}")
             result = markers.calibrate_from_views(views, intrinsics, marker, limits)
