@@ -247,6 +247,10 @@ def split_by_scene(
 # ---------------------------------------------------------------------------- writing
 
 
+def _optional_float(x) -> float | None:
+    return None if x is None else float(x)
+
+
 @dataclass(frozen=True)
 class Sample:
     """A sample to append: the frame it planned on and what happened."""
@@ -320,7 +324,6 @@ class DatasetWriter:
                 f"grasp ({s.grasp.u_px}, {s.grasp.v_px}) lies outside the {cam.width_px}x{cam.height_px} image"
             )
         sample_id = uuid.uuid4().hex[:16]
-        optional = lambda x: None if x is None else float(x)  # noqa: E731
         return {
             "v": FORMAT_VERSION,
             "id": sample_id,
@@ -330,8 +333,8 @@ class DatasetWriter:
             "grasp": {
                 "u_px": float(s.grasp.u_px),
                 "v_px": float(s.grasp.v_px),
-                "angle_image_rad": optional(s.grasp.angle_image_rad),
-                "fge_score": optional(s.grasp.fge_score),
+                "angle_image_rad": _optional_float(s.grasp.angle_image_rad),
+                "fge_score": _optional_float(s.grasp.fge_score),
             },
             "action": action,
             "complexity": action_by_name(action).complexity,

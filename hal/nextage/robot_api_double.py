@@ -1,5 +1,3 @@
-# ruff: noqa: UP004, UP010, UP031, B904
-# (Python 2.7 and 3: the pyupgrade rules and `raise ... from` do not apply, as in bridge_server.py)
 """A test double of the NEXTAGE Open's robot-side Python API (hrpsys' HrpsysConfigurator, HIRONX,
 nextage_ros_bridge's NextageClient) and of hrpsys' `rtm` module, for bridge_server.HrpsysController.
 
