@@ -75,6 +75,11 @@ class Intrinsics:
         if int(self.width_px) != self.width_px or int(self.height_px) != self.height_px:
             raise ValueError("Intrinsics width_px and height_px must be whole pixels")
 
+    @staticmethod
+    def of(camera: CameraModel) -> Intrinsics:
+        """The pinhole part of `camera`."""
+        return Intrinsics(camera.width_px, camera.height_px, camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px)
+
 
 @dataclass(frozen=True)
 class CameraCalibration:

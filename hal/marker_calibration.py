@@ -216,7 +216,7 @@ class CalibrationResult:
 def as_intrinsics(camera: Intrinsics | CameraModel) -> Intrinsics:
     if isinstance(camera, Intrinsics):
         return camera
-    return Intrinsics(camera.width_px, camera.height_px, camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px)
+    return Intrinsics.of(camera)
 
 
 def _K(intrinsics: Intrinsics) -> np.ndarray:

@@ -93,5 +93,4 @@ def _rehearsal_camera(config) -> tuple[np.ndarray, Intrinsics]:
     lean = np.eye(4)
     c, s = math.cos(REHEARSAL_TILT_RAD), math.sin(REHEARSAL_TILT_RAD)
     lean[:3, :3] = [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
-    intrinsics = Intrinsics(camera.width_px, camera.height_px, camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px)
-    return lean @ camera.T_cell_camera, intrinsics
+    return lean @ camera.T_cell_camera, Intrinsics.of(camera)

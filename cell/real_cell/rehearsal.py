@@ -145,10 +145,8 @@ def _start(config: CellConfig, seed: int, faults: set, folder: Path, closers: li
     calibration_file = folder / "calibration.toml"
     if "no-calibration" not in faults:
         rms_m = 0.005 if "calibration-residual" in faults else 0.0
-        intrinsics = Intrinsics(
-            camera.width_px, camera.height_px, camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px
-        )
-        save_calibration(CameraCalibration(camera.T_cell_camera, rms_m, rms_m, 12, intrinsics), calibration_file)
+        calibration = CameraCalibration(camera.T_cell_camera, rms_m, rms_m, 12, Intrinsics.of(camera))
+        save_calibration(calibration, calibration_file)
 
     port, robot_pc = _start_robot_pc(config, key_file, faults, folder, closers)
     cell_key = folder / "cell.key"
