@@ -155,7 +155,7 @@ class RealCellConfig:
     calibration_file: str = "calibration.toml"  # from `cell calibrate`
     calibration_max_rms_m: float = 0.002
     fk_tolerance_m: float = 0.005  # the controller's own wrist pose and our kinematics of its joints agree this well
-    bias_max_spread_n: float = 0.5  # the wrist is still while its bias is taken: its load spreads less than this
+    bias_max_spread_n: float = 0.5  # the wrist is still before its bias is taken: its load spreads less than this
 
     def problems(self) -> list[str]:
         """What is wrong with these settings, each naming its key (empty when they are usable)."""

@@ -341,7 +341,7 @@ MEANINGS: dict[str, dict[str, str]] = {
         "calibration_file": "the camera calibration `cell calibrate` wrote",
         "calibration_max_rms_m": "start-up check: the calibration's RMS residual at most this",
         "fk_tolerance_m": "start-up check: the controller's wrist pose and our kinematics agree this well",
-        "bias_max_spread_n": "start-up check: the wrist load varies less than this while its bias is taken",
+        "bias_max_spread_n": "start-up check: the wrist load at rest varies less than this (then its bias is taken)",
     },
     "run": {
         "tick_period_s": "the tree is ticked this often (0.05 s: 20 Hz)",

@@ -2,10 +2,10 @@
 
 In order: the bridge answers and speaks our protocol version; the servos are confirmed on; the controller's
 own wrist pose agrees with our kinematics of the joints it reports; the arm stands at home; the camera
-calibration is there and fits;
-the wrist sensor streams, and its bias is taken with the hand empty and still; the gripper answers with no
-fault; the camera delivers a frame in which the bin is seen. The first failure stops the checks (later ones
-need the earlier devices) and raises `StartupCheckFailed`, whose message says what to fix.
+calibration is there and fits; the wrist sensor streams and is still (the run then takes its bias); the
+gripper answers with no fault; the camera delivers a frame in which the bin is seen. The first failure
+stops the checks (later ones need the earlier devices) and raises `StartupCheckFailed`, whose message says
+what to fix.
 """
 
 from __future__ import annotations
@@ -113,9 +113,9 @@ def _wrist(backend, config) -> str:
     loads = np.array([backend.wrist.read(BIAS_READ_TIMEOUT_S).force_n for _ in range(BIAS_SAMPLES)])
     spread = float(np.ptp(np.linalg.norm(loads - loads.mean(axis=0), axis=1)))
     if spread > max_spread_n:
-        raise HalError("wrist_ft", f"the load varies by {spread:.2f} N while the bias is taken: the hand is not still")
-    backend.wrist.set_bias()
-    return f"streaming; bias taken (spread {spread:.3f} N)"
+        raise HalError("wrist_ft", f"the load varies by {spread:.2f} N at rest: the hand is not still")
+    # the bias itself is taken once, by the run, after the gripper check has found the hand empty
+    return f"streaming and still (spread {spread:.3f} N)"
 
 
 def _gripper(backend, config) -> str:
